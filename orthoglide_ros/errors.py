@@ -1,0 +1,22 @@
+"""Exception types of orthoglide_ros.
+
+Callers catch these; the command line turns them into exit code 2 and one line on stderr,
+the nodes into a refusal on their status topic. Nothing else in the package raises bare
+``ValueError`` for user-facing problems.
+"""
+
+
+class OrthoglideError(Exception):
+    """Base class of every error this package reports to a user."""
+
+
+class ConfigError(OrthoglideError):
+    """The machine description or a parameter is invalid; the message names the key."""
+
+
+class KinematicsError(OrthoglideError):
+    """A position has no solution in the machine's working or assembly mode."""
+
+
+class WorkspaceError(OrthoglideError):
+    """A workspace design question has no answer (e.g. bounds that admit no cube)."""

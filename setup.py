@@ -1,0 +1,47 @@
+"""ament_python package set-up: works under colcon (share/ and lib/ layout) and under pip."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'orthoglide_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
+    ],
+    python_requires='>=3.11',
+    install_requires=[
+        'setuptools',
+        'numpy',
+        'pyyaml',
+        'matplotlib',
+        'ruckig',
+        'mcap',
+        'mcap-ros2-support',
+    ],
+    extras_require={
+        # ROS 2 Jazzy from PyPI wheels; a colcon workspace gets these from the ROS install instead.
+        'ros': [
+            'ros-jazzy-rclpy',
+            'ros-jazzy-common-interfaces',
+            'ros-jazzy-rmw-fastrtps-cpp',
+        ],
+        'test': ['pytest', 'hypothesis', 'rosbags', 'scipy', 'toppra'],
+    },
+    zip_safe=True,
+    maintainer='orthoglide_ros developers',
+    maintainer_email='dev@orthoglide-ros.invalid',
+    description='ROS 2 controller for the Orthoglide parallel kinematic machine tool',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'orthoglide = orthoglide_ros.cli:main',
+        ],
+    },
+)
