@@ -20,3 +20,7 @@ class KinematicsError(OrthoglideError):
 
 class WorkspaceError(OrthoglideError):
     """A workspace design question has no answer (e.g. bounds that admit no cube)."""
+
+
+class MessageError(OrthoglideError):
+    """An incoming message is malformed (wrong names, lengths, frame, NaN, stamps)."""

@@ -1,0 +1,44 @@
+"""Shared pieces of the benchmarks: the machine line, tables, and docs/performance.md sections."""
+from __future__ import annotations
+
+import os
+import platform
+import re
+import time
+from pathlib import Path
+from typing import Sequence
+
+PERFORMANCE_DOC = Path(__file__).resolve().parent.parent / 'docs' / 'performance.md'
+
+
+def machine_line() -> str:
+    """Where and when a benchmark ran: CPU model, cores, Python, date."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f'{model}, {os.cpu_count()} cores, Python {platform.python_version()}, '
+            f'{time.strftime("%Y-%m-%d")}')
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A Markdown table (also readable as printed text)."""
+    def cell(value: object) -> str:
+        return f'{value:.4g}' if isinstance(value, float) else str(value)
+    lines = ['| ' + ' | '.join(headers) + ' |', '|' + '---|' * len(headers)]
+    lines += ['| ' + ' | '.join(cell(v) for v in row) + ' |' for row in rows]
+    return '\n'.join(lines)
+
+
+def update_performance_doc(name: str, body: str) -> None:
+    """Replace (or append) the section of benchmark ``name`` in docs/performance.md."""
+    start, end = f'<!-- bench:{name} -->', f'<!-- /bench:{name} -->'
+    section = f'{start}\n{body.strip()}\n{end}'
+    text = PERFORMANCE_DOC.read_text() if PERFORMANCE_DOC.exists() else '# Performance\n'
+    pattern = re.compile(re.escape(start) + '.*?' + re.escape(end), re.S)
+    text = pattern.sub(lambda _: section, text) if pattern.search(text) else text.rstrip() + '\n\n' + section + '\n'
+    PERFORMANCE_DOC.write_text(text)

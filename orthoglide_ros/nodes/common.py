@@ -1,0 +1,172 @@
+"""ROS wiring every node shell shares: parameters from the schema, status, QoS and main().
+
+Nothing here knows kinematics or planning; it turns the pure core's specs and errors into ROS
+descriptors, DiagnosticStatus messages and exit codes.
+"""
+from __future__ import annotations
+
+import enum
+import math
+import sys
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import params
+from ..errors import ConfigError, OrthoglideError
+from ..machine import MachineDescription, load_parameters
+from ..paths import ensure_ament_prefix_path
+
+# Commands and references: reliable, deep enough for the lead time at default chunk rates.
+COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         depth=200)
+# Measured state (joint_states, tool_state): reliable, a short history.
+STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       depth=50)
+# Status topics: a late subscriber gets the current state.
+STATUS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Small control inputs (setpoint, path, speed_scale).
+INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       depth=10)
+DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, depth=10)
+
+_PARAMETER_TYPES = {
+    params.Kind.BOOL: ParameterType.PARAMETER_BOOL,
+    params.Kind.INTEGER: ParameterType.PARAMETER_INTEGER,
+    params.Kind.DOUBLE: ParameterType.PARAMETER_DOUBLE,
+    params.Kind.STRING: ParameterType.PARAMETER_STRING,
+    params.Kind.DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    params.Kind.STRING_ARRAY: ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+
+def _descriptor(spec: params.ParameterSpec) -> ParameterDescriptor:
+    """A ROS descriptor with the spec's description and (inclusive) range."""
+    descriptor = ParameterDescriptor(name=spec.name, type=_PARAMETER_TYPES[spec.kind],
+                                     description=spec.describe(), read_only=spec.read_only)
+    if spec.kind is params.Kind.INTEGER and (spec.minimum is not None or spec.maximum is not None):
+        low = int(spec.minimum) + (1 if spec.above else 0) if spec.minimum is not None else -2 ** 63
+        high = int(spec.maximum) if spec.maximum is not None else 2 ** 63 - 1
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=0)]
+    elif spec.kind is params.Kind.DOUBLE and spec.minimum is not None and spec.maximum is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    return descriptor
+
+
+def declare_parameters(node: Node, specs: Iterable[params.ParameterSpec],
+                       on_change: Callable[[str, Any], None] | None = None
+                       ) -> dict[str, params.ParameterValue]:
+    """Declare ``specs`` with descriptors; defaults from the shipped config/orthoglide.yaml.
+
+    A --params-file or -p override applies as usual; every value is then checked against the
+    schema (ConfigError names the key). Later changes (``ros2 param set``) are validated the
+    same way and refused with the reason; accepted ones are passed to ``on_change``.
+    """
+    specs = tuple(specs)
+    defaults = load_parameters(node_name=node.get_name())
+    for spec in specs:
+        try:
+            node.declare_parameter(spec.name, defaults[spec.name], _descriptor(spec))
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as error:
+            raise ConfigError(f'{spec.name}: {error}') from None
+    values = params.validate_values({spec.name: node.get_parameter(spec.name).value
+                                     for spec in specs}, specs, f'node {node.get_name()}')
+    by_name = {spec.name: spec for spec in specs}
+
+    def validate(changes: list[Parameter]) -> SetParametersResult:
+        try:
+            accepted = [(change.name, by_name[change.name].validate(change.value))
+                        for change in changes if change.name in by_name]
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if on_change is not None:
+            for name, value in accepted:
+                on_change(name, value)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(validate)
+    return values
+
+
+def declare_machine(node: Node, specs: Iterable[params.ParameterSpec] = (),
+                    on_change: Callable[[str, Any], None] | None = None
+                    ) -> tuple[MachineDescription, dict[str, params.ParameterValue]]:
+    """Declare the machine description plus a node's own ``specs``; log the workspace once."""
+    values = declare_parameters(node, params.MACHINE + tuple(specs), on_change)
+    machine = MachineDescription.from_parameters(values)
+    node.get_logger().info(machine.workspace.summary())
+    return machine, values
+
+
+class Level(enum.IntEnum):
+    """diagnostic_msgs/DiagnosticStatus levels."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, float):
+        return 'nan' if math.isnan(value) else f'{value:.6g}'
+    return str(value)
+
+
+class StatusReporter:
+    """Publishes a node's DiagnosticStatus on its status topic and on /diagnostics."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self._node = node
+        self._status = node.create_publisher(DiagnosticStatus, topic, STATUS_QOS)
+        self._diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+
+    def publish(self, level: Level, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
+        """Send one status; ``values`` become key/value pairs (floats to 6 significant digits)."""
+        status = DiagnosticStatus(
+            level=bytes([int(level)]), name=self._node.get_fully_qualified_name(),
+            message=message, hardware_id='orthoglide',
+            values=[KeyValue(key=key, value=_format(value)) for key, value in values.items()])
+        self._status.publish(status)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
+        return status
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """main() of every node executable: init, spin until Ctrl-C/SIGTERM, clean shutdown.
+
+    A configuration error ends the process with exit code 2 and one line on stderr.
+    """
+    ensure_ament_prefix_path()
+    rclpy.init(args=args)
+    node = None
+    program = Path(sys.argv[0]).name
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except OrthoglideError as error:
+        print(f'{program}: {error}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,123 @@
+"""Conversions between ROS messages and the pure core's chunks, with the checks of the edge.
+
+A malformed message raises MessageError with a reason a user can act on; the node reports it
+on its status topic and keeps running.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Transform, Twist
+from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
+                                 MultiDOFJointTrajectoryPoint)
+
+from ..chunk import TrajectoryChunk
+from ..errors import MessageError
+from ..machine import JOINT_NAMES
+
+TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
+
+
+def time_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    """Integer nanoseconds to builtin_interfaces/Time."""
+    seconds, nanoseconds = divmod(int(ns), 1_000_000_000)
+    return Time(sec=seconds, nanosec=nanoseconds)
+
+
+def duration_to_s(duration: Duration) -> float:
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def s_to_duration(seconds: float) -> Duration:
+    whole, nanoseconds = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+    return Duration(sec=whole, nanosec=nanoseconds)
+
+
+def joint_chunk_to_msg(chunk: TrajectoryChunk) -> JointTrajectory:
+    """A joint-space chunk as trajectory_msgs/JointTrajectory (joint names actuator_x/y/z)."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_time(chunk.stamp_ns)
+    msg.joint_names = list(JOINT_NAMES)
+    msg.points = [
+        JointTrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(),
+                             time_from_start=s_to_duration(t))
+        for t, p, v, a in zip(chunk.time_from_start, chunk.positions, chunk.velocities,
+                              chunk.accelerations)
+    ]
+    return msg
+
+
+def _column_order(names: Sequence[str]) -> list[int]:
+    """Index of actuator_x, _y, _z in ``names`` (any order accepted, nothing else)."""
+    if sorted(names) != sorted(JOINT_NAMES):
+        raise MessageError(f'joint names must be {", ".join(JOINT_NAMES)}, got {list(names)}')
+    return [list(names).index(name) for name in JOINT_NAMES]
+
+
+def joint_chunk_from_msg(msg: JointTrajectory) -> TrajectoryChunk:
+    """Check and convert a JointTrajectory; velocities and accelerations are required."""
+    order = _column_order(msg.joint_names)
+    if not msg.points:
+        raise MessageError('the trajectory has no points')
+    for index, point in enumerate(msg.points):
+        for field in ('positions', 'velocities', 'accelerations'):
+            if len(getattr(point, field)) != 3:
+                raise MessageError(f'point {index}: {field} has {len(getattr(point, field))} values, '
+                                   'expected 3')
+    table = np.array([[*point.positions, *point.velocities, *point.accelerations]
+                      for point in msg.points], dtype=np.float64)
+    return TrajectoryChunk(
+        stamp_ns=time_to_ns(msg.header.stamp),
+        time_from_start=np.array([duration_to_s(p.time_from_start) for p in msg.points]),
+        positions=table[:, 0:3][:, order],
+        velocities=table[:, 3:6][:, order],
+        accelerations=table[:, 6:9][:, order],
+    )
+
+
+def cartesian_chunk_to_msg(chunk: TrajectoryChunk, frame_id: str) -> MultiDOFJointTrajectory:
+    """A Cartesian chunk of the tool point as MultiDOFJointTrajectory (one joint, 'tool')."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_time(chunk.stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [TOOL_JOINT]
+    points = []
+    for t, p, v, a in zip(chunk.time_from_start, chunk.positions, chunk.velocities,
+                          chunk.accelerations):
+        transform = Transform()
+        transform.translation.x, transform.translation.y, transform.translation.z = p.tolist()
+        velocity, acceleration = Twist(), Twist()
+        velocity.linear.x, velocity.linear.y, velocity.linear.z = v.tolist()
+        acceleration.linear.x, acceleration.linear.y, acceleration.linear.z = a.tolist()
+        points.append(MultiDOFJointTrajectoryPoint(
+            transforms=[transform], velocities=[velocity], accelerations=[acceleration],
+            time_from_start=s_to_duration(t)))
+    msg.points = points
+    return msg
+
+
+def cartesian_chunk_from_msg(msg: MultiDOFJointTrajectory, frame_id: str) -> TrajectoryChunk:
+    """Check and convert a Cartesian chunk: the frame, one 'tool' joint, full derivatives."""
+    if msg.header.frame_id != frame_id:
+        raise MessageError(f'frame_id must be {frame_id!r}, got {msg.header.frame_id!r}')
+    if list(msg.joint_names) != [TOOL_JOINT]:
+        raise MessageError(f'joint_names must be [{TOOL_JOINT!r}], got {list(msg.joint_names)}')
+    if not msg.points:
+        raise MessageError('the trajectory has no points')
+    rows = []
+    for index, point in enumerate(msg.points):
+        if not (len(point.transforms) == len(point.velocities) == len(point.accelerations) == 1):
+            raise MessageError(f'point {index}: expected one transform, velocity and acceleration')
+        p, v, a = point.transforms[0].translation, point.velocities[0].linear, point.accelerations[0].linear
+        rows.append((duration_to_s(point.time_from_start), p.x, p.y, p.z, v.x, v.y, v.z, a.x, a.y, a.z))
+    table = np.array(rows, dtype=np.float64)
+    return TrajectoryChunk(stamp_ns=time_to_ns(msg.header.stamp), time_from_start=table[:, 0],
+                           positions=table[:, 1:4], velocities=table[:, 4:7],
+                           accelerations=table[:, 7:10])

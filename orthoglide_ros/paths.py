@@ -1,0 +1,48 @@
+"""Where the installed package keeps its shared files (config/, launch/).
+
+Under colcon, ``share/orthoglide_ros`` is found through the ament index on AMENT_PREFIX_PATH.
+A pip install writes the same index marker into the virtual environment, but nothing sets
+AMENT_PREFIX_PATH there, so the environment's own prefix is searched too.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+PACKAGE = 'orthoglide_ros'
+
+
+def _prefixes() -> list[Path]:
+    """Ament prefixes to search: AMENT_PREFIX_PATH first, then this interpreter's prefix."""
+    listed = [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    return listed + [Path(sys.prefix)]
+
+
+def share_directory() -> Path:
+    """share/orthoglide_ros of the installed package; the clone itself when imported from one."""
+    source_tree = Path(__file__).resolve().parent.parent
+    if (source_tree / 'package.xml').is_file():
+        return source_tree
+    for prefix in _prefixes():
+        marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+        if marker.is_file():
+            return prefix / 'share' / PACKAGE
+    raise FileNotFoundError(f'{PACKAGE} is not installed (no ament index marker under '
+                            f'{[str(p) for p in _prefixes()]})')
+
+
+def default_config_path() -> Path:
+    """The shipped machine description, config/orthoglide.yaml."""
+    return share_directory() / 'config' / 'orthoglide.yaml'
+
+
+def ensure_ament_prefix_path() -> None:
+    """Add this interpreter's prefix to AMENT_PREFIX_PATH, for ament_index_python users.
+
+    Called by the entry points, so that ``ament_index_python.get_package_share_directory``
+    finds this package in a plain virtual environment with nothing sourced.
+    """
+    listed = os.environ.get('AMENT_PREFIX_PATH', '')
+    if sys.prefix not in listed.split(os.pathsep):
+        os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(p for p in (listed, sys.prefix) if p)

@@ -1,0 +1,1 @@
+"""Process-level test fixture for orthoglide_ros (our small stand-in for launch_testing)."""
