@@ -1,0 +1,140 @@
+"""Subcommands ``ik``, ``fk``, ``analyze`` and ``workspace``: the kinematics core at a prompt."""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..guard import GuardLimits
+from ..kinematics import conditioning, forward_kinematics, inverse_kinematics
+from ..machine import MachineDescription
+from . import emit, machine_from_args
+
+
+def _finite(text: str) -> float:
+    """argparse type: a finite float (NaN and Inf are refused with exit code 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} is not a finite number')
+    return value
+
+
+def _vector(values: np.ndarray) -> list[float]:
+    return [float(v) for v in values]
+
+
+def _ik(args: argparse.Namespace) -> int:
+    machine = machine_from_args(args)
+    rho = inverse_kinematics(args.point, machine.leg_length)
+    emit(args, {'rho': _vector(rho)}, ' '.join(f'{value:.9f}' for value in rho))
+    return 0
+
+
+def _fk(args: argparse.Namespace) -> int:
+    machine = machine_from_args(args)
+    point = forward_kinematics(args.actuators, machine.leg_length)
+    emit(args, {'p': _vector(point)}, ' '.join(f'{value:.9f}' for value in point))
+    return 0
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    machine = machine_from_args(args)
+    point = np.array(args.point)
+    indices = conditioning(point, machine.leg_length)
+    data = {
+        'p': _vector(point),
+        'rho': _vector(inverse_kinematics(point, machine.leg_length)),
+        'psi': _vector(indices.psi),
+        'kappa': float(indices.kappa),
+        'eta': _vector(indices.eta),
+        'serial_margin': _vector(indices.serial_margin),
+        'parallel_margin': float(indices.parallel_margin),
+        'in_cube': bool(machine.workspace.contains(point)),
+        'psi_in_bounds': bool(machine.psi_min <= indices.psi_min and indices.psi_max <= machine.psi_max),
+    }
+    text = '\n'.join([
+        f'p              {_mm(point)}',
+        f'rho            {_mm(np.array(data["rho"]))}',
+        f'psi            {", ".join(f"{v:.4f}" for v in indices.psi)}  '
+        f'(bounds [{machine.psi_min:.4g}, {machine.psi_max:.4g}])',
+        f'kappa          {indices.kappa:.4f}',
+        f'eta            {_mm(indices.eta)}',
+        f'serial margin  {", ".join(f"{v:.4f}" for v in indices.serial_margin)}  (|eta_i| / L)',
+        f'parallel margin {indices.parallel_margin:.4f}  (|det A| / L^3)',
+        f'in cube        {"yes" if data["in_cube"] else "no"}',
+    ])
+    emit(args, data, text)
+    return 0
+
+
+def _workspace(args: argparse.Namespace) -> int:
+    machine = machine_from_args(args)
+    design = machine.workspace
+    data = {
+        'leg_length': machine.leg_length,
+        'psi_bounds': [machine.psi_min, machine.psi_max],
+        'cube_min': design.cube_min,
+        'cube_max': design.cube_max,
+        'side': design.side,
+        'corners': [_vector(c) for c in design.corners],
+        'actuator_min': design.actuator_min,
+        'actuator_max': design.actuator_max,
+        'diagonal_points': {
+            'low': {'p': [design.cube_min] * 3, 'bound': design.low_corner_bound},
+            'high': {'p': [design.cube_max] * 3, 'bound': design.high_corner_bound},
+        },
+        'worst_in_cube': {'psi_max': design.worst_psi_max, 'psi_min': design.worst_psi_min,
+                          'kappa': design.worst_kappa},
+        'plots': [],
+    }
+    if args.plot is not None:
+        from ..plots import plot_workspace  # matplotlib only when asked for
+        limits = GuardLimits.from_parameters(machine, machine.parameters)
+        data['plots'] = [str(p) for p in plot_workspace(machine, limits, Path(args.plot))]
+    text = '\n'.join([
+        design.summary(),
+        f'cube corners   ({design.cube_min * 1e3:.3f}, ..) to ({design.cube_max * 1e3:.3f}, ..) mm on each axis',
+        f'diagonal       psi reaches its bound ({design.low_corner_bound}) at '
+        f'{_mm(np.full(3, design.cube_min))} and ({design.high_corner_bound}) at '
+        f'{_mm(np.full(3, design.cube_max))}',
+        f'in the cube    psi in [{design.worst_psi_min:.4f}, {design.worst_psi_max:.4f}], '
+        f'kappa <= {design.worst_kappa:.4f}',
+        f'actuators      rho in [{design.actuator_min * 1e3:.3f}, {design.actuator_max * 1e3:.3f}] mm',
+    ] + [f'plot           {p}' for p in data['plots']])
+    emit(args, data, text)
+    return 0
+
+
+def _mm(values: np.ndarray) -> str:
+    return '(' + ', '.join(f'{v * 1e3:.3f}' for v in values) + ') mm'
+
+
+def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
+    """Add the kinematics subcommands to the ``orthoglide`` parser."""
+    ik = subparsers.add_parser('ik', parents=[parent], help='tool point -> actuator positions',
+                               description='Inverse kinematics (working mode): p (m) -> rho (m).')
+    ik.add_argument('point', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'), help='tool point, m')
+    ik.set_defaults(handler=_ik)
+
+    fk = subparsers.add_parser('fk', parents=[parent], help='actuator positions -> tool point',
+                               description='Forward kinematics (assembly mode): rho (m) -> p (m).')
+    fk.add_argument('actuators', nargs=3, type=_finite, metavar=('R1', 'R2', 'R3'),
+                    help='actuator positions, m')
+    fk.set_defaults(handler=_fk)
+
+    analyze = subparsers.add_parser('analyze', parents=[parent], help='psi, kappa, singularity '
+                                    'distances at a point',
+                                    description='Kinetostatic indices at a tool point (m).')
+    analyze.add_argument('point', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'), help='tool point, m')
+    analyze.set_defaults(handler=_analyze)
+
+    workspace = subparsers.add_parser('workspace', parents=[parent], help='workspace cube, actuator '
+                                      'ranges, plots', description='The workspace cube for L and '
+                                      'the psi bounds (seed §3.3-3.4), actuator limits, plots.')
+    workspace.add_argument('--plot', metavar='DIR', help='write PNG cross-sections to DIR')
+    workspace.set_defaults(handler=_workspace)
