@@ -29,6 +29,7 @@ def _vector(values: np.ndarray) -> list[float]:
 
 
 def _ik(args: argparse.Namespace) -> int:
+    _collect_vector(args)
     machine = machine_from_args(args)
     rho = inverse_kinematics(args.point, machine.leg_length)
     emit(args, {'rho': _vector(rho)}, ' '.join(f'{value:.9f}' for value in rho))
@@ -36,6 +37,7 @@ def _ik(args: argparse.Namespace) -> int:
 
 
 def _fk(args: argparse.Namespace) -> int:
+    _collect_vector(args)
     machine = machine_from_args(args)
     point = forward_kinematics(args.actuators, machine.leg_length)
     emit(args, {'p': _vector(point)}, ' '.join(f'{value:.9f}' for value in point))
@@ -43,6 +45,7 @@ def _fk(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
+    _collect_vector(args)
     machine = machine_from_args(args)
     point = np.array(args.point)
     indices = conditioning(point, machine.leg_length)
@@ -114,23 +117,35 @@ def _mm(values: np.ndarray) -> str:
     return '(' + ', '.join(f'{v * 1e3:.3f}' for v in values) + ') mm'
 
 
+def _add_vector(parser: argparse.ArgumentParser, name: str, components: tuple[str, str, str],
+                help: str) -> None:
+    """Three positional numbers collected into ``args.<name>`` (argparse cannot name nargs=3)."""
+    for component in components:
+        parser.add_argument(f'{name}_{component.lower()}', metavar=component, type=_finite, help=help)
+    parser.set_defaults(vector=(name, [f'{name}_{c.lower()}' for c in components]))
+
+
+def _collect_vector(args: argparse.Namespace) -> None:
+    name, fields = args.vector
+    setattr(args, name, [getattr(args, field) for field in fields])
+
+
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
     """Add the kinematics subcommands to the ``orthoglide`` parser."""
     ik = subparsers.add_parser('ik', parents=[parent], help='tool point -> actuator positions',
                                description='Inverse kinematics (working mode): p (m) -> rho (m).')
-    ik.add_argument('point', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'), help='tool point, m')
+    _add_vector(ik, 'point', ('X', 'Y', 'Z'), 'tool point coordinate, m')
     ik.set_defaults(handler=_ik)
 
     fk = subparsers.add_parser('fk', parents=[parent], help='actuator positions -> tool point',
                                description='Forward kinematics (assembly mode): rho (m) -> p (m).')
-    fk.add_argument('actuators', nargs=3, type=_finite, metavar=('R1', 'R2', 'R3'),
-                    help='actuator positions, m')
+    _add_vector(fk, 'actuators', ('R1', 'R2', 'R3'), 'actuator position, m')
     fk.set_defaults(handler=_fk)
 
     analyze = subparsers.add_parser('analyze', parents=[parent], help='psi, kappa, singularity '
                                     'distances at a point',
                                     description='Kinetostatic indices at a tool point (m).')
-    analyze.add_argument('point', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'), help='tool point, m')
+    _add_vector(analyze, 'point', ('X', 'Y', 'Z'), 'tool point coordinate, m')
     analyze.set_defaults(handler=_analyze)
 
     workspace = subparsers.add_parser('workspace', parents=[parent], help='workspace cube, actuator '
