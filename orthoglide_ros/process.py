@@ -1,0 +1,77 @@
+"""Child processes of node executables: started in their own session, stopped like ``ros2 launch``.
+
+Used by ``orthoglide bringup`` / ``orthoglide demo`` and by the test fixture: SIGINT asks a node
+to shut down cleanly (its ``main`` returns 0), SIGKILL of the process group is the last resort.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import IO, Mapping, Sequence
+
+BIN_DIR = Path(sys.executable).parent
+
+
+class ChildProcess:
+    """One executable from this environment's bin/ running as its own process (and session)."""
+
+    def __init__(self, executable: str, arguments: Sequence[str], env: Mapping[str, str],
+                 log_path: Path | None = None, name: str | None = None) -> None:
+        self.name = name or executable
+        self.log_path = log_path
+        self._log: IO[bytes] | None = open(log_path, 'wb') if log_path is not None else None
+        self.process = subprocess.Popen(
+            [str(BIN_DIR / executable), *arguments], env=dict(env),
+            stdout=self._log if self._log else subprocess.DEVNULL, stderr=subprocess.STDOUT,
+            start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self.process.poll()
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def output(self) -> str:
+        """What the process printed so far (empty without a log file)."""
+        if self._log is None or self.log_path is None:
+            return ''
+        self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def signal(self, signum: int) -> None:
+        if self.alive():
+            self.process.send_signal(signum)
+
+    def wait(self, timeout: float) -> int | None:
+        """Wait up to ``timeout`` s; the exit code, or None if it is still running."""
+        try:
+            return self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, timeout: float = 15.0, signum: int = signal.SIGINT) -> int:
+        """Ask for a clean exit (SIGINT by default), kill after ``timeout`` s; the exit code."""
+        self.signal(signum)
+        if self.wait(timeout) is None:
+            self.kill()
+        self.close_log()
+        return self.process.returncode
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group."""
+        if self.alive():
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait(10)
+
+    def close_log(self) -> None:
+        if self._log is not None:
+            self._log.close()
+            self._log = None
