@@ -1,0 +1,247 @@
+"""The node suite as separate processes, and a ROS client that brings it up and runs jobs.
+
+``orthoglide bringup`` and ``orthoglide demo`` are built from these pieces; so are the
+integration tests. The suite is the five nodes of docs/architecture.md, each started from this
+environment's bin/ with the same parameter file, stopped with SIGINT in pipeline order (the
+recorder last, so that it records the shutdown and finalises its bag).
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_srvs.srv import SetBool, Trigger
+
+from .errors import OrthoglideError
+from .nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
+from .process import ChildProcess
+
+# (executable, node name), in start-up order; shutdown runs upstream first, the recorder last.
+SUITE: tuple[tuple[str, str], ...] = (
+    ('recorder_node', 'recorder'),
+    ('driver_node', 'driver'),
+    ('guard_node', 'guard'),
+    ('ik_node', 'kinematics'),
+    ('trajectory_node', 'trajectory'),
+)
+SHUTDOWN_ORDER = ('trajectory', 'kinematics', 'guard', 'driver', 'recorder')
+
+
+class SuiteError(OrthoglideError):
+    """The suite did not come up, a service refused, or a job step timed out."""
+
+
+@dataclass
+class Suite:
+    """Starts and stops the node processes; ``ros_args`` go to every node after --ros-args."""
+
+    log_dir: Path
+    config: Path | None = None
+    bag: Path | None = None
+    record: bool = True
+    env: Mapping[str, str] = field(default_factory=lambda: dict(os.environ))
+    ros_args: Sequence[str] = ()
+    command_prefix: Callable[[str], Sequence[str]] | None = None
+    processes: dict[str, ChildProcess] = field(default_factory=dict)
+
+    def arguments(self, node: str) -> list[str]:
+        """The --ros-args of one node: parameter file, the recorder's bag, extra arguments."""
+        arguments = ['--ros-args']
+        if self.config is not None:
+            arguments += ['--params-file', str(self.config)]
+        if node == 'recorder' and self.bag is not None:
+            arguments += ['-p', f'recorder.output:={self.bag}']
+        return arguments + list(self.ros_args)
+
+    def start(self, only: Sequence[str] | None = None) -> None:
+        """Start every node of the suite (or those named in ``only``) that is not running."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for executable, name in SUITE:
+            if (name == 'recorder' and not self.record) or (only is not None and name not in only):
+                continue
+            if name in self.processes and self.processes[name].alive():
+                continue
+            self.processes[name] = ChildProcess(executable, self.arguments(name), self.env,
+                                                self.log_dir / f'{name}.log', name)
+
+    def names(self) -> list[str]:
+        return [name for _, name in SUITE if name in self.processes]
+
+    def dead(self) -> list[str]:
+        """Nodes that have exited (with their exit codes)."""
+        return [f'{name} (exit {p.returncode})' for name, p in self.processes.items() if not p.alive()]
+
+    def stop(self, timeout: float = 20.0) -> dict[str, int]:
+        """SIGINT in pipeline order, each waited for; returns every node's exit code."""
+        codes = {}
+        for name in SHUTDOWN_ORDER:
+            if name in self.processes:
+                codes[name] = self.processes[name].stop(timeout)
+        return codes
+
+
+class Inbox:
+    """The messages of one subscription, thread-safe, with a wait on a condition."""
+
+    def __init__(self) -> None:
+        self._condition = threading.Condition()
+        self.messages: list[Any] = []
+
+    def append(self, message: Any) -> None:
+        with self._condition:
+            self.messages.append(message)
+            del self.messages[:-1000]
+            self._condition.notify_all()
+
+    def latest(self) -> Any:
+        with self._condition:
+            return self.messages[-1] if self.messages else None
+
+    def wait_for(self, predicate: Callable[[Any], bool], timeout: float, what: str) -> Any:
+        """The latest message once ``predicate(latest)`` holds; SuiteError after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        with self._condition:
+            while True:
+                latest = self.messages[-1] if self.messages else None
+                if latest is not None and predicate(latest):
+                    return latest
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise SuiteError(f'timed out after {timeout:g} s waiting for {what}')
+                self._condition.wait(min(remaining, 0.1))
+
+
+def status_value(status: DiagnosticStatus, key: str) -> str | None:
+    """The value of ``key`` in a DiagnosticStatus, or None."""
+    return next((kv.value for kv in status.values if kv.key == key), None)
+
+
+class SuiteClient:
+    """A ROS node of the caller's own that waits for the suite, enables it and runs paths."""
+
+    def __init__(self, domain_id: int | None = None, namespace: str = '') -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('orthoglide_cli', namespace=namespace or '/', context=self.context)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self.status = {name: Inbox() for name in ('trajectory', 'driver', 'guard', 'kinematics')}
+        for name, inbox in self.status.items():
+            self.node.create_subscription(DiagnosticStatus, f'{name}_status', inbox.append, STATUS_QOS)
+        self.tool = Inbox()
+        self.node.create_subscription(PointStamped, 'tool_state', self.tool.append, STATE_QOS)
+        self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
+        self._setpoint = self.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:
+                if self.context.ok():
+                    raise
+
+    def close(self) -> None:
+        self.context.try_shutdown()
+        self._thread.join(5.0)
+        self._executor.shutdown()
+        self.node.destroy_node()
+
+    def wait_for_nodes(self, names: Sequence[str], timeout: float,
+                       alive: Callable[[], list[str]] = lambda: []) -> None:
+        """Wait until every node in ``names`` is in the graph; fail early if a process died."""
+        deadline = time.monotonic() + timeout
+        namespace = self.node.get_namespace().rstrip('/')
+        while True:
+            present = {f'{ns.rstrip("/")}/{n}' for n, ns in self.node.get_node_names_and_namespaces()}
+            missing = [n for n in names if f'{namespace}/{n}' not in present]
+            if not missing:
+                return
+            if alive():
+                raise SuiteError(f'node process exited: {", ".join(alive())}')
+            if time.monotonic() > deadline:
+                raise SuiteError(f'timed out after {timeout:g} s waiting for nodes {", ".join(missing)}')
+            time.sleep(0.05)
+
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
+        """Call a service; SuiteError if it is not there in time or refuses."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise SuiteError(f'service {name} is not available')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise SuiteError(f'no answer from {name} within {timeout:g} s')
+                time.sleep(0.01)
+            response = future.result()
+            if not response.success:
+                raise SuiteError(f'{name} refused: {response.message}')
+            return response
+        finally:
+            self.node.destroy_client(client)
+
+    def enable_and_home(self, timeout: float = 60.0) -> None:
+        """Enable the driver, home it, and wait until it is in operation and the planner ready."""
+        self.call(SetBool, 'driver/enable', SetBool.Request(data=True))
+        driver = self.status['driver'].wait_for(lambda s: status_value(s, 'state') is not None,
+                                                timeout, 'the driver status')
+        if status_value(driver, 'homed') != 'True':
+            self.call(Trigger, 'driver/home', Trigger.Request())
+        self.status['driver'].wait_for(lambda s: status_value(s, 'state') == 'operation',
+                                       timeout, 'the driver to be homed and in operation')
+        self.status['trajectory'].wait_for(
+            lambda s: status_value(s, 'state') == 'idle' and status_value(s, 'measured') not in (None, 'none'),
+            timeout, 'the trajectory node to know the measured state')
+
+    def run_path(self, points: np.ndarray, frame_id: str, timeout: float,
+                 arrival_tolerance: float = 5e-4) -> float:
+        """Send ``points`` as one Path and wait until the tool rests at its last point; seconds."""
+        message = PathMsg()
+        message.header.frame_id = frame_id
+        message.header.stamp = self.node.get_clock().now().to_msg()
+        for point in points:
+            pose = PoseStamped()
+            pose.header = message.header
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in point)
+            pose.pose.orientation.w = 1.0
+            message.poses.append(pose)
+        start = time.monotonic()
+        self._path.publish(message)
+        target = np.asarray(points[-1], dtype=float)
+
+        def arrived(msg: PointStamped) -> bool:
+            position = np.array([msg.point.x, msg.point.y, msg.point.z])
+            return bool(np.linalg.norm(position - target) < arrival_tolerance)
+
+        def refused_or_faulted(status: DiagnosticStatus) -> bool:
+            return status_value(status, 'state') in ('refused', 'fault')
+
+        deadline = time.monotonic() + timeout
+        while True:
+            latest = self.status['trajectory'].latest()
+            if latest is not None and refused_or_faulted(latest) and time.monotonic() - start > 0.0:
+                raise SuiteError(f'trajectory {status_value(latest, "state")}: {latest.message}')
+            tool = self.tool.latest()
+            if (tool is not None and arrived(tool) and latest is not None
+                    and status_value(latest, 'state') == 'idle'):
+                return time.monotonic() - start
+            if time.monotonic() > deadline:
+                raise SuiteError(f'timed out after {timeout:g} s waiting for the tool to reach '
+                                 f'{np.round(target * 1e3, 3)} mm')
+            time.sleep(0.01)
