@@ -24,3 +24,34 @@
       min_parallel_margin: 0.05    # |det A| / L^3 (the cube reaches 0.0999 at a corner)
       cube_tolerance: 1.0e-6       # m
       segment_check_step: 0.001    # m
+    driver:
+      servo_period: 0.001          # s, the servo loop and simulation step
+      publish_rate: 500.0          # Hz of joint_states (simulated time)
+      slider_mass: [4.0, 4.0, 4.0]                # kg, slider + motor + half the legs
+      platform_mass: 1.5           # kg, platform + tool + half the legs; reflected via J^T J
+      viscous_friction: [20.0, 20.0, 20.0]        # N s/m
+      coulomb_friction: [8.0, 8.0, 8.0]           # N
+      force_limit: [600.0, 600.0, 600.0]          # N
+      position_gain: 60.0          # 1/s
+      velocity_gain: 400.0         # 1/s
+      velocity_integral_gain: 40000.0  # 1/s^2
+      velocity_feedforward: 1.0
+      acceleration_feedforward: 1.0
+      encoder_resolution: 1.0e-6   # m (1 um)
+      measurement_noise: 0.0       # m, standard deviation (0: off)
+      min_following_error: 0.0005  # m at rest (LinuxCNC MIN_FERROR)
+      max_following_error: 0.005   # m at max actuator speed (LinuxCNC FERROR)
+      force_saturation_timeout: 0.2  # s
+      homing_speed: 0.05           # m/s
+      quick_stop_deceleration: 25.0  # m/s^2 (>= limits.max_actuator_acceleration)
+      soft_limit_margin: 0.002     # m beyond the workspace actuator range
+      hard_limit_margin: 0.003     # m beyond the soft limits
+      require_homing: true
+      watchdog_timeout: 0.05       # s past the last sample (not at rest) before a quick stop
+      initial_position_offset: [0.0, 0.0, 0.0]    # m from rho = L at start-up
+      initial_encoder_error: [0.0, 0.0, 0.0]      # m, removed by homing
+      fault_injection:             # all off by default
+        stuck_axis: ''             # '', actuator_x, actuator_y or actuator_z
+        encoder_dropout_axis: ''
+        feedback_delay: 0.0        # s
+        force_scale: 1.0

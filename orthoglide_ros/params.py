@@ -158,7 +158,86 @@ GUARD: tuple[ParameterSpec, ...] = (
                   maximum=0.05),
 )
 
-DRIVER: tuple[ParameterSpec, ...] = ()
+
+
+def _per_axis(name: str, description: str, unit: str, above: bool = True) -> ParameterSpec:
+    return ParameterSpec(name, Kind.DOUBLE_ARRAY, description + ' (actuators 1, 2, 3)', unit,
+                         minimum=0.0, above=above, length=3, read_only=True)
+
+
+def _driver(name: str, description: str, unit: str = '', minimum: float | None = 0.0,
+            maximum: float | None = None, above: bool = True, read_only: bool = True
+            ) -> ParameterSpec:
+    return ParameterSpec(name, Kind.DOUBLE, description, unit, minimum=minimum, maximum=maximum,
+                         above=above, read_only=read_only)
+
+
+_AXIS_CHOICES = ('', 'actuator_x', 'actuator_y', 'actuator_z')
+
+# The simulated servo axes (docs/driver.md). Physical and timing values are fixed for a run
+# (read-only); the fault-injection values may be changed while it runs.
+DRIVER: tuple[ParameterSpec, ...] = (
+    _driver('driver.servo_period', 'Fixed step of the servo loop and of the simulation', 's',
+            minimum=1e-4, maximum=0.01, above=False),
+    _driver('driver.publish_rate', 'Rate of joint_states in simulated time (rounded to a whole '
+            'number of servo steps)', 'Hz', minimum=1.0, maximum=10000.0, above=False),
+    _per_axis('driver.slider_mass', 'Moving mass of each slider with its share of the legs', 'kg'),
+    _driver('driver.platform_mass', 'Mass of the platform (tool, spindle, share of the legs), '
+            'reflected onto the axes through J^T J', 'kg', above=False),
+    _per_axis('driver.viscous_friction', 'Viscous friction coefficient', 'N s/m', above=False),
+    _per_axis('driver.coulomb_friction', 'Coulomb (dry) friction force', 'N', above=False),
+    _per_axis('driver.force_limit', 'Largest motor force', 'N'),
+    _driver('driver.position_gain', 'Position-loop gain k_p (velocity command per m of error)',
+            '1/s'),
+    _driver('driver.velocity_gain', 'Velocity-loop gain k_v (acceleration per m/s of error)',
+            '1/s'),
+    _driver('driver.velocity_integral_gain', 'Velocity-loop integral gain k_i', '1/s^2',
+            above=False),
+    _driver('driver.velocity_feedforward', 'Fraction of the reference velocity fed forward',
+            maximum=1.0, above=False),
+    _driver('driver.acceleration_feedforward', 'Fraction of the reference acceleration fed '
+            'forward (times the nominal mass)', maximum=1.0, above=False),
+    _driver('driver.encoder_resolution', 'Encoder count: positions are quantised to it', 'm',
+            maximum=1e-3),
+    _driver('driver.measurement_noise', 'Standard deviation of the position noise before '
+            'quantisation (0: none)', 'm', maximum=1e-3, above=False),
+    _driver('driver.min_following_error', 'Following-error limit at rest (LinuxCNC MIN_FERROR)',
+            'm', maximum=0.1),
+    _driver('driver.max_following_error', 'Following-error limit at the largest actuator speed, '
+            'scaled linearly with the reference speed in between (LinuxCNC FERROR)', 'm',
+            maximum=0.1),
+    _driver('driver.force_saturation_timeout', 'A motor force saturated for longer than this '
+            'faults the drive', 's', maximum=10.0),
+    _driver('driver.homing_speed', 'Speed at which the axes seek their home switches and '
+            'return to rho = L', 'm/s', maximum=1.0),
+    _driver('driver.quick_stop_deceleration', 'Deceleration of the quick-stop ramp (quick stop, '
+            'fault reaction, stop at a soft limit); at least limits.max_actuator_acceleration',
+            'm/s^2', maximum=1000.0),
+    _driver('driver.soft_limit_margin', 'Soft limits: the workspace actuator range widened by '
+            'this on both sides', 'm', maximum=0.05, above=False),
+    _driver('driver.hard_limit_margin', 'Hard limit switches: this far beyond the soft limits',
+            'm', maximum=0.05),
+    ParameterSpec('driver.require_homing', Kind.BOOL, 'Refuse motion until the axes are homed '
+                  '(false: the encoder reference is assumed right from the start)',
+                  read_only=True),
+    _driver('driver.watchdog_timeout', 'Stream lost: the last sample was not at rest and its '
+            'time passed more than this ago (quick stop, then fault)', 's', maximum=10.0),
+    ParameterSpec('driver.initial_position_offset', Kind.DOUBLE_ARRAY, 'Slider positions at '
+                  'start-up relative to the isotropic point rho = L', 'm', minimum=-0.2,
+                  maximum=0.2, length=3, read_only=True),
+    ParameterSpec('driver.initial_encoder_error', Kind.DOUBLE_ARRAY, 'Error of the encoder '
+                  'readings before homing (homing removes it)', 'm', minimum=-0.05, maximum=0.05,
+                  length=3, read_only=True),
+    ParameterSpec('driver.fault_injection.stuck_axis', Kind.STRING, 'Fault injection: this axis '
+                  'is jammed (empty: none)', choices=_AXIS_CHOICES),
+    ParameterSpec('driver.fault_injection.encoder_dropout_axis', Kind.STRING, 'Fault injection: '
+                  "this axis' encoder reading freezes (empty: none)", choices=_AXIS_CHOICES),
+    _driver('driver.fault_injection.feedback_delay', 'Fault injection: the controller sees '
+            'encoder readings this old (rounded to servo steps)', 's', maximum=1.0, above=False,
+            read_only=False),
+    _driver('driver.fault_injection.force_scale', 'Fault injection: fraction of the force limit '
+            'the motors deliver', maximum=1.0, read_only=False),
+)
 
 RECORDER: tuple[ParameterSpec, ...] = ()
 
