@@ -258,14 +258,20 @@ class StopRamp:
 
     @classmethod
     def plan(cls, start_ns: int, start: Reference, deceleration: float,
-             soft_min: FloatArray | None, soft_max: FloatArray | None) -> 'StopRamp':
+             soft_min: FloatArray | None = None, soft_max: FloatArray | None = None,
+             limit_axis: int | None = None) -> 'StopRamp':
+        """Plan from ``start``; with soft limits, no axis passes one; ``limit_axis`` (the one
+        the governor caught) uses all its room, so that it stops exactly at its limit."""
         speed = np.abs(start.velocity)
         duration = np.full(3, float(np.max(speed)) / deceleration)
         if soft_min is not None and soft_max is not None:
             room = np.where(start.velocity > 0.0, soft_max - start.position,
                             start.position - soft_min)
-            with np.errstate(divide='ignore', invalid='ignore'):
-                to_limit = np.where(speed > 0.0, 2.0 * np.maximum(room, 0.0) / speed, np.inf)
+            moving = speed > 0.0
+            to_limit = np.where(moving, 2.0 * np.maximum(room, 0.0) / np.where(moving, speed, 1.0),
+                                np.inf)
+            if limit_axis is not None and moving[limit_axis]:
+                duration = np.maximum(duration, to_limit[limit_axis])
             duration = np.minimum(duration, to_limit)
         return cls(start_ns, start.position, start.velocity, duration)
 
@@ -286,7 +292,9 @@ class Homing:
     """Axis after axis: seek the home switch, latch the reference on its edge, go to rho = L.
 
     The switch is active above ``home_switch``; an axis that starts on it seeks downward and
-    latches where it releases. Motion is jerk-limited (Ruckig online, one step per servo period).
+    latches where it releases. The highest axis goes first, so that the platform stays away
+    from the workspace edges where the reflected mass soars. Motion is jerk-limited (Ruckig
+    online, one step per servo period).
     """
 
     def __init__(self, config: DriveConfig, start: Reference, switch_active: np.ndarray) -> None:
@@ -300,14 +308,19 @@ class Homing:
         self._input.max_velocity = [config.homing_speed] * 3
         self._input.max_acceleration = config.max_acceleration.tolist()
         self._input.max_jerk = config.max_jerk.tolist()
-        self.axis = 0
+        self._order = [int(i) for i in np.argsort(-start.position, kind='stable')]
         self._returning = False
         self._start_switch = switch_active.copy()
         self._seek(switch_active)
 
     @property
     def done(self) -> bool:
-        return self.axis >= 3
+        return not self._order
+
+    @property
+    def axis(self) -> int:
+        """The axis being homed."""
+        return self._order[0]
 
     def _seek(self, switch_active: np.ndarray) -> None:
         """Run the current axis toward the switch edge (the others hold)."""
@@ -344,7 +357,7 @@ class Homing:
         result = self._generator.update(self._input, self._output)
         self._output.pass_to_input(self._input)
         if self._returning and result == Result.Finished:
-            self.axis += 1
+            self._order.pop(0)
             if not self.done:
                 self._seek(switch_active)
         return Reference(np.array(self._output.new_position), np.array(self._output.new_velocity),
@@ -513,6 +526,11 @@ class Drive:
 
     # --- status ------------------------------------------------------------------------------
     @property
+    def reference(self) -> Reference:
+        """The reference of the last servo step."""
+        return self._reference
+
+    @property
     def following_error(self) -> FloatArray:
         """Reference minus encoder reading at the last step (m, per axis)."""
         return self._following_error
@@ -578,7 +596,7 @@ class Drive:
                 axis, bound = violation
                 return self._stop_into_fault(
                     f'command would pass the soft limit of {JOINT_NAMES[axis]} at {bound:.4f} m: '
-                    'stopped at the limit', previous_ns, previous, time_ns)
+                    'stopped at the limit', previous_ns, previous, time_ns, limit_axis=axis)
         return candidate
 
     def _soft_limit_violation(self, previous: Reference, candidate: Reference
@@ -658,19 +676,22 @@ class Drive:
         self._buffer.reset(self._time_ns, Reference.rest(hold.position))
         self._set_state(DriveState.OPERATION)
 
-    def _start_stop(self, after: DriveState, start: Reference, start_ns: int | None = None) -> None:
+    def _start_stop(self, after: DriveState, start: Reference, start_ns: int | None = None,
+                    limit_axis: int | None = None) -> None:
         start_ns = self._time_ns if start_ns is None else start_ns
         limits = (self.config.soft_min, self.config.soft_max) if self.homed else (None, None)
-        self._ramp = StopRamp.plan(start_ns, start, self.config.quick_stop_deceleration, *limits)
+        self._ramp = StopRamp.plan(start_ns, start, self.config.quick_stop_deceleration, *limits,
+                                   limit_axis=limit_axis)
         self._after_stop = after
         self._homing = None
         self._buffer.reset(start_ns, Reference.rest(start.position))
         self._set_state(DriveState.QUICK_STOP)
 
-    def _stop_into_fault(self, reason: str, start_ns: int, start: Reference, time_ns: int) -> Reference:
+    def _stop_into_fault(self, reason: str, start_ns: int, start: Reference, time_ns: int,
+                         limit_axis: int | None = None) -> Reference:
         """Fault reaction from the reference: ramp down (from ``start``), then fault."""
         self._record_fault(reason)
-        self._start_stop(DriveState.FAULT, start, start_ns)
+        self._start_stop(DriveState.FAULT, start, start_ns, limit_axis)
         return self._ramp.at(time_ns)
 
     def _fault(self, reason: str, now_ns: int) -> None:
