@@ -42,6 +42,7 @@ setup(
     entry_points={
         'console_scripts': [
             'orthoglide = orthoglide_ros.cli:main',
+            'driver_node = orthoglide_ros.nodes.driver:main',
         ],
     },
 )

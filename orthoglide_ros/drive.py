@@ -544,7 +544,7 @@ class Drive:
             values[f'peak_following_error.{name}'] = float(peak)
         values.update(late_samples=self.late_samples, missing_steps=self.missing_steps,
                       refused_commands=self.refused_commands, time_jumps=self.time_jumps,
-                      buffered_until=(self._buffer.end_ns - self._time_ns) * 1e-9,
+                      buffered=max(0, self._buffer.end_ns - self._time_ns) * 1e-9,
                       time=self._time_ns * 1e-9)
         self.peak_following_error = np.zeros(3)
         return values
