@@ -143,8 +143,8 @@ class Reference:
 
     @property
     def at_rest(self) -> bool:
-        return bool(np.all(np.abs(self.velocity) <= AT_REST)
-                    and np.all(np.abs(self.acceleration) <= AT_REST))
+        return bool((np.abs(self.velocity) <= AT_REST).all()
+                    and (np.abs(self.acceleration) <= AT_REST).all())
 
     def shifted(self, offset: FloatArray) -> 'Reference':
         return Reference(self.position + offset, self.velocity, self.acceleration)
@@ -610,9 +610,10 @@ class Drive:
             stop > c.soft_max)
         downward = ((candidate.position < previous.position) | (candidate.velocity < 0.0)) & (
             stop < c.soft_min)
-        if not np.any(upward | downward):
+        outward = upward | downward
+        if not outward.any():
             return None
-        axis = int(np.argmax(upward | downward))
+        axis = int(np.argmax(outward))
         return axis, float(c.soft_max[axis] if upward[axis] else c.soft_min[axis])
 
     def _homing_reference(self) -> Reference:
@@ -646,13 +647,13 @@ class Drive:
         position = self.axes.position
         beyond = ((position > c.hard_max) & (self.axes.velocity > 0.0)) | (
             (position < c.hard_min) & (self.axes.velocity < 0.0))
-        if np.any(beyond):
+        if beyond.any():
             axis = int(np.argmax(beyond))
             self._fault(f'hard limit switch of {JOINT_NAMES[axis]} reached', time_ns)
             return
         limit = c.following_error_limit(reference.velocity)
         excess = np.abs(self._following_error) > limit
-        if np.any(excess):
+        if excess.any():
             axis = int(np.argmax(excess))
             self._fault(f'following error of {JOINT_NAMES[axis]} '
                         f'{abs(self._following_error[axis]) * 1e3:.3f} mm exceeds '
@@ -660,7 +661,7 @@ class Drive:
             return
         period = c.servo_period_ns * 1e-9
         self._saturated_for = np.where(sample.saturated, self._saturated_for + period, 0.0)
-        if np.any(self._saturated_for > c.force_saturation_timeout):
+        if (self._saturated_for > c.force_saturation_timeout).any():
             axis = int(np.argmax(self._saturated_for))
             self._fault(f'force of {JOINT_NAMES[axis]} saturated for more than '
                         f'{c.force_saturation_timeout:g} s', time_ns)
