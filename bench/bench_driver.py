@@ -111,13 +111,13 @@ def measure_stream(executable: str, arguments: list[str], service: str | None) -
         time.sleep(WINDOW_S)
         cpu = _cpu_seconds(process.pid) - cpu_start
         wall = time.monotonic() - wall_start
-        window = np.array(arrivals[first:], dtype=np.float64)
+        window = arrivals[first:]
     finally:
         client.close()
         launcher.shutdown()
         lease.release()
-    gaps = np.diff(window[:, 0]) * 1e3
-    stamp_gaps = np.diff(window[:, 1]) * 1e-6
+    gaps = np.diff([arrival for arrival, _ in window]) * 1e3
+    stamp_gaps = np.diff(np.array([stamp for _, stamp in window], dtype=np.int64)) * 1e-6
     return {'rate': len(window) / wall, 'jitter': float(gaps.std()), 'worst_gap': float(gaps.max()),
             'stamp_gap_spread': float(stamp_gaps.max() - stamp_gaps.min()), 'cpu': cpu / wall * 100}
 

@@ -309,8 +309,6 @@ class Homing:
         self._input.max_acceleration = config.max_acceleration.tolist()
         self._input.max_jerk = config.max_jerk.tolist()
         self._order = [int(i) for i in np.argsort(-start.position, kind='stable')]
-        self._returning = False
-        self._start_switch = switch_active.copy()
         self._seek(switch_active)
 
     @property
