@@ -219,3 +219,13 @@ def test_malformed_commands_are_refused_with_a_reason(launcher: Launcher, ros_cl
     assert status['refused_commands'] == '1' and status['state'] == 'operation'
     assert driver.process.alive()
     assert driver.position() == pytest.approx(HOME, abs=2e-6)
+
+
+def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher) -> None:
+    process = launcher.start('driver_node', ros_args=['-p', 'driver.quick_stop_deceleration:=5.0'])
+    wait_until(lambda: not process.alive(), TIMEOUT, 'the driver to exit')
+    assert process.process.returncode == 2
+    lines = [line for line in process.output().splitlines() if not line.startswith('[INFO]')]
+    assert lines == ['driver_node: driver.quick_stop_deceleration: must be at least '
+                     'limits.max_actuator_acceleration, or planned stops near a soft limit would '
+                     'trip the limit governor']
