@@ -30,10 +30,11 @@ def test_the_shipped_file_matches_the_schema_exactly() -> None:
     params.validate_values(values)
 
 
-def test_every_spec_has_a_description_and_a_valid_kind() -> None:
+def test_every_spec_has_a_description_and_a_unique_dotted_name() -> None:
+    assert len(params.SPECS) == len(params.ALL)
     for spec in params.ALL:
         assert spec.description and spec.describe().startswith(spec.description)
-        assert spec.name.count('.') == 1
+        assert '.' in spec.name and '' not in spec.name.split('.')
 
 
 def test_defaults() -> None:
