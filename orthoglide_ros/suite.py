@@ -22,6 +22,7 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
 from .errors import OrthoglideError
@@ -133,7 +134,9 @@ class SuiteClient:
 
     def __init__(self, domain_id: int | None = None, namespace: str = '') -> None:
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # No rclpy signal handlers: the caller decides what Ctrl-C means (orderly shutdown).
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node('orthoglide_cli', namespace=namespace or '/', context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)

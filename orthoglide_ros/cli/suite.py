@@ -1,0 +1,143 @@
+"""Subcommands ``bringup`` (the node suite, up until Ctrl-C) and ``demo`` (the main job).
+
+Both start the five nodes as separate processes with the same parameter file, wait until they
+are up, enable and home the driver; ``demo`` then runs the pocket job of
+:mod:`orthoglide_ros.jobs` through the suite, records it, and checks the bag offline.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from ..machine import MachineDescription
+from ..paths import default_config_path
+from . import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+
+STARTUP_TIMEOUT_S = 60.0
+
+
+def _ros_args(args: argparse.Namespace) -> list[str]:
+    """The command-line machine overrides as -p arguments for every node."""
+    overrides = []
+    if args.leg_length is not None:
+        overrides += ['-p', f'machine.leg_length:={args.leg_length}']
+    if args.psi_bounds is not None:
+        overrides += ['-p', f'machine.psi_min:={args.psi_bounds[0]}',
+                      '-p', f'machine.psi_max:={args.psi_bounds[1]}']
+    return overrides
+
+
+def _start(args: argparse.Namespace, bag: Path | None, record: bool, log_dir: Path):
+    """Start the suite and bring it to operation; returns (suite, client)."""
+    from ..suite import Suite, SuiteClient
+    suite = Suite(log_dir=log_dir, config=Path(args.config) if args.config else default_config_path(),
+                  bag=bag, record=record, ros_args=_ros_args(args))
+    suite.start()
+    client = SuiteClient()
+    try:
+        _progress(args, f'started {", ".join(suite.names())} (logs in {log_dir})')
+        client.wait_for_nodes(suite.names(), STARTUP_TIMEOUT_S, suite.dead)
+        _progress(args, 'all nodes up; enabling and homing the driver')
+        client.enable_and_home(STARTUP_TIMEOUT_S)
+        _progress(args, 'driver homed, in operation')
+    except BaseException:
+        client.close()
+        _stop(args, suite)
+        raise
+    return suite, client
+
+
+def _stop(args: argparse.Namespace, suite: Any) -> dict[str, int]:
+    codes = suite.stop()
+    _progress(args, 'stopped: ' + ', '.join(f'{name} exit {code}' for name, code in codes.items()))
+    return codes
+
+
+def _progress(args: argparse.Namespace, line: str) -> None:
+    """Progress goes to stderr, so that --json output on stdout stays parseable."""
+    print(f'[orthoglide {args.command}] {line}', file=sys.stderr, flush=True)
+
+
+def _bringup(args: argparse.Namespace) -> int:
+    machine_from_args(args)     # validate the configuration before starting anything
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='orthoglide_bringup_'))
+    suite, client = _start(args, Path(args.bag) if args.bag else None, not args.no_record, log_dir)
+    _progress(args, 'ready; Ctrl-C to stop')
+    try:
+        while not stop.wait(0.2):
+            if suite.dead():
+                _progress(args, f'node process exited: {", ".join(suite.dead())}; stopping')
+                break
+    finally:
+        client.close()
+        codes = _stop(args, suite)
+    died = not stop.is_set()
+    emit(args, {'exit_codes': codes, 'node_died': died}, '')
+    return EXIT_OK if not died and all(code == 0 for code in codes.values()) else EXIT_CHECK_FAILED
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from ..bag import BagReader
+    from ..checker import check_run
+    from ..jobs import pocket_job
+    from ..report import write_report
+    from ..run_data import load_run
+    machine: MachineDescription = machine_from_args(args)
+    bag, report_dir = Path(args.bag).resolve(), Path(args.report).resolve()
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    bag.unlink(missing_ok=True)
+    job = pocket_job(machine.workspace)
+    started = time.monotonic()
+    suite, client = _start(args, bag, True, report_dir / 'logs')
+    durations = {}
+    try:
+        for index, segment in enumerate(job, 1):
+            _progress(args, f'[{index}/{len(job)}] {segment.name}: {len(segment.points) - 1} segments')
+            durations[segment.name] = client.run_path(segment.points, machine.frame_id, timeout=120.0)
+            _progress(args, f'[{index}/{len(job)}] {segment.name}: done in {durations[segment.name]:.2f} s')
+    finally:
+        client.close()
+        codes = _stop(args, suite)
+    _progress(args, f'checking {bag}')
+    with BagReader(bag) as reader:
+        run = load_run(reader)
+    report = check_run(run)
+    written = write_report(report, report_dir)
+    data = {'bag': str(bag), 'report': str(written[0]), 'plots': [str(p) for p in written[1:]],
+            'exit_codes': codes, 'segments': durations, 'passed': report.passed,
+            'wall_time': time.monotonic() - started, 'checks': report.to_json()}
+    text = (report.table() + f'\n\nbag      {bag}\nreport   {written[0]}\n'
+            f'wall time {data["wall_time"]:.1f} s')
+    emit(args, data, text)
+    clean = all(code == 0 for code in codes.values())
+    return EXIT_OK if report.passed and clean else EXIT_CHECK_FAILED
+
+
+def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
+    """Add ``bringup`` and ``demo`` to the ``orthoglide`` parser."""
+    bringup = subparsers.add_parser(
+        'bringup', parents=[parent], help='start the node suite until Ctrl-C',
+        description='Start trajectory, kinematics, guard, driver and recorder as separate '
+                    'processes with one parameter file, wait until they are up, enable and home '
+                    'the driver, and shut everything down cleanly on Ctrl-C or SIGTERM.')
+    bringup.add_argument('--bag', metavar='PATH', help='recorder output (default bags/<prefix>_<time>.mcap)')
+    bringup.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    bringup.add_argument('--log-dir', metavar='DIR', help='node logs (default a temporary directory)')
+    bringup.set_defaults(handler=_bringup)
+
+    demo = subparsers.add_parser(
+        'demo', parents=[parent], help='run the pocket job through the suite, record and check it',
+        description='Bring the suite up, run a rectangular pocket with a helical entry and a 3D '
+                    'contour of many short segments, record it, and check the bag.')
+    demo.add_argument('--bag', default='bags/demo.mcap', metavar='PATH', help='the recording')
+    demo.add_argument('--report', default='out/demo', metavar='DIR', help='report and plots')
+    demo.set_defaults(handler=_demo)
