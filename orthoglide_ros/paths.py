@@ -32,6 +32,21 @@ def share_directory() -> Path:
                             f'{[str(p) for p in _prefixes()]})')
 
 
+def package_share_directory(package: str) -> Path:
+    """share/<package> of an installed ROS package (e.g. its msg/*.msg files).
+
+    Searched like :func:`share_directory`: the ament index marker on AMENT_PREFIX_PATH, then
+    this interpreter's prefix, so that pip-installed message packages are found with nothing
+    sourced. Raises FileNotFoundError naming the package.
+    """
+    for prefix in _prefixes():
+        marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / package
+        if marker.is_file():
+            return prefix / 'share' / package
+    raise FileNotFoundError(f'ROS package {package!r} is not installed (no ament index marker '
+                            f'under {[str(p) for p in _prefixes()]})')
+
+
 def default_config_path() -> Path:
     """The shipped machine description, config/orthoglide.yaml."""
     return share_directory() / 'config' / 'orthoglide.yaml'

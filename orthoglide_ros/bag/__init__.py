@@ -1,0 +1,15 @@
+"""ROS 2 bags in MCAP, the way rosbag2 writes them; pure Python, no rclpy.
+
+Split like the ``rosbags`` package: :mod:`.errors` (one exception per failure),
+:mod:`.definitions` (full .msg definitions), :mod:`.qos` (offered QoS YAML), :mod:`.records`
+(the MCAP record layer), :mod:`.writer`, :mod:`.reader` and :mod:`.cdr` (decoding the suite's
+message types). docs/bags.md describes the file layout and its guarantees.
+"""
+from .errors import (BagError, CorruptBagError, DecodeError, DefinitionNotFoundError, EmptyBagError,
+                     NotMcapError, TruncatedBagError, UnknownSchemaError)
+from .reader import BagInfo, BagReader, Channel, Message
+from .writer import BagWriter, ChannelInfo
+
+__all__ = ['BagError', 'BagInfo', 'BagReader', 'BagWriter', 'Channel', 'ChannelInfo',
+           'CorruptBagError', 'DecodeError', 'DefinitionNotFoundError', 'EmptyBagError', 'Message',
+           'NotMcapError', 'TruncatedBagError', 'UnknownSchemaError']
