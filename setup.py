@@ -24,6 +24,7 @@ setup(
         'ruckig',
         'mcap',
         'mcap-ros2-support',
+        'zstandard',
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels; a colcon workspace gets these from the ROS install instead.
@@ -42,6 +43,8 @@ setup(
     entry_points={
         'console_scripts': [
             'orthoglide = orthoglide_ros.cli:main',
+            'recorder_node = orthoglide_ros.nodes.recorder:main',
+            'replay_node = orthoglide_ros.nodes.replay:main',
         ],
     },
 )

@@ -24,3 +24,37 @@
       min_parallel_margin: 0.05    # |det A| / L^3 (the cube reaches 0.0999 at a corner)
       cube_tolerance: 1.0e-6       # m
       segment_check_step: 0.001    # m
+    recorder:
+      topics: [setpoint, path, speed_scale, cartesian_reference, joint_reference, joint_command,
+               joint_states, tool_state, tool_twist, machine_markers, trajectory_status,
+               guard_status, driver_status, kinematics_status, /diagnostics]
+      output: ''                   # '' = <directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap
+      directory: bags
+      prefix: orthoglide
+      chunk_size: 1048576          # bytes (rosbag2's MCAP default is 768 KiB)
+      chunk_interval: 1.0          # s: a killed recorder loses at most about this much
+      compression_level: 1         # zstd
+      queue_size: 100000           # messages
+      subscription_depth: 1000     # messages, per topic
+      discovery_period: 0.2        # s
+    replay:
+      bag: ''                      # required
+      rate: 1.0
+      loop: false
+      topics: ''                   # space-separated; '' = all
+      remap: ''                    # space-separated FROM:=TO; '' = none
+      start_offset: 0.0            # s
+      clock: false
+      clock_rate: 100.0            # Hz
+      start_paused: false
+      delay: 1.0                   # s
+    check:
+      limit_tolerance: 1.0e-3      # relative
+      max_following_error: 0.002   # m
+      max_contour_error: 0.0005    # m
+      max_straightness_error: 1.0e-6  # m
+      rest_speed: 1.0e-6           # m/s
+      max_gap: 0.1                 # s
+      min_joint_state_rate: 400.0  # Hz (the driver publishes at 500 Hz)
+      late_chunk_tolerance: 0.0    # s
+      max_latency: 0.5             # s

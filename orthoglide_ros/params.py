@@ -160,11 +160,74 @@ GUARD: tuple[ParameterSpec, ...] = (
 
 DRIVER: tuple[ParameterSpec, ...] = ()
 
-RECORDER: tuple[ParameterSpec, ...] = ()
+RECORDER: tuple[ParameterSpec, ...] = (
+    ParameterSpec('recorder.topics', Kind.STRING_ARRAY, 'Topics to record (relative names resolve '
+                  'in the node namespace); each is subscribed as soon as a publisher appears'),
+    ParameterSpec('recorder.output', Kind.STRING, 'Bag file to write; empty: '
+                  '<directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap'),
+    ParameterSpec('recorder.directory', Kind.STRING, 'Directory of the bags when no output is given'),
+    ParameterSpec('recorder.prefix', Kind.STRING, 'File name prefix of the bags when no output is given'),
+    ParameterSpec('recorder.chunk_size', Kind.INTEGER, 'A chunk is compressed and written once it '
+                  'holds this many bytes', 'bytes', minimum=1024, maximum=64 * 1024 * 1024),
+    ParameterSpec('recorder.chunk_interval', Kind.DOUBLE, 'A chunk is written at the latest this '
+                  'long after its first message (bounds what a killed recorder loses)', 's',
+                  minimum=0.0, above=True, maximum=60.0),
+    ParameterSpec('recorder.compression_level', Kind.INTEGER, 'zstd compression level of the chunks',
+                  minimum=1, maximum=19),
+    ParameterSpec('recorder.queue_size', Kind.INTEGER, 'Messages the writer queue holds before a '
+                  'subscription callback waits for the writer thread', 'messages', minimum=100),
+    ParameterSpec('recorder.subscription_depth', Kind.INTEGER, 'History depth of every recording '
+                  'subscription (absorbs executor stalls at 1.5 kHz)', 'messages', minimum=1),
+    ParameterSpec('recorder.discovery_period', Kind.DOUBLE, 'How often the graph is searched for '
+                  'the configured topics', 's', minimum=0.0, above=True, maximum=10.0),
+)
 
-REPLAY: tuple[ParameterSpec, ...] = ()
+REPLAY: tuple[ParameterSpec, ...] = (
+    ParameterSpec('replay.bag', Kind.STRING, 'The MCAP bag to replay (required)'),
+    ParameterSpec('replay.rate', Kind.DOUBLE, 'Playback speed factor (2 plays twice as fast)',
+                  minimum=0.0, above=True, maximum=100.0),
+    ParameterSpec('replay.loop', Kind.BOOL, 'Start again from the beginning at the end of the bag'),
+    ParameterSpec('replay.topics', Kind.STRING, 'Space-separated topics to replay; empty: all'),
+    ParameterSpec('replay.remap', Kind.STRING, 'Space-separated FROM:=TO topic renames applied '
+                  'to the recorded names; empty: none'),
+    ParameterSpec('replay.start_offset', Kind.DOUBLE, 'Skip this much of the bag from its first '
+                  'message', 's', minimum=0.0),
+    ParameterSpec('replay.clock', Kind.BOOL, 'Publish /clock with the bag time, so that nodes with '
+                  'use_sim_time follow the bag'),
+    ParameterSpec('replay.clock_rate', Kind.DOUBLE, 'Rate of /clock messages', 'Hz', minimum=1.0,
+                  maximum=1000.0),
+    ParameterSpec('replay.start_paused', Kind.BOOL, 'Wait for ~/resume before the first message'),
+    ParameterSpec('replay.delay', Kind.DOUBLE, 'Wait after creating the publishers before playing '
+                  '(lets subscribers discover them)', 's', minimum=0.0, maximum=60.0),
+)
 
-ALL: tuple[ParameterSpec, ...] = MACHINE + TRAJECTORY + KINEMATICS + GUARD + DRIVER + RECORDER + REPLAY
+# --- the offline checker (orthoglide check): tolerances, read from the bag's parameters --------
+CHECK: tuple[ParameterSpec, ...] = (
+    ParameterSpec('check.limit_tolerance', Kind.DOUBLE, 'Relative slack on the velocity, '
+                  'acceleration and jerk limits (finite-difference jerk, rounding)', minimum=0.0,
+                  maximum=0.1),
+    ParameterSpec('check.max_following_error', Kind.DOUBLE, 'Largest |commanded - measured| '
+                  'actuator position', 'm', minimum=0.0, above=True),
+    ParameterSpec('check.max_contour_error', Kind.DOUBLE, 'Largest distance of the measured tool '
+                  'point (FK of joint_states) from the Cartesian reference path', 'm', minimum=0.0,
+                  above=True),
+    ParameterSpec('check.max_straightness_error', Kind.DOUBLE, 'Largest distance of the Cartesian '
+                  'reference from the line between the rests of a motion', 'm', minimum=0.0,
+                  above=True),
+    ParameterSpec('check.rest_speed', Kind.DOUBLE, 'Speed below which a reference sample counts '
+                  'as at rest (splits motions into segments)', 'm/s', minimum=0.0, above=True),
+    ParameterSpec('check.max_gap', Kind.DOUBLE, 'Largest gap between joint_states stamps', 's',
+                  minimum=0.0, above=True),
+    ParameterSpec('check.min_joint_state_rate', Kind.DOUBLE, 'Smallest mean joint_states rate',
+                  'Hz', minimum=0.0),
+    ParameterSpec('check.late_chunk_tolerance', Kind.DOUBLE, 'How long after its first sample '
+                  'time a command chunk may arrive', 's', minimum=0.0),
+    ParameterSpec('check.max_latency', Kind.DOUBLE, 'Largest time from a setpoint to the first '
+                  'commanded motion', 's', minimum=0.0, above=True),
+)
+
+ALL: tuple[ParameterSpec, ...] = (MACHINE + TRAJECTORY + KINEMATICS + GUARD + DRIVER + RECORDER
+                                  + REPLAY + CHECK)
 
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in ALL}
 

@@ -57,12 +57,12 @@ def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import kinematics  # one module per group of subcommands
+    from . import bag, kinematics  # one module per group of subcommands
     parser = _Parser(prog='orthoglide', description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                        parser_class=_Parser)
     parent = common_options()
-    for module in (kinematics,):
+    for module in (kinematics, bag):
         module.register(subparsers, parent)
     return parser
 
