@@ -424,7 +424,7 @@ def _timing_checks(run: RunData) -> list[CheckResult]:
         span = (measured.times[-1] - measured.times[0]) * 1e-9
         rate = (len(measured.times) - 1) / span if span > 0 else 0.0
         minimum = p['check.min_joint_state_rate']
-        checks.append(CheckResult('joint_states rate', rate >= minimum,
+        checks.append(CheckResult('joint_states rate', bool(rate >= minimum),
                                   f'{rate:.1f} Hz over {span:.3f} s ({"at least" if rate >= minimum else "below"} '
                                   f'{minimum:g} Hz)', rate, minimum, 'Hz'))
     for name, stream in run.streams.items():

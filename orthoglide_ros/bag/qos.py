@@ -15,6 +15,9 @@ import yaml
 from .errors import BagError
 
 INFINITE_NS = 2 ** 63 - 1   # RMW_DURATION_INFINITE
+# The graph reports publishers' history as unknown with depth 0 (rosbag2 records exactly that);
+# a replaying publisher then keeps this many messages, enough for a burst of chunks.
+UNKNOWN_DEPTH_REPLACEMENT = 100
 
 # rmw enum values of metadata version <= 8, by policy.
 _LEGACY_NAMES = {
@@ -117,7 +120,8 @@ def replay_offer(offers: list[QosProfile]) -> QosProfile:
 
     As rosbag2's ``adapt_offer_to_recorded_offers`` (which falls back to its default when the
     recorded publishers disagree on a policy that affects compatibility); the recorded depth is
-    kept so that a burst of recorded chunks is not thinned out on replay.
+    kept (or UNKNOWN_DEPTH_REPLACEMENT when unknown) so that a burst of recorded chunks is not
+    thinned out on replay.
     """
     if not offers:
         return QosProfile()
@@ -126,9 +130,10 @@ def replay_offer(offers: list[QosProfile]) -> QosProfile:
                       o.liveliness_lease_duration_ns) ==
                      (first.reliability, first.durability, first.deadline_ns, first.liveliness,
                       first.liveliness_lease_duration_ns) for o in offers)
+    depth = max(o.depth for o in offers) or UNKNOWN_DEPTH_REPLACEMENT
     if not compatible:
-        return QosProfile(depth=max(o.depth for o in offers))
-    return QosProfile(history='keep_last', depth=max(1, max(o.depth for o in offers)),
+        return QosProfile(depth=depth)
+    return QosProfile(history='keep_last', depth=depth,
                       reliability=first.reliability, durability=first.durability,
                       deadline_ns=first.deadline_ns, lifespan_ns=first.lifespan_ns,
                       liveliness=first.liveliness,

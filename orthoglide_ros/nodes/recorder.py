@@ -61,7 +61,7 @@ class RecorderNode(Node):
                                     parameter_files(sys.argv), self._values, self.get_name())
         self._metadata = run_metadata(parameters, self.get_fully_qualified_name())
         self._wanted = {self.resolve_topic_name(topic) for topic in self._values['recorder.topics']}
-        self._subscriptions: dict[str, tuple[Subscription, Any]] = {}
+        self._recording: dict[str, tuple[Subscription, Any]] = {}
         self._channels: list[tuple[str, str, str, list[QosProfile], str]] = []
         self._skipped: set[str] = set()
         self._writer = self._open_writer()
@@ -86,7 +86,7 @@ class RecorderNode(Node):
     def _discover(self) -> None:
         """Subscribe to every configured topic that now has a publisher."""
         for topic, types in self.get_topic_names_and_types():
-            if topic not in self._wanted or topic in self._subscriptions or topic in self._skipped:
+            if topic not in self._wanted or topic in self._recording or topic in self._skipped:
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
@@ -110,7 +110,7 @@ class RecorderNode(Node):
             channel_id = self._writer.add_channel(*channel).id
             callback = self._recorder(channel_id)
             subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
-            self._subscriptions[topic] = (subscription, callback)
+            self._recording[topic] = (subscription, callback)
             self.get_logger().info(f'recording {topic} ({type_name}, {reliability}, {durability})')
 
     def _recorder(self, channel_id: int):
@@ -139,7 +139,7 @@ class RecorderNode(Node):
         deadline += _DRAIN_LIMIT
         while time.monotonic() < deadline and time.monotonic() - quiet_since < _DRAIN_QUIET:
             took = False
-            for subscription, callback in self._subscriptions.values():
+            for subscription, callback in self._recording.values():
                 while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
                     callback(*taken)
                     took = True
