@@ -205,15 +205,16 @@ def _actuator_order(names: tuple[str, ...], cache: dict[tuple[str, ...], list[in
 
 
 def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
-             namespace: str | None = None, require_machine: bool = True,
+             namespace: str | None = None,
              progress: Callable[[float], None] | None = None) -> RunData:
     """Decode a bag into a :class:`RunData` (BagError/ConfigError when it cannot be used)."""
     info = reader.info
     if info.message_count == 0:
         raise EmptyBagError(f'{reader.path}: the bag holds no messages'
                             + (f' ({info.truncation})' if info.truncated else ''))
+    channels = _suite_channels(reader, namespace)
     stored = parameters_from_metadata(info.metadata)
-    if stored is None and require_machine and not overrides:
+    if stored is None and not overrides:
         raise ConfigError(f'{reader.path}: the bag holds no machine description (no orthoglide '
                           'metadata record); pass --config FILE')
     values = run_parameters(stored, overrides or {})
@@ -223,7 +224,6 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
         source = 'the bag, with command-line overrides'
     run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_parameters(machine, values), values, source)
-    channels = _suite_channels(reader, namespace)
     names = {channel_id: name for name, channel_id in channels.items()}
     chunks = {name: _Chunks() for name in STREAMS if name in channels}
     measured_times: list[int] = []
