@@ -63,12 +63,12 @@ class ReplayNode(Node):
             wanted = {t for t in topics if t in wanted or t.lstrip('/') in wanted}
         self._channels = self._reader.channels_for(wanted)
         self._topics = {channel.topic for channel in self._channels.values()}
-        self._publishers = {
+        self._outputs = {
             channel_id: self.create_publisher(message_class(channel.type_name),
                                               remapped(channel.topic, remaps),
                                               ros_qos(replay_offer(channel.offered_qos)))
             for channel_id, channel in self._channels.items()}
-        self._clock = PlaybackClock(values['replay.rate'], values['replay.start_paused'])
+        self._playback = PlaybackClock(values['replay.rate'], values['replay.start_paused'])
         self._playing = False
         self._stopping = threading.Event()
         if values['replay.clock']:
@@ -85,16 +85,16 @@ class ReplayNode(Node):
 
     def _publish_clock(self) -> None:
         if self._playing:
-            seconds, nanoseconds = divmod(self._clock.bag_time(time.monotonic()), 1_000_000_000)
+            seconds, nanoseconds = divmod(self._playback.bag_time(time.monotonic()), 1_000_000_000)
             self._clock_publisher.publish(Clock(clock=Time(sec=seconds, nanosec=nanoseconds)))
 
     def _pause(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success = self._clock.pause(time.monotonic())
+        response.success = self._playback.pause(time.monotonic())
         response.message = 'paused' if response.success else 'already paused'
         return response
 
     def _resume(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success = self._clock.resume(time.monotonic())
+        response.success = self._playback.resume(time.monotonic())
         response.message = 'playing' if response.success else 'not paused'
         return response
 
@@ -104,25 +104,25 @@ class ReplayNode(Node):
         start = self._reader.info.start_time + int(self._values['replay.start_offset'] * 1e9)
         count = 0
         while True:
-            self._clock.restart(start, time.monotonic())
+            self._playback.restart(start, time.monotonic())
             self._playing = True
             for channel_id, _, log_time, _, data in self._reader.raw_messages(self._channels):
                 if log_time < start:
                     continue
-                if not self._clock.wait_until(log_time, time.monotonic):
+                if not self._playback.wait_until(log_time, time.monotonic):
                     return
-                self._publishers[channel_id].publish(data)
+                self._outputs[channel_id].publish(data)
                 count += 1
             if not self._values['replay.loop']:
                 break
-        for publisher in self._publishers.values():
+        for publisher in self._outputs.values():
             publisher.wait_for_all_acked(_ACK_TIMEOUT)
         self.get_logger().info(f'replay finished: {count} messages')
         self.context.try_shutdown()
 
     def destroy_node(self) -> None:
         self._stopping.set()
-        self._clock.stop()
+        self._playback.stop()
         self._thread.join(5.0)
         self._reader.close()
         super().destroy_node()
