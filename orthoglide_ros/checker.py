@@ -313,9 +313,9 @@ def following_errors(run: RunData) -> tuple[np.ndarray, FloatArray] | None:
 def contour_errors(run: RunData) -> tuple[np.ndarray, np.ndarray] | None:
     """Stamps (ns) and distances (m) of the measured tool point from the reference path.
 
-    The distance is to the nearest of the reference segments within +-_CONTOUR_WINDOW samples
-    of the time-aligned one (the measured point lags the reference by a few samples at most),
-    so it is never larger than the tool-point following error. Raises KinematicsError when FK
+    The distance is to the path segments either side of the nearest reference sample within
+    +-_CONTOUR_WINDOW samples of the time-aligned one (the measured point lags the reference
+    by a few samples at most), so it is never larger than the tool-point following error. Raises KinematicsError when FK
     of the measured actuators fails.
     """
     reference = run.streams.get('cartesian_reference')
@@ -327,14 +327,18 @@ def contour_errors(run: RunData) -> tuple[np.ndarray, np.ndarray] | None:
     times, points = times[inside], points[inside]
     distances = np.empty(len(times))
     offsets = np.arange(-_CONTOUR_WINDOW, _CONTOUR_WINDOW + 1)
-    last = len(reference) - 2
+    last = len(reference) - 1
     for begin in range(0, len(times), _CONTOUR_BLOCK):
         block = slice(begin, begin + _CONTOUR_BLOCK)
-        nearest = np.searchsorted(reference.times, times[block])
-        segments = np.clip(nearest[:, np.newaxis] + offsets, 0, last)
-        distances[block] = np.min(_segment_distances(
-            points[block][:, np.newaxis, :], reference.positions[segments],
-            reference.positions[segments + 1]), axis=1)
+        aligned = np.searchsorted(reference.times, times[block])
+        window = np.clip(aligned[:, np.newaxis] + offsets, 0, last)
+        gaps = np.sum((reference.positions[window] - points[block][:, np.newaxis, :]) ** 2, axis=2)
+        nearest = window[np.arange(len(window)), np.argmin(gaps, axis=1)]
+        # the closest point of the path lies on a segment next to the nearest sample
+        before, after = np.maximum(nearest - 1, 0), np.minimum(nearest + 1, last)
+        distances[block] = np.minimum(
+            _segment_distances(points[block], reference.positions[before], reference.positions[nearest]),
+            _segment_distances(points[block], reference.positions[nearest], reference.positions[after]))
     return times, distances
 
 

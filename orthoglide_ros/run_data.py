@@ -20,7 +20,7 @@ import numpy as np
 
 from . import params
 from .bag import BagReader, EmptyBagError, UnknownSchemaError
-from .bag.cdr import StatusMsg, decoder
+from .bag.cdr import Batch, StatusMsg, decode_batch, decoder
 from .bag.errors import DecodeError
 from .errors import ConfigError
 from .guard import GuardLimits
@@ -37,7 +37,6 @@ SUITE_TYPES: dict[str, str] = {
     'joint_reference': 'trajectory_msgs/msg/JointTrajectory',
     'joint_command': 'trajectory_msgs/msg/JointTrajectory',
     'joint_states': 'sensor_msgs/msg/JointState',
-    'tool_state': 'geometry_msgs/msg/PointStamped',
     'trajectory_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'guard_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'driver_status': 'diagnostic_msgs/msg/DiagnosticStatus',
@@ -134,29 +133,29 @@ class _Chunks:
     """Accumulates the chunks of one stream and rebuilds it with the replacement rule."""
 
     def __init__(self) -> None:
-        self.segments: list[tuple[np.ndarray, np.ndarray]] = []   # (times ns, table (n, 9))
+        self.segments: list[tuple[np.ndarray, np.ndarray]] = []   # (times ns, rows (n, 9))
         self.log_times: list[int] = []
         self.starts: list[int] = []
         self.ends: list[int] = []
         self.replaced_at: list[int] = []
 
-    def add(self, log_time: int, stamp_ns: int, table: np.ndarray) -> None:
-        if table.shape[0] == 0:
+    def add(self, log_time: int, times: np.ndarray, table: np.ndarray) -> None:
+        """One chunk: its sample times (ns) and rows [position, velocity, acceleration] (n, 9)."""
+        if times.shape[0] == 0:
             return
-        times = stamp_ns + np.round(table[:, 0] * 1e9).astype(np.int64)
+        first = int(times[0])
         self.log_times.append(log_time)
-        self.starts.append(int(times[0]))
+        self.starts.append(first)
         self.ends.append(int(times[-1]))
-        first = times[0]
         if self.segments and self.segments[-1][0][-1] >= first:
-            self.replaced_at.append(int(first))
+            self.replaced_at.append(first)
             while self.segments and self.segments[-1][0][0] >= first:
                 self.segments.pop()
             if self.segments:
                 kept_times, kept = self.segments[-1]
                 keep = kept_times < first
                 self.segments[-1] = (kept_times[keep], kept[keep])
-        self.segments.append((times, table[:, 1:10]))
+        self.segments.append((times, table))
 
     def stream(self) -> Stream:
         times = np.concatenate([s[0] for s in self.segments]) if self.segments else np.zeros(0, np.int64)
@@ -195,13 +194,11 @@ def _suite_channels(reader: BagReader, namespace: str | None) -> dict[str, int]:
     return selected
 
 
-def _actuator_order(names: tuple[str, ...], cache: dict[tuple[str, ...], list[int]]) -> list[int]:
-    order = cache.get(names)
-    if order is None:
-        if sorted(names) != sorted(JOINT_NAMES):
-            raise DecodeError(f'joint names {list(names)} are not {", ".join(JOINT_NAMES)}')
-        order = cache[names] = [names.index(name) for name in JOINT_NAMES]
-    return order
+def _actuator_order(names: tuple[str, ...]) -> list[int]:
+    """Column of actuator_x, _y, _z in ``names`` (any order; nothing else accepted)."""
+    if sorted(names) != sorted(JOINT_NAMES):
+        raise DecodeError(f'joint names {list(names)} are not {", ".join(JOINT_NAMES)}')
+    return [names.index(name) for name in JOINT_NAMES]
 
 
 def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
@@ -225,17 +222,14 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_parameters(machine, values), values, source)
     names = {channel_id: name for name, channel_id in channels.items()}
-    chunks = {name: _Chunks() for name in STREAMS if name in channels}
-    measured_times: list[int] = []
-    measured_rows: list[float] = []
+    batched: dict[str, tuple[list[int], list[bytes]]] = {
+        name: ([], []) for name in STREAMS + ('joint_states',) if name in channels}
     setpoint_times: list[int] = []
     setpoint_rows: list[tuple[float, float, float]] = []
     scale_times: list[int] = []
     scale_values: list[float] = []
-    order_cache: dict[tuple[str, ...], list[int]] = {}
-    decoders = {channel_id: decoder(SUITE_TYPES[name]) for channel_id, name in names.items()}
-    frame = machine.frame_id
-
+    decoders = {channel_id: decoder(SUITE_TYPES[name]) for channel_id, name in names.items()
+                if name not in batched}
     first: dict[int, int] = {}
     last: dict[int, int] = {}
     counts: dict[int, int] = defaultdict(int)
@@ -247,27 +241,13 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
         name = names.get(channel_id)
         if name is None:
             continue
+        if name in batched:            # decoded together after the pass, at numpy speed
+            batched[name][0].append(log_time)
+            batched[name][1].append(data)
+            continue
         try:
             message = decoders[channel_id](data)
-            if name == 'joint_states':
-                order = _actuator_order(message.names, order_cache)
-                position, velocity = message.position, message.velocity
-                if len(velocity) != 3:
-                    velocity = (np.nan,) * 3
-                measured_times.append(message.stamp_ns)
-                measured_rows.extend((position[order[0]], position[order[1]], position[order[2]],
-                                      velocity[order[0]], velocity[order[1]], velocity[order[2]]))
-            elif name in chunks:
-                table = message.table
-                if name == 'cartesian_reference':
-                    if message.frame_id != frame:
-                        raise DecodeError(f'frame {message.frame_id!r}, expected {frame!r}')
-                else:
-                    order = _actuator_order(message.names, order_cache)
-                    columns = [0] + [1 + block * 3 + i for block in range(3) for i in order]
-                    table = table[:, columns]
-                chunks[name].add(log_time, message.stamp_ns, table)
-            elif name == 'setpoint':
+            if name == 'setpoint':
                 setpoint_times.append(log_time)
                 setpoint_rows.append(message.point)
             elif name == 'path':
@@ -277,17 +257,15 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
                 scale_values.append(message.data)
             elif name == 'diagnostics':
                 run.statuses.extend((log_time, name, status) for status in message.status)
-            elif name.endswith('_status'):
+            else:                      # a *_status topic
                 run.statuses.append((log_time, name, message))
         except DecodeError as error:
             run.decode_errors.append((name, log_time, str(error)))
-
-    run.streams = {name: accumulated.stream() for name, accumulated in chunks.items()}
-    if measured_times:
-        table = np.array(measured_rows, dtype=np.float64).reshape(-1, 6)
-        order = np.argsort(np.array(measured_times, dtype=np.int64), kind='stable')
-        run.measured = Measured(np.array(measured_times, dtype=np.int64)[order],
-                                table[order, 0:3], table[order, 3:6])
+    for name, (log_times, messages) in batched.items():
+        if name == 'joint_states':
+            run.measured = _measured(run, log_times, messages)
+        else:
+            run.streams[name] = _stream(run, name, log_times, messages)
     run.setpoint_log_times = np.array(setpoint_times, dtype=np.int64)
     run.setpoints = np.array(setpoint_rows, dtype=np.float64).reshape(-1, 3)
     run.speed_scale = (np.array(scale_times, dtype=np.int64), np.array(scale_values))
@@ -295,3 +273,61 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     run.topics = [TopicStats(channel.topic, channel.type_name, counts.get(cid, 0), first.get(cid, 0),
                              last.get(cid, 0)) for cid, channel in sorted(info.channels.items())]
     return run
+
+
+def _batches(run: RunData, name: str, log_times: list[int], messages: list[bytes]
+             ) -> list[tuple[Batch, list[int] | None]]:
+    """Batch-decode one topic with the actuator column order of each batch (None: Cartesian).
+
+    Malformed messages, wrong joint names and a wrong frame become decode errors.
+    """
+    batches, errors = decode_batch(SUITE_TYPES[name], messages)
+    run.decode_errors += [(name, log_times[index], reason) for index, reason in errors]
+    usable = []
+    for batch in batches:
+        try:
+            if name == 'cartesian_reference':
+                order = None
+                if batch.layout.frame_id != run.machine.frame_id:
+                    raise DecodeError(f'frame {batch.layout.frame_id!r}, expected {run.machine.frame_id!r}')
+            else:
+                order = _actuator_order(batch.layout.names)
+        except DecodeError as error:
+            run.decode_errors += [(name, log_times[i], str(error)) for i in batch.indices]
+            continue
+        usable.append((batch, order))
+    return usable
+
+
+def _measured(run: RunData, log_times: list[int], messages: list[bytes]) -> Measured | None:
+    """joint_states in actuator order, sorted by stamp; velocities NaN where none were sent."""
+    times, positions, velocities = [], [], []
+    for batch, order in _batches(run, 'joint_states', log_times, messages):
+        values = batch.values
+        times.append(batch.stamps)
+        positions.append(values[:, 0:3][:, order])
+        velocities.append(values[:, 3:6][:, order] if values.shape[1] == 6
+                          else np.full((len(values), 3), np.nan))
+    if not times:
+        return None
+    stamps = np.concatenate(times)
+    ordering = np.argsort(stamps, kind='stable')
+    return Measured(stamps[ordering], np.concatenate(positions)[ordering],
+                    np.concatenate(velocities)[ordering])
+
+
+def _stream(run: RunData, name: str, log_times: list[int], messages: list[bytes]) -> Stream:
+    """Rebuild a command stream from its chunks in arrival order (the replacement rule)."""
+    chunks_by_index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for batch, order in _batches(run, name, log_times, messages):
+        points = batch.durations.shape[1]
+        values = batch.values.reshape(len(batch.indices), points, 9)
+        if order is not None:        # per point: 3 positions, 3 velocities, 3 accelerations
+            values = values[:, :, [block * 3 + i for block in range(3) for i in order]]
+        times = batch.stamps[:, np.newaxis] + np.round(batch.durations * 1e9).astype(np.int64)
+        for row, index in enumerate(batch.indices):
+            chunks_by_index[int(index)] = (times[row], values[row])
+    chunks = _Chunks()
+    for index in sorted(chunks_by_index):
+        chunks.add(log_times[index], *chunks_by_index[index])
+    return chunks.stream()

@@ -101,79 +101,11 @@ def _strings(data: bytes, position: int) -> tuple[tuple[str, ...], int]:
     return tuple(items), position
 
 
-def _doubles(data: bytes, position: int) -> tuple[tuple[float, ...], int]:
-    count, position = _count(data, position)
-    if count == 0:
-        return (), position
-    position = _align(position, 8)
-    return struct.unpack_from(f'<{count}d', data, position), position + 8 * count
-
-
 def _header(data: bytes, position: int = _ORIGIN) -> tuple[int, str, int]:
     """std_msgs/Header: (stamp ns, frame_id, position after it)."""
     sec, nanosec = _TIME.unpack_from(data, position)
     frame_id, position = _string(data, position + 8)
     return sec * 1_000_000_000 + nanosec, frame_id, position
-
-
-def _duration(data: bytes, position: int) -> tuple[float, int]:
-    position = _align(position, 4)
-    sec, nanosec = _TIME.unpack_from(data, position)
-    return sec + nanosec * 1e-9, position + 8
-
-
-def decode_joint_state(data: bytes) -> JointStateMsg:
-    stamp, _, position = _header(data)
-    names, position = _strings(data, position)
-    positions, position = _doubles(data, position)
-    velocities, _ = _doubles(data, position)
-    return JointStateMsg(stamp, names, positions, velocities)
-
-
-def decode_joint_trajectory(data: bytes) -> TrajectoryMsg:
-    stamp, frame_id, position = _header(data)
-    names, position = _strings(data, position)
-    count, position = _count(data, position)
-    rows = []
-    for _ in range(count):
-        positions, position = _doubles(data, position)
-        velocities, position = _doubles(data, position)
-        accelerations, position = _doubles(data, position)
-        _, position = _doubles(data, position)          # effort
-        time_from_start, position = _duration(data, position)
-        if not len(positions) == len(velocities) == len(accelerations) == len(names):
-            raise DecodeError('a trajectory point has fewer values than joints '
-                              '(positions, velocities and accelerations are required)')
-        rows.append((time_from_start, *positions, *velocities, *accelerations))
-    return TrajectoryMsg(stamp, frame_id, names, np.array(rows, dtype=np.float64).reshape(
-        count, 1 + 3 * len(names)))
-
-
-def _vectors(data: bytes, position: int, layout: struct.Struct) -> tuple[list[tuple], int]:
-    count, position = _count(data, position)
-    position = _align(position, 8)
-    items = []
-    for _ in range(count):
-        items.append(layout.unpack_from(data, position))
-        position += layout.size
-    return items, position
-
-
-def decode_multi_dof_trajectory(data: bytes) -> TrajectoryMsg:
-    stamp, frame_id, position = _header(data)
-    names, position = _strings(data, position)
-    count, position = _count(data, position)
-    rows = []
-    for _ in range(count):
-        transforms, position = _vectors(data, position, _POSE)
-        velocities, position = _vectors(data, position, _TWIST)
-        accelerations, position = _vectors(data, position, _TWIST)
-        time_from_start, position = _duration(data, position)
-        if not (transforms and velocities and accelerations):
-            raise DecodeError('a Cartesian trajectory point needs a transform, a velocity and an '
-                              'acceleration')
-        rows.append((time_from_start, *transforms[0][:3], *velocities[0][:3], *accelerations[0][:3]))
-    return TrajectoryMsg(stamp, frame_id, names, np.array(rows, dtype=np.float64).reshape(count, 10))
 
 
 def decode_stamped_vector(data: bytes) -> PointMsg:
@@ -223,6 +155,178 @@ def decode_path(data: bytes) -> PathMsg:
         points.append(_POSE.unpack_from(data, position)[:3])
         position += _POSE.size
     return PathMsg(stamp, frame_id, np.array(points, dtype=np.float64).reshape(count, 3))
+
+
+# --- batch decoding: many messages of one type at numpy speed ---------------------------------
+class Layout(NamedTuple):
+    """Where one message keeps its values: byte offsets of the float64 values (in output order)
+    and of each point's Duration (int32 sec, uint32 nanosec), with its names and frame."""
+
+    names: tuple[str, ...]
+    frame_id: str
+    doubles: np.ndarray
+    durations: np.ndarray
+
+
+def _double_offsets(data: bytes, position: int, expected: int) -> tuple[list[int], int]:
+    count, position = _count(data, position)
+    if count != expected:
+        raise DecodeError(f'a sequence has {count} values, expected {expected}')
+    if count == 0:
+        return [], position
+    position = _align(position, 8)
+    return list(range(position, position + 8 * count, 8)), position + 8 * count
+
+
+def joint_state_layout(data: bytes) -> Layout:
+    """JointState with a position per joint and a velocity per joint or none (effort ignored)."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    positions, position = _double_offsets(data, position, len(names))
+    count, _ = _count(data, position)
+    velocities, position = _double_offsets(data, position, len(names) if count else 0)
+    return Layout(names, frame_id, np.array(positions + velocities, np.int64), np.zeros(0, np.int64))
+
+
+def trajectory_layout(data: bytes) -> Layout:
+    """JointTrajectory: per point positions, velocities, accelerations (effort ignored)."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    count, position = _count(data, position)
+    doubles, durations = [], []
+    for _ in range(count):
+        for _field in range(3):
+            offsets, position = _double_offsets(data, position, len(names))
+            doubles += offsets
+        effort, position = _count(data, position)
+        position = _align(position, 8) + 8 * effort if effort else position
+        position = _align(position, 4)
+        durations.append(position)
+        position += 8
+    if position > len(data):
+        raise DecodeError('the message is shorter than its points')
+    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64))
+
+
+def multi_dof_layout(data: bytes) -> Layout:
+    """MultiDOFJointTrajectory: per point the first transform's translation and the first
+    velocity's and acceleration's linear parts."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    count, position = _count(data, position)
+    doubles, durations = [], []
+    for _ in range(count):
+        for layout in (_POSE, _TWIST, _TWIST):
+            items, position = _count(data, position)
+            if items < 1:
+                raise DecodeError('a Cartesian trajectory point needs a transform, a velocity and an '
+                                  'acceleration')
+            position = _align(position, 8)
+            doubles += [position, position + 8, position + 16]
+            position += layout.size * items
+        position = _align(position, 4)
+        durations.append(position)
+        position += 8
+    if position > len(data):
+        raise DecodeError('the message is shorter than its points')
+    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64))
+
+
+def _read(data: bytes, layout: Layout) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, values, durations s) of one message through its layout."""
+    sec, nanosec = _TIME.unpack_from(data, _ORIGIN)
+    raw = np.frombuffer(data, np.uint8)
+    values = np.ascontiguousarray(raw[layout.doubles[:, None] + np.arange(8)]).view('<f8').ravel()
+    seconds = np.ascontiguousarray(raw[layout.durations[:, None] + np.arange(4)]).view('<i4').ravel()
+    nanoseconds = np.ascontiguousarray(raw[layout.durations[:, None] + 4 + np.arange(4)]).view('<u4').ravel()
+    return sec * 1_000_000_000 + nanosec, values, seconds + nanoseconds * 1e-9
+
+
+def decode_joint_state(data: bytes) -> JointStateMsg:
+    layout = joint_state_layout(data)
+    stamp, values, _ = _read(data, layout)
+    count = len(layout.names)
+    return JointStateMsg(stamp, layout.names, tuple(values[:count]), tuple(values[count:]))
+
+
+def _decode_trajectory(layout_of: Callable[[bytes], Layout],
+                       width: Callable[[Layout], int]) -> Callable[[bytes], TrajectoryMsg]:
+    """A one-message decoder from a layout; rows [t, 3 values per joint or 9 for the tool]."""
+    def decode(data: bytes) -> TrajectoryMsg:
+        layout = layout_of(data)
+        stamp, values, durations = _read(data, layout)
+        table = np.column_stack([durations, values.reshape(len(durations), width(layout))])
+        return TrajectoryMsg(stamp, layout.frame_id, layout.names, table)
+    return decode
+
+
+decode_joint_trajectory = _decode_trajectory(trajectory_layout, lambda layout: 3 * len(layout.names))
+decode_multi_dof_trajectory = _decode_trajectory(multi_dof_layout, lambda layout: 9)
+
+LAYOUTS: dict[str, Callable[[bytes], Layout]] = {
+    'sensor_msgs/msg/JointState': joint_state_layout,
+    'trajectory_msgs/msg/JointTrajectory': trajectory_layout,
+    'trajectory_msgs/msg/MultiDOFJointTrajectory': multi_dof_layout,
+}
+
+
+class Batch(NamedTuple):
+    """Messages (by index into the input) sharing one layout, decoded together."""
+
+    indices: np.ndarray       # (n,)
+    layout: Layout
+    stamps: np.ndarray        # (n,) header stamps, ns
+    values: np.ndarray        # (n, len(layout.doubles))
+    durations: np.ndarray     # (n, len(layout.durations)) time_from_start, s
+
+
+def _gather(rows: np.ndarray, offsets: np.ndarray, size: int, dtype: str) -> np.ndarray:
+    """Values of ``dtype`` (``size`` bytes) at byte ``offsets`` of every row (n, L) of bytes."""
+    picked = rows[:, offsets[:, np.newaxis] + np.arange(size)]
+    return np.ascontiguousarray(picked).view(dtype).reshape(rows.shape[0], offsets.shape[0])
+
+
+def decode_batch(type_name: str, messages: list[bytes]) -> tuple[list[Batch], list[tuple[int, str]]]:
+    """Decode many messages of a type with a layout (LAYOUTS) at numpy speed.
+
+    Messages of equal length are checked byte for byte against the first one's structure
+    (everything but the stamp and the values: counts, names, frame, padding); those that match
+    are read through its layout in one go, the others start a batch of their own. Returns the
+    batches and (index, reason) of every message that does not decode.
+    """
+    layout_of = LAYOUTS[type_name]
+    by_length: dict[int, list[int]] = {}
+    for index, data in enumerate(messages):
+        by_length.setdefault(len(data), []).append(index)
+    batches, errors = [], []
+    for length, indices in by_length.items():
+        pending = np.array(indices, np.int64)
+        rows = np.frombuffer(b''.join(messages[i] for i in indices), np.uint8).reshape(len(indices), length)
+        remaining = np.arange(len(indices))
+        while remaining.size:
+            first = remaining[0]
+            try:
+                check_encapsulation(messages[pending[first]])
+                layout = layout_of(messages[pending[first]])
+            except (DecodeError, struct.error, IndexError, UnicodeDecodeError) as error:
+                errors.append((int(pending[first]), f'{type_name}: {error}'))
+                remaining = remaining[1:]
+                continue
+            value_bytes = np.concatenate([np.arange(4, 12), (layout.doubles[:, None] + np.arange(8)).ravel(),
+                                          (layout.durations[:, None] + np.arange(8)).ravel()])
+            structure = np.ones(length, bool)
+            structure[value_bytes] = False
+            same = np.all(rows[remaining][:, structure] == rows[first, structure], axis=1)
+            members = remaining[same]
+            block = rows[members]
+            seconds = _gather(block, np.array([4]), 4, '<i4')[:, 0].astype(np.int64)
+            nanoseconds = _gather(block, np.array([8]), 4, '<u4')[:, 0].astype(np.int64)
+            durations = (_gather(block, layout.durations, 4, '<i4')
+                         + _gather(block, layout.durations + 4, 4, '<u4') * 1e-9)
+            batches.append(Batch(pending[members], layout, seconds * 1_000_000_000 + nanoseconds,
+                                 _gather(block, layout.doubles, 8, '<f8'), durations))
+            remaining = remaining[~same]
+    return batches, errors
 
 
 DECODERS: dict[str, Callable[[bytes], Any]] = {

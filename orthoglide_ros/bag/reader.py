@@ -343,7 +343,7 @@ class BagReader:
                  progress: Callable[[float], None] | None = None) -> Iterator[Message]:
         """Messages of ``topics`` (all when None) in file order (the recorder's arrival order).
 
-        ``progress`` is called with the fraction of the file read, once per chunk.
+        ``progress`` is called with the fraction of the file read, every 4096 messages.
         """
         channels = self.channels_for(topics)
         for channel_id, sequence, log_time, publish_time, data in self.raw_messages(
@@ -354,14 +354,12 @@ class BagReader:
                      ) -> Iterator[tuple[int, int, int, int, bytes]]:
         """The fast path: (channel id, sequence, log time, publish time, data) tuples."""
         wanted = set(channels)
-        last_reported = -1.0
+        if progress is None:
+            yield from self._iterate(wanted)
+            return
         size = max(1, self.info.size)
-        for item in self._iterate(wanted):
-            if progress is not None:
-                fraction = self._file.tell() / size
-                if fraction - last_reported >= 0.01:
-                    progress(fraction)
-                    last_reported = fraction
+        for count, item in enumerate(self._iterate(wanted)):
+            if count % 4096 == 0:
+                progress(self._file.tell() / size)
             yield item
-        if progress is not None:
-            progress(1.0)
+        progress(1.0)
