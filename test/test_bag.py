@@ -304,3 +304,26 @@ def test_cdr_decoders_refuse_malformed_messages(data: bytes, message: str) -> No
         cdr.decoder(JOINT_STATE)(joint_state(3)[:30])
     with pytest.raises(UnknownSchemaError, match='no CDR decoder'):
         cdr.decoder('sensor_msgs/msg/Image')
+
+
+def test_batch_decoding_matches_one_by_one_and_isolates_bad_messages() -> None:
+    offsets = np.array([0.0, 0.001])
+    rho = np.arange(6.0).reshape(2, 3)
+    messages = [serialize(joint_trajectory(i, offsets, rho + i, rho, rho), TRAJECTORY) for i in range(5)]
+    other_names = STORE.deserialize_cdr(messages[0], TRAJECTORY)
+    other_names.joint_names = ['actuator_z', 'actuator_y', 'actuator_x']     # same length, other structure
+    messages.append(serialize(other_names, TRAJECTORY))
+    messages.append(messages[1][:-9])                                          # cut short
+    batches, errors = cdr.decode_batch(TRAJECTORY, messages)
+    assert [index for index, _ in errors] == [6]
+    assert sorted(len(b.indices) for b in batches) == [1, 5]
+    one_by_one = cdr.decoder(TRAJECTORY)
+    for batch in batches:
+        for row, index in enumerate(batch.indices):
+            single = one_by_one(messages[index])
+            assert batch.layout.names == single.names and batch.stamps[row] == single.stamp_ns
+            np.testing.assert_array_equal(batch.values[row].reshape(2, 9), single.table[:, 1:])
+            np.testing.assert_allclose(batch.durations[row], single.table[:, 0])
+    states, errors = cdr.decode_batch(JOINT_STATE, [joint_state(i) for i in range(100)])
+    assert errors == [] and len(states) == 1
+    np.testing.assert_allclose(states[0].values[:, 2], np.arange(100) * 1e-3)
