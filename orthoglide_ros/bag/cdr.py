@@ -1,0 +1,368 @@
+"""Decoding of the CDR messages the checker reads (little-endian XCDR1, as Fast DDS sends them).
+
+A message is a 4-byte encapsulation header (``00 01``: CDR little endian) and the fields in
+order; a primitive is aligned to its size counted from the end of the header; a string is a
+u32 length (with the terminating NUL) and its bytes; a sequence a u32 count and its elements.
+Only the types of the suite that the checker needs are decoded (``DECODERS``), each into a
+small named tuple; anything malformed raises :class:`DecodeError`.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Any, Callable, NamedTuple
+
+import numpy as np
+
+from .errors import DecodeError, UnknownSchemaError
+
+_ORIGIN = 4
+_UINT32 = struct.Struct('<I')
+_TIME = struct.Struct('<iI')
+_VECTOR3 = struct.Struct('<3d')
+_TWIST = struct.Struct('<6d')
+_POSE = struct.Struct('<7d')
+_DOUBLE = struct.Struct('<d')
+
+
+class JointStateMsg(NamedTuple):
+    stamp_ns: int
+    names: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+class TrajectoryMsg(NamedTuple):
+    """JointTrajectory or MultiDOFJointTrajectory: rows of [t, position.., velocity.., acceleration..].
+
+    For a MultiDOFJointTrajectory the row holds the first transform's translation and the
+    first twists' linear parts (the tool point P, its velocity and acceleration).
+    """
+
+    stamp_ns: int
+    frame_id: str
+    names: tuple[str, ...]
+    table: np.ndarray
+
+
+class PointMsg(NamedTuple):
+    """PointStamped, or TwistStamped's linear velocity."""
+
+    stamp_ns: int
+    frame_id: str
+    point: tuple[float, float, float]
+
+
+class Float64Msg(NamedTuple):
+    data: float
+
+
+class StatusMsg(NamedTuple):
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: dict[str, str]
+
+
+class DiagnosticArrayMsg(NamedTuple):
+    stamp_ns: int
+    status: list[StatusMsg]
+
+
+class PathMsg(NamedTuple):
+    stamp_ns: int
+    frame_id: str
+    points: np.ndarray          # (N, 3) positions of the poses
+
+
+def _align(position: int, size: int) -> int:
+    return position + (-(position - _ORIGIN) % size)
+
+
+def _count(data: bytes, position: int) -> tuple[int, int]:
+    position = _align(position, 4)
+    return _UINT32.unpack_from(data, position)[0], position + 4
+
+
+def _string(data: bytes, position: int) -> tuple[str, int]:
+    length, position = _count(data, position)
+    end = position + length
+    if length == 0 or end > len(data):
+        raise DecodeError('string length runs past the end of the message')
+    return data[position:end - 1].decode(), end
+
+
+def _strings(data: bytes, position: int) -> tuple[tuple[str, ...], int]:
+    count, position = _count(data, position)
+    items = []
+    for _ in range(count):
+        item, position = _string(data, position)
+        items.append(item)
+    return tuple(items), position
+
+
+def _header(data: bytes, position: int = _ORIGIN) -> tuple[int, str, int]:
+    """std_msgs/Header: (stamp ns, frame_id, position after it)."""
+    sec, nanosec = _TIME.unpack_from(data, position)
+    frame_id, position = _string(data, position + 8)
+    return sec * 1_000_000_000 + nanosec, frame_id, position
+
+
+def decode_stamped_vector(data: bytes) -> PointMsg:
+    """PointStamped's point or TwistStamped's linear velocity: both are a header and 3 doubles."""
+    stamp, frame_id, position = _header(data)
+    return PointMsg(stamp, frame_id, _VECTOR3.unpack_from(data, _align(position, 8)))
+
+
+def decode_float64(data: bytes) -> Float64Msg:
+    return Float64Msg(_DOUBLE.unpack_from(data, _ORIGIN)[0])
+
+
+def _status(data: bytes, position: int) -> tuple[StatusMsg, int]:
+    level = data[position]
+    name, position = _string(data, position + 1)
+    message, position = _string(data, position)
+    hardware_id, position = _string(data, position)
+    count, position = _count(data, position)
+    values = {}
+    for _ in range(count):
+        key, position = _string(data, position)
+        values[key], position = _string(data, position)
+    return StatusMsg(level, name, message, hardware_id, values), position
+
+
+def decode_diagnostic_status(data: bytes) -> StatusMsg:
+    return _status(data, _ORIGIN)[0]
+
+
+def decode_diagnostic_array(data: bytes) -> DiagnosticArrayMsg:
+    stamp, _, position = _header(data)
+    count, position = _count(data, position)
+    statuses = []
+    for _ in range(count):
+        status, position = _status(data, position)
+        statuses.append(status)
+    return DiagnosticArrayMsg(stamp, statuses)
+
+
+def decode_path(data: bytes) -> PathMsg:
+    stamp, frame_id, position = _header(data)
+    count, position = _count(data, position)
+    points = []
+    for _ in range(count):
+        _, _, position = _header(data, _align(position, 4))
+        position = _align(position, 8)
+        points.append(_POSE.unpack_from(data, position)[:3])
+        position += _POSE.size
+    return PathMsg(stamp, frame_id, np.array(points, dtype=np.float64).reshape(count, 3))
+
+
+# --- batch decoding: many messages of one type at numpy speed ---------------------------------
+class Layout(NamedTuple):
+    """Where one message keeps its values: byte offsets of the float64 values (in output order)
+    and of each point's Duration (int32 sec, uint32 nanosec), with its names and frame."""
+
+    names: tuple[str, ...]
+    frame_id: str
+    doubles: np.ndarray
+    durations: np.ndarray
+
+
+def _double_offsets(data: bytes, position: int, expected: int) -> tuple[list[int], int]:
+    count, position = _count(data, position)
+    if count != expected:
+        raise DecodeError(f'a sequence has {count} values, expected {expected}')
+    if count == 0:
+        return [], position
+    position = _align(position, 8)
+    return list(range(position, position + 8 * count, 8)), position + 8 * count
+
+
+def joint_state_layout(data: bytes) -> Layout:
+    """JointState with a position per joint and a velocity per joint or none (effort ignored)."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    positions, position = _double_offsets(data, position, len(names))
+    count, _ = _count(data, position)
+    velocities, position = _double_offsets(data, position, len(names) if count else 0)
+    return Layout(names, frame_id, np.array(positions + velocities, np.int64), np.zeros(0, np.int64))
+
+
+def trajectory_layout(data: bytes) -> Layout:
+    """JointTrajectory: per point positions, velocities, accelerations (effort ignored)."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    count, position = _count(data, position)
+    doubles, durations = [], []
+    for _ in range(count):
+        for _field in range(3):
+            offsets, position = _double_offsets(data, position, len(names))
+            doubles += offsets
+        effort, position = _count(data, position)
+        position = _align(position, 8) + 8 * effort if effort else position
+        position = _align(position, 4)
+        durations.append(position)
+        position += 8
+    if position > len(data):
+        raise DecodeError('the message is shorter than its points')
+    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64))
+
+
+def multi_dof_layout(data: bytes) -> Layout:
+    """MultiDOFJointTrajectory: per point the first transform's translation and the first
+    velocity's and acceleration's linear parts."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    count, position = _count(data, position)
+    doubles, durations = [], []
+    for _ in range(count):
+        for layout in (_POSE, _TWIST, _TWIST):
+            items, position = _count(data, position)
+            if items < 1:
+                raise DecodeError('a Cartesian trajectory point needs a transform, a velocity and an '
+                                  'acceleration')
+            position = _align(position, 8)
+            doubles += [position, position + 8, position + 16]
+            position += layout.size * items
+        position = _align(position, 4)
+        durations.append(position)
+        position += 8
+    if position > len(data):
+        raise DecodeError('the message is shorter than its points')
+    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64))
+
+
+def _read(data: bytes, layout: Layout) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, values, durations s) of one message through its layout."""
+    sec, nanosec = _TIME.unpack_from(data, _ORIGIN)
+    raw = np.frombuffer(data, np.uint8)
+    values = np.ascontiguousarray(raw[layout.doubles[:, None] + np.arange(8)]).view('<f8').ravel()
+    seconds = np.ascontiguousarray(raw[layout.durations[:, None] + np.arange(4)]).view('<i4').ravel()
+    nanoseconds = np.ascontiguousarray(raw[layout.durations[:, None] + 4 + np.arange(4)]).view('<u4').ravel()
+    return sec * 1_000_000_000 + nanosec, values, seconds + nanoseconds * 1e-9
+
+
+def decode_joint_state(data: bytes) -> JointStateMsg:
+    layout = joint_state_layout(data)
+    stamp, values, _ = _read(data, layout)
+    count = len(layout.names)
+    return JointStateMsg(stamp, layout.names, tuple(values[:count]), tuple(values[count:]))
+
+
+def _decode_trajectory(layout_of: Callable[[bytes], Layout],
+                       width: Callable[[Layout], int]) -> Callable[[bytes], TrajectoryMsg]:
+    """A one-message decoder from a layout; rows [t, 3 values per joint or 9 for the tool]."""
+    def decode(data: bytes) -> TrajectoryMsg:
+        layout = layout_of(data)
+        stamp, values, durations = _read(data, layout)
+        table = np.column_stack([durations, values.reshape(len(durations), width(layout))])
+        return TrajectoryMsg(stamp, layout.frame_id, layout.names, table)
+    return decode
+
+
+decode_joint_trajectory = _decode_trajectory(trajectory_layout, lambda layout: 3 * len(layout.names))
+decode_multi_dof_trajectory = _decode_trajectory(multi_dof_layout, lambda layout: 9)
+
+LAYOUTS: dict[str, Callable[[bytes], Layout]] = {
+    'sensor_msgs/msg/JointState': joint_state_layout,
+    'trajectory_msgs/msg/JointTrajectory': trajectory_layout,
+    'trajectory_msgs/msg/MultiDOFJointTrajectory': multi_dof_layout,
+}
+
+
+class Batch(NamedTuple):
+    """Messages (by index into the input) sharing one layout, decoded together."""
+
+    indices: np.ndarray       # (n,)
+    layout: Layout
+    stamps: np.ndarray        # (n,) header stamps, ns
+    values: np.ndarray        # (n, len(layout.doubles))
+    durations: np.ndarray     # (n, len(layout.durations)) time_from_start, s
+
+
+def _gather(rows: np.ndarray, offsets: np.ndarray, size: int, dtype: str) -> np.ndarray:
+    """Values of ``dtype`` (``size`` bytes) at byte ``offsets`` of every row (n, L) of bytes."""
+    picked = rows[:, offsets[:, np.newaxis] + np.arange(size)]
+    return np.ascontiguousarray(picked).view(dtype).reshape(rows.shape[0], offsets.shape[0])
+
+
+def decode_batch(type_name: str, messages: list[bytes]) -> tuple[list[Batch], list[tuple[int, str]]]:
+    """Decode many messages of a type with a layout (LAYOUTS) at numpy speed.
+
+    Messages of equal length are checked byte for byte against the first one's structure
+    (everything but the stamp and the values: counts, names, frame, padding); those that match
+    are read through its layout in one go, the others start a batch of their own. Returns the
+    batches and (index, reason) of every message that does not decode.
+    """
+    layout_of = LAYOUTS[type_name]
+    by_length: dict[int, list[int]] = {}
+    for index, data in enumerate(messages):
+        by_length.setdefault(len(data), []).append(index)
+    batches, errors = [], []
+    for length, indices in by_length.items():
+        pending = np.array(indices, np.int64)
+        rows = np.frombuffer(b''.join(messages[i] for i in indices), np.uint8).reshape(len(indices), length)
+        remaining = np.arange(len(indices))
+        while remaining.size:
+            first = remaining[0]
+            try:
+                check_encapsulation(messages[pending[first]])
+                layout = layout_of(messages[pending[first]])
+            except (DecodeError, struct.error, IndexError, UnicodeDecodeError) as error:
+                errors.append((int(pending[first]), f'{type_name}: {error}'))
+                remaining = remaining[1:]
+                continue
+            value_bytes = np.concatenate([np.arange(4, 12), (layout.doubles[:, None] + np.arange(8)).ravel(),
+                                          (layout.durations[:, None] + np.arange(8)).ravel()])
+            structure = np.ones(length, bool)
+            structure[value_bytes] = False
+            same = np.all(rows[remaining][:, structure] == rows[first, structure], axis=1)
+            members = remaining[same]
+            block = rows[members]
+            seconds = _gather(block, np.array([4]), 4, '<i4')[:, 0].astype(np.int64)
+            nanoseconds = _gather(block, np.array([8]), 4, '<u4')[:, 0].astype(np.int64)
+            durations = (_gather(block, layout.durations, 4, '<i4')
+                         + _gather(block, layout.durations + 4, 4, '<u4') * 1e-9)
+            batches.append(Batch(pending[members], layout, seconds * 1_000_000_000 + nanoseconds,
+                                 _gather(block, layout.doubles, 8, '<f8'), durations))
+            remaining = remaining[~same]
+    return batches, errors
+
+
+DECODERS: dict[str, Callable[[bytes], Any]] = {
+    'sensor_msgs/msg/JointState': decode_joint_state,
+    'trajectory_msgs/msg/JointTrajectory': decode_joint_trajectory,
+    'trajectory_msgs/msg/MultiDOFJointTrajectory': decode_multi_dof_trajectory,
+    'geometry_msgs/msg/PointStamped': decode_stamped_vector,
+    'geometry_msgs/msg/TwistStamped': decode_stamped_vector,
+    'std_msgs/msg/Float64': decode_float64,
+    'diagnostic_msgs/msg/DiagnosticStatus': decode_diagnostic_status,
+    'diagnostic_msgs/msg/DiagnosticArray': decode_diagnostic_array,
+    'nav_msgs/msg/Path': decode_path,
+}
+
+
+def check_encapsulation(data: bytes) -> None:
+    """Little-endian plain CDR only (what ROS 2 Jazzy's Fast DDS sends for these types)."""
+    if len(data) < 4 or data[0] != 0 or data[1] != 1:
+        raise DecodeError(f'unsupported CDR encapsulation {bytes(data[:2]).hex() or "(none)"} '
+                          '(expected 0001, little-endian CDR)')
+
+
+def decoder(type_name: str) -> Callable[[bytes], Any]:
+    """The decoder of ``type_name``, wrapped so that every failure is a DecodeError."""
+    try:
+        decode = DECODERS[type_name]
+    except KeyError:
+        raise UnknownSchemaError(f'no CDR decoder for {type_name}') from None
+
+    def checked(data: bytes) -> Any:
+        check_encapsulation(data)
+        try:
+            return decode(data)
+        except DecodeError as error:
+            raise DecodeError(f'{type_name}: {error}') from None
+        except (struct.error, IndexError, UnicodeDecodeError, ValueError) as error:
+            raise DecodeError(f'{type_name}: malformed message ({error})') from None
+
+    return checked
