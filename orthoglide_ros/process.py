@@ -41,12 +41,13 @@ class ChildProcess:
 
     def output(self) -> str:
         """What the process printed so far (empty without a log file)."""
-        if self._log is None or self.log_path is None:
+        if self.log_path is None:
             return ''
-        self._log.flush()
+        if self._log is not None:
+            self._log.flush()
         return self.log_path.read_text(errors='replace')
 
-    def signal(self, signum: int) -> None:
+    def send_signal(self, signum: int) -> None:
         if self.alive():
             self.process.send_signal(signum)
 
@@ -59,7 +60,7 @@ class ChildProcess:
 
     def stop(self, timeout: float = 15.0, signum: int = signal.SIGINT) -> int:
         """Ask for a clean exit (SIGINT by default), kill after ``timeout`` s; the exit code."""
-        self.signal(signum)
+        self.send_signal(signum)
         if self.wait(timeout) is None:
             self.kill()
         self.close_log()

@@ -12,7 +12,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import numpy as np
 import rclpy
@@ -22,12 +22,15 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
 from .errors import OrthoglideError
 from .nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
 from .process import ChildProcess
+
+T = TypeVar('T')
 
 # (executable, node name), in start-up order; shutdown runs upstream first, the recorder last.
 SUITE: tuple[tuple[str, str], ...] = (
@@ -94,34 +97,50 @@ class Suite:
 
 
 class Inbox:
-    """The messages of one subscription, thread-safe, with a wait on a condition."""
+    """The messages of one subscription (the newest ``keep``), thread-safe, with waits."""
 
-    def __init__(self) -> None:
+    def __init__(self, keep: int | None = None) -> None:
         self._condition = threading.Condition()
-        self.messages: list[Any] = []
+        self._messages: list[Any] = []
+        self._keep = keep
 
     def append(self, message: Any) -> None:
         with self._condition:
-            self.messages.append(message)
-            del self.messages[:-1000]
+            self._messages.append(message)
+            if self._keep is not None:
+                del self._messages[:-self._keep]
             self._condition.notify_all()
 
-    def latest(self) -> Any:
+    @property
+    def messages(self) -> list[Any]:
         with self._condition:
-            return self.messages[-1] if self.messages else None
+            return list(self._messages)
 
-    def wait_for(self, predicate: Callable[[Any], bool], timeout: float, what: str) -> Any:
-        """The latest message once ``predicate(latest)`` holds; SuiteError after ``timeout`` s."""
+    def clear(self) -> None:
+        with self._condition:
+            self._messages.clear()
+
+    def wait_for(self, predicate: Callable[[list[Any]], T], timeout: float, what: str) -> T:
+        """The first truthy ``predicate(messages)``; SuiteError after ``timeout`` s."""
         deadline = time.monotonic() + timeout
         with self._condition:
             while True:
-                latest = self.messages[-1] if self.messages else None
-                if latest is not None and predicate(latest):
-                    return latest
+                value = predicate(self._messages)
+                if value:
+                    return value
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise SuiteError(f'timed out after {timeout:g} s waiting for {what}')
                 self._condition.wait(min(remaining, 0.1))
+
+    def latest(self, timeout: float = 10.0, what: str = 'a message') -> Any:
+        """The newest message, waiting up to ``timeout`` s for one."""
+        return self.wait_for(lambda messages: messages[-1] if messages else None, timeout, what)
+
+    def newest(self) -> Any:
+        """The newest message, or None (no waiting)."""
+        with self._condition:
+            return self._messages[-1] if self._messages else None
 
 
 def status_value(status: DiagnosticStatus, key: str) -> str | None:
@@ -129,24 +148,22 @@ def status_value(status: DiagnosticStatus, key: str) -> str | None:
     return next((kv.value for kv in status.values if kv.key == key), None)
 
 
-class SuiteClient:
-    """A ROS node of the caller's own that waits for the suite, enables it and runs paths."""
+def _latest_status(key: str, expected: Callable[[str | None], bool]) -> Callable[[list[Any]], Any]:
+    """A predicate over an Inbox of statuses: the newest one whose ``key`` is as expected."""
+    return lambda messages: messages[-1] if messages and expected(status_value(messages[-1], key)) else None
 
-    def __init__(self, domain_id: int | None = None, namespace: str = '') -> None:
+
+class RosSession:
+    """An rclpy node in a context of its own on ``domain_id``, spun in a background thread."""
+
+    def __init__(self, name: str, domain_id: int | None = None, namespace: str = '') -> None:
         self.context = Context()
         # No rclpy signal handlers: the caller decides what Ctrl-C means (orderly shutdown).
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('orthoglide_cli', namespace=namespace or '/', context=self.context)
+        self.node = Node(name, namespace=namespace or '/', context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
-        self.status = {name: Inbox() for name in ('trajectory', 'driver', 'guard', 'kinematics')}
-        for name, inbox in self.status.items():
-            self.node.create_subscription(DiagnosticStatus, f'{name}_status', inbox.append, STATUS_QOS)
-        self.tool = Inbox()
-        self.node.create_subscription(PointStamped, 'tool_state', self.tool.append, STATE_QOS)
-        self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
-        self._setpoint = self.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -154,15 +171,48 @@ class SuiteClient:
         while self.context.ok():
             try:
                 self._executor.spin_once(timeout_sec=0.05)
-            except Exception:
+            except Exception:  # the context shut down under us in close()
                 if self.context.ok():
                     raise
+
+    def subscribe(self, msg_type: type, topic: str, qos: QoSProfile | int = 100,
+                  raw: bool = False, keep: int | None = None) -> Inbox:
+        inbox = Inbox(keep)
+        self.node.create_subscription(msg_type, topic, inbox.append, qos, raw=raw)
+        return inbox
+
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
+        """Call a service once it is available; the response (SuiteError on a time-out)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise SuiteError(f'service {name} is not available after {timeout:g} s')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise SuiteError(f'no answer from {name} within {timeout:g} s')
+                time.sleep(0.005)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
 
     def close(self) -> None:
         self.context.try_shutdown()
         self._thread.join(5.0)
         self._executor.shutdown()
         self.node.destroy_node()
+
+
+class SuiteClient(RosSession):
+    """The caller's view of a running suite: waits for it, enables it and runs paths."""
+
+    def __init__(self, domain_id: int | None = None, namespace: str = '') -> None:
+        super().__init__('orthoglide_cli', domain_id, namespace)
+        self.status = {name: self.subscribe(DiagnosticStatus, f'{name}_status', STATUS_QOS, keep=100)
+                       for name in ('trajectory', 'driver', 'guard', 'kinematics')}
+        self.tool = self.subscribe(PointStamped, 'tool_state', STATE_QOS, keep=100)
+        self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
 
     def wait_for_nodes(self, names: Sequence[str], timeout: float,
                        alive: Callable[[], list[str]] = lambda: []) -> None:
@@ -180,37 +230,24 @@ class SuiteClient:
                 raise SuiteError(f'timed out after {timeout:g} s waiting for nodes {", ".join(missing)}')
             time.sleep(0.05)
 
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
-        """Call a service; SuiteError if it is not there in time or refuses."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise SuiteError(f'service {name} is not available')
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise SuiteError(f'no answer from {name} within {timeout:g} s')
-                time.sleep(0.01)
-            response = future.result()
-            if not response.success:
-                raise SuiteError(f'{name} refused: {response.message}')
-            return response
-        finally:
-            self.node.destroy_client(client)
+    def call_checked(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
+        """Call a service; SuiteError if it is not there in time or answers success = false."""
+        response = self.call(srv_type, name, request, timeout)
+        if not response.success:
+            raise SuiteError(f'{name} refused: {response.message}')
+        return response
 
     def enable_and_home(self, timeout: float = 60.0) -> None:
         """Enable the driver, home it, and wait until it is in operation and the planner ready."""
-        self.call(SetBool, 'driver/enable', SetBool.Request(data=True))
-        driver = self.status['driver'].wait_for(lambda s: status_value(s, 'state') is not None,
+        self.call_checked(SetBool, 'driver/enable', SetBool.Request(data=True))
+        driver = self.status['driver'].wait_for(_latest_status('state', lambda v: v is not None),
                                                 timeout, 'the driver status')
         if status_value(driver, 'homed') != 'True':
-            self.call(Trigger, 'driver/home', Trigger.Request())
-        self.status['driver'].wait_for(lambda s: status_value(s, 'state') == 'operation',
+            self.call_checked(Trigger, 'driver/home', Trigger.Request())
+        self.status['driver'].wait_for(_latest_status('state', lambda v: v == 'operation'),
                                        timeout, 'the driver to be homed and in operation')
-        self.status['trajectory'].wait_for(
-            lambda s: status_value(s, 'state') == 'idle' and status_value(s, 'measured') not in (None, 'none'),
-            timeout, 'the trajectory node to know the measured state')
+        self.status['trajectory'].wait_for(_latest_status('measured', lambda v: v not in (None, 'none')),
+                                           timeout, 'the trajectory node to know the measured state')
 
     def run_path(self, points: np.ndarray, frame_id: str, timeout: float,
                  arrival_tolerance: float = 5e-4) -> float:
@@ -237,10 +274,10 @@ class SuiteClient:
 
         deadline = time.monotonic() + timeout
         while True:
-            latest = self.status['trajectory'].latest()
+            latest = self.status['trajectory'].newest()
             if latest is not None and refused_or_faulted(latest) and time.monotonic() - start > 0.0:
                 raise SuiteError(f'trajectory {status_value(latest, "state")}: {latest.message}')
-            tool = self.tool.latest()
+            tool = self.tool.newest()
             if (tool is not None and arrived(tool) and latest is not None
                     and status_value(latest, 'state') == 'idle'):
                 return time.monotonic() - start

@@ -13,21 +13,17 @@ import fcntl
 import os
 import random
 import signal
-import subprocess
-import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-BIN_DIR = Path(sys.executable).parent
+from orthoglide_ros.process import ChildProcess
+from orthoglide_ros.suite import Inbox, RosSession
+
+__all__ = ['DomainLease', 'Inbox', 'Launcher', 'NodeProcess', 'RosClient', 'wait_until']
 T = TypeVar('T')
 
 
@@ -62,55 +58,16 @@ class DomainLease:
         self._handle.close()
 
 
-class NodeProcess:
-    """A node executable running as its own process."""
+class NodeProcess(ChildProcess):
+    """A node executable running as its own process, its output in ``log_dir/<name>.log``."""
 
     def __init__(self, executable: str, arguments: list[str], env: dict[str, str], log_dir: Path,
                  name: str | None = None) -> None:
-        self.name = name or executable
-        self.log_path = log_dir / f'{self.name}.log'
-        self._log = open(self.log_path, 'wb')
-        self.process = subprocess.Popen([str(BIN_DIR / executable), *arguments], env=env,
-                                        stdout=self._log, stderr=subprocess.STDOUT,
-                                        start_new_session=True)
-
-    @property
-    def pid(self) -> int:
-        return self.process.pid
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors='replace')
-
-    def stop(self, timeout: float = 15.0) -> int:
-        """SIGINT, wait for a clean exit; returns the exit code (kills after ``timeout``)."""
-        if self.alive():
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        self._log.close()
-        return self.process.returncode
+        super().__init__(executable, arguments, env, log_dir / f'{name or executable}.log', name)
 
     def terminate(self, timeout: float = 15.0) -> int:
         """SIGTERM, wait; returns the exit code."""
-        if self.alive():
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        return self.process.returncode
-
-    def kill(self) -> None:
-        """SIGKILL the process group (the way an upstream node dies in the fault tests)."""
-        if self.alive():
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait(10)
+        return self.stop(timeout, signal.SIGTERM)
 
 
 class Launcher:
@@ -147,59 +104,12 @@ def wait_until(predicate: Callable[[], T], timeout: float, what: str, period: fl
         time.sleep(period)
 
 
-class Inbox:
-    """Messages received on one subscription, thread-safe."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._messages: list[Any] = []
-
-    def append(self, message: Any) -> None:
-        with self._lock:
-            self._messages.append(message)
-
-    @property
-    def messages(self) -> list[Any]:
-        with self._lock:
-            return list(self._messages)
-
-    def clear(self) -> None:
-        with self._lock:
-            self._messages.clear()
-
-    def wait_for(self, predicate: Callable[[list[Any]], T], timeout: float, what: str) -> T:
-        return wait_until(lambda: predicate(self.messages), timeout, what)
-
-    def latest(self, timeout: float = 10.0, what: str = 'a message') -> Any:
-        return self.wait_for(lambda ms: ms[-1] if ms else None, timeout, what)
-
-
-class RosClient:
+class RosClient(RosSession):
     """The test's own rclpy node on the lease's domain, spun in a background thread."""
 
     def __init__(self, lease: DomainLease, name: str = 'test_client') -> None:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=lease.domain_id)
-        self.node = Node(name, context=self.context)
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us at teardown
-                if self.context.ok():
-                    raise
-
-    def subscribe(self, msg_type: type, topic: str, qos: QoSProfile | int = 100,
-                  raw: bool = False) -> Inbox:
-        inbox = Inbox()
-        self.node.create_subscription(msg_type, topic, inbox.append, qos, raw=raw)
-        return inbox
+        super().__init__(name, lease.domain_id)
 
     def publisher(self, msg_type: type, topic: str, qos: QoSProfile | int = 10):
         return self.node.create_publisher(msg_type, topic, qos)
@@ -211,20 +121,3 @@ class RosClient:
     def wait_for_publishers(self, topic: str, count: int = 1, timeout: float = 20.0) -> None:
         wait_until(lambda: self.node.count_publishers(topic) >= count, timeout,
                    f'{count} publisher(s) on {topic}')
-
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 20.0) -> Any:
-        """Call a service once it is available; returns the response."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            wait_until(client.service_is_ready, timeout, f'service {name}')
-            future = client.call_async(request)
-            wait_until(future.done, timeout, f'response of {name}')
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def close(self) -> None:
-        self.context.try_shutdown()
-        self._thread.join(5.0)
-        self._executor.shutdown()
-        self.node.destroy_node()
