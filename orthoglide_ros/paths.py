@@ -24,12 +24,7 @@ def share_directory() -> Path:
     source_tree = Path(__file__).resolve().parent.parent
     if (source_tree / 'package.xml').is_file():
         return source_tree
-    for prefix in _prefixes():
-        marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
-        if marker.is_file():
-            return prefix / 'share' / PACKAGE
-    raise FileNotFoundError(f'{PACKAGE} is not installed (no ament index marker under '
-                            f'{[str(p) for p in _prefixes()]})')
+    return package_share_directory(PACKAGE)
 
 
 def package_share_directory(package: str) -> Path:

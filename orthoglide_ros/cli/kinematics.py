@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from ..guard import GuardLimits
 from ..kinematics import conditioning, forward_kinematics, inverse_kinematics
 from ..machine import MachineDescription
-from . import emit, machine_from_args
+from . import Handler, emit, machine_from_args
 
 
 def _finite(text: str) -> float:
@@ -28,26 +29,21 @@ def _vector(values: np.ndarray) -> list[float]:
     return [float(v) for v in values]
 
 
-def _ik(args: argparse.Namespace) -> int:
-    _collect_vector(args)
-    machine = machine_from_args(args)
-    rho = inverse_kinematics(args.point, machine.leg_length)
-    emit(args, {'rho': _vector(rho)}, ' '.join(f'{value:.9f}' for value in rho))
-    return 0
-
-
-def _fk(args: argparse.Namespace) -> int:
-    _collect_vector(args)
-    machine = machine_from_args(args)
-    point = forward_kinematics(args.actuators, machine.leg_length)
-    emit(args, {'p': _vector(point)}, ' '.join(f'{value:.9f}' for value in point))
-    return 0
+def _mapping(function: Callable[[np.ndarray, float], np.ndarray], key: str) -> Handler:
+    """A handler printing ``function(vector, L)`` (IK or FK) as text or as ``{key: [...]}``."""
+    def handler(args: argparse.Namespace) -> int:
+        _collect_vector(args)
+        machine = machine_from_args(args)
+        result = function(np.array(args.vector_values), machine.leg_length)
+        emit(args, {key: _vector(result)}, ' '.join(f'{value:.9f}' for value in result))
+        return 0
+    return handler
 
 
 def _analyze(args: argparse.Namespace) -> int:
     _collect_vector(args)
     machine = machine_from_args(args)
-    point = np.array(args.point)
+    point = np.array(args.vector_values)
     indices = conditioning(point, machine.leg_length)
     data = {
         'p': _vector(point),
@@ -126,8 +122,9 @@ def _add_vector(parser: argparse.ArgumentParser, name: str, components: tuple[st
 
 
 def _collect_vector(args: argparse.Namespace) -> None:
-    name, fields = args.vector
-    setattr(args, name, [getattr(args, field) for field in fields])
+    """Gather the three positional numbers into ``args.vector_values``."""
+    _, fields = args.vector
+    args.vector_values = [getattr(args, field) for field in fields]
 
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
@@ -135,12 +132,12 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     ik = subparsers.add_parser('ik', parents=[parent], help='tool point -> actuator positions',
                                description='Inverse kinematics (working mode): p (m) -> rho (m).')
     _add_vector(ik, 'point', ('X', 'Y', 'Z'), 'tool point coordinate, m')
-    ik.set_defaults(handler=_ik)
+    ik.set_defaults(handler=_mapping(inverse_kinematics, 'rho'))
 
     fk = subparsers.add_parser('fk', parents=[parent], help='actuator positions -> tool point',
                                description='Forward kinematics (assembly mode): rho (m) -> p (m).')
     _add_vector(fk, 'actuators', ('R1', 'R2', 'R3'), 'actuator position, m')
-    fk.set_defaults(handler=_fk)
+    fk.set_defaults(handler=_mapping(forward_kinematics, 'p'))
 
     analyze = subparsers.add_parser('analyze', parents=[parent], help='psi, kappa, singularity '
                                     'distances at a point',
