@@ -1,0 +1,821 @@
+"""Jerk-limited Cartesian motion with Ruckig that never exceeds the actuators' limits (pure).
+
+Method (docs/planning.md):
+
+- A straight segment A -> B is a 1-DoF Ruckig trajectory sigma(t) along its unit direction u,
+  p = A + sigma u: exactly straight. Its Cartesian limits (V, A, J) are derived per segment from
+  the exact IK derivatives along the line (seed eq. 4b): with g = d rho / ds, h = d^2 rho / ds^2
+  and k = d^3 rho / ds^3 (maxima of |.| over points of the segment, per actuator),
+  rho_dot = g sigma_dot, rho_ddot = g sigma_ddot + h sigma_dot^2 and
+  rho_dddot = g sigma_dddot + 3 h sigma_dot sigma_ddot + k sigma_dot^3, so
+  G V <= v_max, G A + H V^2 <= a_max and G J + 3 H V A + K V^3 <= j_max.
+- Every trajectory is then sampled on the output grid and checked in actuator space through
+  :func:`~orthoglide_ros.kinematics.actuator_derivatives`; when a sample exceeds a limit the
+  move is time-scaled (V/c, A/c^2, J/c^3, which divides rho_dot by c, rho_ddot by c^2 and
+  rho_dddot by c^3) and planned again. Nothing is emitted that has not passed this check and the
+  guard rules (:mod:`orthoglide_ros.guard`).
+- A path is a queue of segments. Consecutive nearly collinear segments are merged into one
+  chord (look-ahead over the queue); at a corner the next rest-to-rest segment starts before the
+  previous one has stopped and the two are superposed (p = p_k + p_{k+1} - corner): position,
+  velocity and acceleration stay continuous, and the overlap is the longest that keeps the blend
+  within the junction tolerance, the limits and the guard rules (bisection). ``exact_stop``
+  disables the overlap.
+- A re-plan (new target, hold, resume, stop, speed factor) starts from the reference state at an
+  index on the sample grid: 1-DoF along the line when that state is collinear with the new
+  direction (still exactly straight), otherwise 3-DoF Ruckig from (p, v, a) (continuous, but not
+  straight).
+
+Times are integer sample indices n on an absolute grid: sample n is executed at
+n * sample_period (ns since the clock's epoch).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from .chunk import TrajectoryChunk
+from .errors import KinematicsError, OrthoglideError
+from .guard import GuardLimits, check_positions
+from .kinematics import FloatArray, actuator_derivatives
+from .machine import MachineDescription
+
+_LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
+_CENTRIPETAL_SHARE = 0.5      # at most this share of a_max goes to h sigma_dot^2
+_JERK_SHARE = 0.5             # the jerk left for sigma_dddot must be at least this share of G J
+_SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
+_SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
+_SPEED_UP_MIN = 1.01          # a move is sped up only when that gains at least 1 %
+_JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear acceleration
+_MERGE_LOOKAHEAD = 64         # most queued vertices merged into one chord
+_MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
+_MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
+_BLEND_BISECTIONS = 12
+_AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
+_COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
+
+
+class PlanningError(OrthoglideError):
+    """A target or path is refused, or no motion within the limits exists; says why."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """The trajectory.* parameters the planner uses (SI units)."""
+
+    sample_period: float          # s between samples
+    replan_window: float          # s: a re-plan may replace at most this much already sampled
+    exact_stop: bool              # stop at every corner instead of blending
+    junction_tolerance: float     # m: largest distance from the programmed polyline
+    max_path_segments: int
+    jerk_tolerance: float         # allowed relative excess of actuator jerk on a sample
+    feed_override: float          # initial feed override, [0, 2]
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> 'PlannerSettings':
+        return cls(sample_period=values['trajectory.sample_period'],
+                   replan_window=values['trajectory.lead_time'],
+                   exact_stop=values['trajectory.exact_stop'],
+                   junction_tolerance=values['trajectory.junction_tolerance'],
+                   max_path_segments=values['trajectory.max_path_segments'],
+                   jerk_tolerance=values['trajectory.jerk_tolerance'],
+                   feed_override=values['trajectory.feed_override'])
+
+    @property
+    def period_ns(self) -> int:
+        return int(round(self.sample_period * 1e9))
+
+
+@dataclass(frozen=True)
+class CartesianLimits:
+    """Limits Ruckig plans with along a line (or per axis for a 3-DoF move): m/s, m/s^2, m/s^3."""
+
+    velocity: float
+    acceleration: float
+    jerk: float
+
+    def capped(self, caps: 'CartesianLimits') -> 'CartesianLimits':
+        return CartesianLimits(min(self.velocity, caps.velocity),
+                               min(self.acceleration, caps.acceleration), min(self.jerk, caps.jerk))
+
+    def time_scaled(self, factor: float) -> 'CartesianLimits':
+        """The limits of the same motion run ``factor`` times slower."""
+        return CartesianLimits(self.velocity / factor, self.acceleration / factor ** 2,
+                               self.jerk / factor ** 3)
+
+
+@dataclass(frozen=True)
+class States:
+    """Sampled positions, velocities, accelerations and jerks, each (N, 3)."""
+
+    p: FloatArray
+    v: FloatArray
+    a: FloatArray
+    j: FloatArray
+
+    def __add__(self, other: 'States') -> 'States':
+        return States(self.p + other.p, self.v + other.v, self.a + other.a, self.j + other.j)
+
+
+def _per_actuator_max(values: FloatArray) -> FloatArray:
+    return np.max(np.abs(values), axis=0)
+
+
+def _safe_ratio(numerator: FloatArray, denominator: FloatArray) -> FloatArray:
+    """numerator / denominator with +inf where the denominator is 0 (no constraint)."""
+    out = np.full(np.broadcast(numerator, denominator).shape, np.inf)
+    np.divide(numerator, denominator, out=out, where=denominator > 0.0)
+    return out
+
+
+def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
+                speed_factor: float, speed_floor: float = 0.0) -> CartesianLimits:
+    """Cartesian limits for the straight segment start -> end under the actuator limits.
+
+    ``speed_factor`` (feed override x speed scale) scales the velocity: below 1 it slows the
+    move; above 1 it only raises the Cartesian feed cap, never past the actuator bound.
+    ``speed_floor`` (m/s) is a speed the move may already have (a re-plan from a moving state):
+    the centripetal budget is reserved for it as well.
+    """
+    displacement = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
+    length = float(np.linalg.norm(displacement))
+    direction = displacement / length
+    points = start + np.linspace(0.0, 1.0, _LIMIT_POINTS)[:, np.newaxis] * displacement
+    units = np.broadcast_to(direction, points.shape)
+    zeros = np.zeros_like(points)
+    _, g, h, k = actuator_derivatives(points, units, zeros, zeros, machine.leg_length)
+    big_g, big_h, big_k = _per_actuator_max(g), _per_actuator_max(h), _per_actuator_max(k)
+    v_max, a_max, j_max = (machine.max_actuator_velocity, machine.max_actuator_acceleration,
+                           machine.max_actuator_jerk)
+    v_actuators = float(np.min(_safe_ratio(v_max, big_g)))
+    velocity = min(v_actuators, speed_factor * min(v_actuators, machine.max_feed_velocity))
+    velocity = min(velocity, float(np.min(np.sqrt(_safe_ratio(_CENTRIPETAL_SHARE * a_max, big_h)))))
+    free_jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(j_max, big_g))))
+    while True:
+        reserved = max(velocity, speed_floor)
+        acceleration = min(machine.max_feed_acceleration, float(np.min(
+            _safe_ratio(a_max - big_h * reserved ** 2, big_g))))
+        jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(
+            j_max - 3.0 * big_h * reserved * acceleration - big_k * reserved ** 3, big_g))))
+        if jerk >= _JERK_SHARE * free_jerk and acceleration > 0.0:
+            return CartesianLimits(velocity, acceleration, jerk)
+        # Too little jerk left for the path itself: trade speed and acceleration for it.
+        velocity *= 0.9
+        speed_floor *= 0.9
+
+
+@dataclass(frozen=True)
+class Move:
+    """One Ruckig trajectory placed on the sample grid.
+
+    Position at local time tau = (n - start) * dt is origin + basis @ x(tau), with x the Ruckig
+    state (1 DoF along a line, basis = u as a 3x1 column; or 3 DoF, basis = identity).
+    ``target`` is the queued point this move heads for (re-queued when the move is re-planned).
+    """
+
+    start: int
+    origin: FloatArray
+    basis: FloatArray
+    trajectory: Trajectory
+    target: FloatArray
+    limits: CartesianLimits
+    sample_period: float
+
+    @property
+    def is_line(self) -> bool:
+        return self.basis.shape[1] == 1
+
+    @property
+    def duration(self) -> float:
+        return float(self.trajectory.duration)
+
+    @property
+    def end(self) -> int:
+        """First sample index at which the move is over (at its final state)."""
+        return self.start + int(math.ceil(self.duration / self.sample_period - 1e-9))
+
+    @property
+    def final(self) -> FloatArray:
+        position, _, _ = self.trajectory.at_time(self.duration)
+        return self.origin + self.basis @ np.asarray(position)
+
+    def phase_samples(self, phases: slice) -> int:
+        """Samples spanned by some of the seven phases of a rest-to-rest 1-DoF profile."""
+        if not self.is_line:
+            return 0
+        return int(sum(self.trajectory.profiles[0][0].t[phases]) / self.sample_period)
+
+    @property
+    def accel_samples(self) -> int:
+        return self.phase_samples(slice(0, 3))
+
+    @property
+    def decel_samples(self) -> int:
+        return self.phase_samples(slice(4, 7))
+
+    def states(self, indices: np.ndarray) -> States:
+        """Absolute position and derivatives at sample ``indices`` (before start: at origin)."""
+        count = len(indices)
+        dof = self.basis.shape[1]
+        x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
+        taus = (indices - self.start) * self.sample_period
+        duration = self.duration
+        final, _, _ = self.trajectory.at_time(duration)
+        for row, tau in enumerate(taus):
+            if tau <= 0.0:
+                continue
+            if tau >= duration:
+                x[row] = final
+                continue
+            position, velocity, acceleration = self.trajectory.at_time(tau)
+            ahead = self.trajectory.at_time(tau + _JERK_STEP)[2]
+            x[row], xd[row], xdd[row] = position, velocity, acceleration
+            xddd[row] = (np.asarray(ahead) - acceleration) / _JERK_STEP
+        basis_t = self.basis.T
+        return States(self.origin + x @ basis_t, xd @ basis_t, xdd @ basis_t, xddd @ basis_t)
+
+    def placed(self, start: int) -> 'Move':
+        return replace(self, start=start)
+
+
+def _ruckig(dofs: int, current: Sequence[FloatArray], limits: CartesianLimits,
+            target: FloatArray | None) -> Trajectory:
+    """Offline Ruckig calculation; ``target`` None brakes to rest (velocity interface)."""
+    parameters = InputParameter(dofs)
+    parameters.current_position, parameters.current_velocity, parameters.current_acceleration = (
+        [float(x) for x in values] for values in current)
+    parameters.max_velocity = [limits.velocity] * dofs
+    parameters.max_acceleration = [limits.acceleration] * dofs
+    parameters.max_jerk = [limits.jerk] * dofs
+    parameters.synchronization = Synchronization.Phase
+    if target is None:
+        parameters.control_interface = ControlInterface.Velocity
+        parameters.target_velocity = [0.0] * dofs
+    else:
+        parameters.target_position = [float(x) for x in target]
+    trajectory = Trajectory(dofs)
+    try:
+        result = Ruckig(dofs).calculate(parameters, trajectory)
+    except RuntimeError as error:
+        raise PlanningError(f'Ruckig rejected the input: {str(error).splitlines()[0]}') from None
+    if result not in (Result.Working, Result.Finished):
+        raise PlanningError(f'Ruckig found no trajectory ({result.name})')
+    return trajectory
+
+
+def _distance_to_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
+    """Distance of each point (N, 3) to the segment start-end, m."""
+    span = end - start
+    length2 = float(span @ span)
+    fraction = np.clip((points - start) @ span / length2, 0.0, 1.0) if length2 > 0 else 0.0
+    closest = start + np.multiply.outer(fraction, span)
+    return np.linalg.norm(points - closest, axis=-1)
+
+
+class Planner:
+    """The reference trajectory of the tool: a chain of moves, a queue of targets, sampling.
+
+    Not thread-safe; the node calls it from one executor thread. Commands take ``at``, the
+    earliest sample index at which a change may take effect (the node passes now + its re-plan
+    delay); a change replaces samples already produced from that index on (at most the
+    re-plan window back).
+    """
+
+    def __init__(self, machine: MachineDescription, guard: GuardLimits,
+                 settings: PlannerSettings) -> None:
+        self._machine = machine
+        self._guard = guard
+        self._settings = settings
+        self._dt = settings.period_ns * 1e-9
+        self._position: FloatArray | None = None   # reference position while idle
+        self._moves: list[Move] = []
+        self._queue: deque[FloatArray] = deque()
+        self._holding = False
+        self._hold_by_user = False      # held by hold() rather than by a speed factor of 0
+        self._next = 0                               # next sample index to produce
+        self._feed_override = settings.feed_override
+        self._speed_scale = 1.0
+
+    # --- configuration ------------------------------------------------------------------------
+    @property
+    def settings(self) -> PlannerSettings:
+        return self._settings
+
+    def configure(self, settings: PlannerSettings) -> None:
+        """New settings for moves planned from now on (the sample period cannot change)."""
+        if settings.period_ns != self._settings.period_ns:
+            raise PlanningError('the sample period cannot change while the planner runs')
+        self._settings = settings
+
+    def reset(self, position: FloatArray) -> None:
+        """Re-initialise the reference at rest at a measured ``position`` (m); only while idle."""
+        if self._moves:
+            raise PlanningError('cannot re-synchronise while moving')
+        position = np.asarray(position, dtype=np.float64)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise PlanningError(f're-synchronisation position must be 3 finite values, got {position}')
+        self._position = position.copy()
+        self._queue.clear()
+        self._holding = False
+
+    # --- what the node reports ----------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        return self._position is not None
+
+    @property
+    def state(self) -> str:
+        if self._holding:
+            return 'holding'
+        return 'moving' if self._moves else 'idle'
+
+    @property
+    def next_index(self) -> int:
+        return self._next
+
+    @property
+    def position(self) -> FloatArray | None:
+        """Reference position at rest when idle (m); None before the first reset."""
+        return None if self._position is None else self._position.copy()
+
+    @property
+    def target(self) -> FloatArray | None:
+        """Where the queued motion ends (m), or None when there is nothing to do."""
+        if self._queue:
+            return self._queue[-1].copy()
+        return self._moves[-1].target.copy() if self._moves else None
+
+    @property
+    def speed_factor(self) -> float:
+        return self._feed_override * self._speed_scale
+
+    def remaining_time(self) -> float:
+        """Time until the planned moves end, s (segments still queued are not counted)."""
+        return max(0, self._moves[-1].end - self._next) * self._dt if self._moves else 0.0
+
+    # --- commands -----------------------------------------------------------------------------
+    def move_to(self, target: FloatArray, at: int) -> None:
+        """A single straight move (a re-plan if moving); raises PlanningError when refused."""
+        self.follow([target], at)
+
+    def follow(self, points: Iterable[FloatArray], at: int) -> None:
+        """Move through ``points`` in order (a queue of straight segments)."""
+        if self._position is None:
+            raise PlanningError('no measured state yet (waiting for joint_states)')
+        targets = np.asarray(list(points), dtype=np.float64)
+        if targets.size == 0:
+            raise PlanningError('the path is empty')
+        if targets.ndim != 2 or targets.shape[1] != 3:
+            raise PlanningError(f'points must have 3 coordinates, got shape {targets.shape}')
+        if len(targets) > self._settings.max_path_segments:
+            raise PlanningError(f'the path has {len(targets)} segments, more than '
+                                f'max_path_segments = {self._settings.max_path_segments}')
+        start = self._start_index(at)
+        origin = self._state_at(start).p[0]
+        self._validate_polyline(np.vstack([origin, targets]))
+        if self.speed_factor <= _MIN_SPEED_FACTOR:
+            raise PlanningError('the speed factor (feed override x speed scale) is 0')
+        self._holding = self._hold_by_user = False
+        self._replan(start, list(targets))
+
+    def hold(self, at: int) -> None:
+        """Decelerate to rest on the path (jerk-limited); the queue is kept for resume()."""
+        if not self._moves and not self._holding:
+            raise PlanningError('not moving')
+        self._hold_by_user = True
+        self._enter_hold(at)
+
+    def resume(self, at: int) -> None:
+        """Continue a held motion from where it is (a speed factor of 0 keeps holding it)."""
+        if not self._holding:
+            raise PlanningError('not holding')
+        self._hold_by_user = False
+        if self.speed_factor > _MIN_SPEED_FACTOR:
+            self._leave_hold(at)
+
+    def stop(self, at: int) -> None:
+        """Decelerate to rest and drop the queue."""
+        if not self._moves:
+            self._queue.clear()
+            self._holding = self._hold_by_user = False
+            return
+        self._brake(self._start_index(at), keep_queue=False)
+        self._queue.clear()
+        self._holding = self._hold_by_user = False
+
+    def set_feed_override(self, value: float, at: int) -> None:
+        """The dynamic feed override in [0, 2]: re-plans the motion smoothly."""
+        self._set_factors(value, self._speed_scale, at)
+
+    def set_speed_scale(self, value: float, at: int) -> None:
+        """The guard's speed scale in [0, 1]: 0 holds, a larger value resumes."""
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            raise PlanningError(f'speed_scale must be in [0, 1], got {value}')
+        self._set_factors(self._feed_override, value, at)
+
+    # --- sampling -----------------------------------------------------------------------------
+    def sample(self, count: int) -> TrajectoryChunk | None:
+        """The next ``count`` samples (fewer when the motion ends with its sample at rest).
+
+        Returns None when there is nothing to send (idle, or held at rest).
+        """
+        if not self._moves:
+            return None
+        until = self._next + count - 1
+        self._extend(until)
+        chain_ends = self._holding or not self._queue
+        last = min(until, self._moves[-1].end) if chain_ends else until
+        indices = np.arange(self._next, last + 1)
+        states = self._sum_states(indices)
+        chunk = TrajectoryChunk(stamp_ns=self._next * self._settings.period_ns,
+                                time_from_start=(indices - self._next) * self._dt,
+                                positions=states.p, velocities=states.v, accelerations=states.a)
+        self._next = last + 1
+        if chain_ends and last == self._moves[-1].end:
+            self._position = self._moves[-1].final
+            self._moves = []
+        else:
+            self._prune()
+        return chunk
+
+    # --- internals ----------------------------------------------------------------------------
+    def _start_index(self, at: int) -> int:
+        """Where a change takes effect: ``at``, but within the samples not too long produced."""
+        if not self._moves:
+            return max(at, self._next)
+        window = int(round(self._settings.replan_window / self._dt))
+        start = max(min(at, self._next), self._next - window)
+        # Prefer a single active move (collinear state, straight re-plan) over a blend.
+        for previous, move in zip(self._moves, self._moves[1:]):
+            if move.start <= start < previous.end and previous.end <= self._next:
+                start = previous.end
+        return start
+
+    def _sum_states(self, indices: np.ndarray) -> States:
+        """The reference at ``indices``: chain origin plus every move's displacement."""
+        total = self._moves[0].states(indices)
+        for move in self._moves[1:]:
+            states = move.states(indices)
+            total = total + replace(states, p=states.p - move.origin)
+        return total
+
+    def _state_at(self, index: int) -> States:
+        if not self._moves:
+            zero = np.zeros((1, 3))
+            return States(self._position[np.newaxis, :].copy(), zero, zero, zero)
+        return self._sum_states(np.array([index]))
+
+    def _pending_targets(self, index: int) -> list[FloatArray]:
+        """Targets not reached at ``index``: the current move's, later moves', the queue."""
+        started = [move for move in self._moves if move.start <= index]
+        later = [move.target for move in self._moves if move.start > index]
+        current = [started[-1].target] if started else []
+        return current + later + list(self._queue)
+
+    def _prune(self) -> None:
+        """Drop moves over long enough ago that no re-plan can reach back to them."""
+        window = int(round(self._settings.replan_window / self._dt))
+        while len(self._moves) > 1 and self._moves[0].end < self._next - window - 1:
+            self._moves.pop(0)
+
+    def _validate_polyline(self, points: FloatArray) -> None:
+        """Guard rules on every programmed segment, checked at the guard's step, in one call."""
+        if not np.all(np.isfinite(points)):
+            index = int(np.argwhere(~np.isfinite(points))[0][0])
+            raise PlanningError(f'point {index - 1} is NaN or Inf')
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        counts = np.maximum(2, np.ceil(lengths / self._guard.segment_check_step).astype(int) + 1)
+        owner = np.repeat(np.arange(len(lengths)), counts)
+        fractions = np.concatenate([np.linspace(0.0, 1.0, count) for count in counts])
+        dense = points[owner] + fractions[:, np.newaxis] * (points[owner + 1] - points[owner])
+        verdict = check_positions(self._machine, self._guard, dense)
+        if not verdict.ok:
+            where = 'target' if len(lengths) == 1 else (
+                f'segment {int(owner[verdict.index])}' if verdict.index is not None else 'path')
+            raise PlanningError(f'{where} refused: {verdict.reason}')
+
+    def _enter_hold(self, at: int) -> None:
+        if not self._holding:
+            self._brake(self._start_index(at), keep_queue=True)
+            self._holding = True
+
+    def _leave_hold(self, at: int) -> None:
+        start = self._start_index(at)
+        targets = self._pending_targets(start)
+        self._holding = False
+        self._replan(start, targets)
+
+    def _set_factors(self, feed_override: float, speed_scale: float, at: int) -> None:
+        """A new speed factor: hold at 0, resume from a 0 hold, else re-plan what is left."""
+        before = self.speed_factor
+        self._feed_override, self._speed_scale = feed_override, speed_scale
+        after = self.speed_factor
+        if after <= _MIN_SPEED_FACTOR:
+            if self._moves or self._holding:
+                self._enter_hold(at)
+        elif self._holding:
+            if not self._hold_by_user:
+                self._leave_hold(at)
+        elif self._moves and abs(after - before) > 1e-3 * before:
+            start = self._start_index(at)
+            self._replan(start, self._pending_targets(start))
+
+    def _replan(self, start: int, targets: list[FloatArray]) -> None:
+        """From the reference state at ``start`` towards targets[0], then the rest queued."""
+        state = self._state_at(start)
+        targets = self._drop_reached(state.p[0], targets)
+        at_rest = (np.linalg.norm(state.v) <= _AT_REST and np.linalg.norm(state.a) <= _AT_REST)
+        if not targets and at_rest:
+            self._finish_at(start, state.p[0])
+            return
+        # Moving with nothing left to reach (a target equal to where it is): brake to rest.
+        move = (self._move_from_state(start, state, targets[0]) if targets
+                else self._free_move(start, state, None))
+        self._moves = [move]
+        self._queue = deque(targets[1:])
+        self._next = start
+
+    def _finish_at(self, start: int, position: FloatArray) -> None:
+        """Nothing to do at rest: the chain ends at ``start`` (its samples there are at rest)."""
+        if self._moves:
+            self._moves = [m for m in self._moves if m.start <= start]
+            if self._moves and self._moves[-1].end > start:
+                return
+        self._moves = []
+        self._queue.clear()
+        self._position = position.copy()
+        self._next = max(self._next, start)
+
+    @staticmethod
+    def _drop_reached(position: FloatArray, targets: list[FloatArray]) -> list[FloatArray]:
+        while targets and np.linalg.norm(targets[0] - position) < _MIN_SEGMENT:
+            targets = targets[1:]
+        return targets
+
+    def _move_from_state(self, start: int, state: States, target: FloatArray) -> Move:
+        """The first move of a re-plan: straight when the state allows it, else 3-DoF."""
+        origin, velocity, acceleration = state.p[0], state.v[0], state.a[0]
+        displacement = target - origin
+        length = float(np.linalg.norm(displacement))
+        direction = displacement / length
+        speed, accel = float(velocity @ direction), float(acceleration @ direction)
+        scale = 1.0 + np.linalg.norm(velocity) + np.linalg.norm(acceleration)
+        perpendicular = (np.linalg.norm(velocity - speed * direction)
+                         + np.linalg.norm(acceleration - accel * direction))
+        if perpendicular > _COLLINEAR * scale:
+            return self._free_move(start, state, target)
+        return self._line_move(start, origin, target, speed, accel)
+
+    def _free_move(self, start: int, state: States, target: FloatArray | None) -> Move:
+        """3-DoF Ruckig from (p, v, a) to ``target`` at rest, or braking to rest when None.
+
+        The per-axis limits are the line limits of the chord (or of the first centimetre along
+        the velocity when braking) divided by sqrt(3), so that the Cartesian norms stay within
+        them; the path is continuous but not straight.
+        """
+        origin, velocity = state.p[0], state.v[0]
+        speed = float(np.linalg.norm(velocity))
+        if target is not None:
+            chord_end = target
+        else:
+            heading = velocity if speed > _AT_REST else state.a[0]
+            chord_end = origin + 0.01 * heading / np.linalg.norm(heading)
+        line = line_limits(self._machine, origin, chord_end, max(self.speed_factor, _MIN_SPEED_FACTOR),
+                           speed)
+        root3 = math.sqrt(3.0)
+        limits = CartesianLimits(line.velocity / root3, line.acceleration / root3, line.jerk / root3)
+        goal = None if target is None else target - origin
+
+        def build(scaled: CartesianLimits) -> Move:
+            trajectory = _ruckig(3, (np.zeros(3), velocity, state.a[0]), scaled, goal)
+            return Move(start, origin.copy(), np.eye(3), trajectory,
+                        (origin if target is None else target).copy(), scaled, self._dt)
+        return self._verified(build, limits, guard=True)
+
+    def _verified(self, build: Callable[[CartesianLimits], Move], limits: CartesianLimits,
+                  guard: bool, caps: CartesianLimits | None = None) -> Move:
+        """Plan, sample on the grid, check in actuator space; time-scale and re-plan if needed.
+
+        With ``caps`` (the Cartesian feed caps), a move that keeps clear of the actuator limits
+        is also sped up towards them (up to the caps), so that the conservative derivation of
+        :func:`line_limits` does not cost time. Returns the fastest move that passed.
+        """
+        passed: Move | None = None
+        for _ in range(_SCALE_ATTEMPTS):
+            move = build(limits)
+            states = move.states(np.arange(move.start, move.end + 1))
+            factor = self._time_scale_needed(states)
+            if factor > 1.0:
+                if passed is not None:
+                    break
+                limits = limits.time_scaled(factor * _SCALE_MARGIN)
+                continue
+            if guard:
+                verdict = check_positions(self._machine, self._guard, states.p)
+                if not verdict.ok:
+                    if passed is not None:
+                        break
+                    raise PlanningError(f'the motion from the current state would leave the '
+                                        f'allowed region: {verdict.reason}')
+            passed = move
+            if caps is None or factor > 1.0 / _SPEED_UP_MIN:
+                break
+            faster = limits.time_scaled(factor * _SCALE_MARGIN).capped(caps)
+            if faster.velocity <= limits.velocity * _SPEED_UP_MIN and \
+                    faster.acceleration <= limits.acceleration * _SPEED_UP_MIN:
+                break
+            limits = faster
+        if passed is None:
+            raise PlanningError('no trajectory within the actuator limits from the current state')
+        return passed
+
+    def _line_move(self, start: int, origin: FloatArray, target: FloatArray, speed: float,
+                   accel: float) -> Move:
+        """1-DoF Ruckig along origin -> target from (0, speed, accel) to the target at rest.
+
+        Tightened to the actuator limits at full speed first, then slowed by the speed factor
+        (velocity only, so that braking stays as quick as the machine allows).
+        """
+        displacement = target - origin
+        length = float(np.linalg.norm(displacement))
+        direction = displacement / length
+        factor = self.speed_factor
+        machine = self._machine
+
+        def build(scaled: CartesianLimits) -> Move:
+            trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, np.array([length]))
+            return Move(start, origin.copy(), direction[:, np.newaxis], trajectory,
+                        np.asarray(target, dtype=np.float64).copy(), scaled, self._dt)
+        at_rest = speed == 0.0 and accel == 0.0
+        full = max(factor, 1.0)
+        caps = CartesianLimits(full * machine.max_feed_velocity, machine.max_feed_acceleration,
+                               machine.max_feed_jerk)
+        fastest = self._verified(build, line_limits(machine, origin, target, full, abs(speed)),
+                                 guard=not at_rest, caps=caps)
+        if factor >= 1.0:
+            return fastest
+        slowed = replace(fastest.limits, velocity=fastest.limits.velocity * factor)
+        return self._verified(build, slowed, guard=not at_rest)
+
+    def _time_scale_needed(self, states: States) -> float:
+        """The time scaling c that brings the worst sample exactly to its limit (<= 1: within).
+
+        Raises PlanningError when a sample has no inverse kinematics.
+        """
+        try:
+            _, rho_v, rho_a, rho_j = actuator_derivatives(states.p, states.v, states.a, states.j,
+                                                          self._machine.leg_length)
+        except KinematicsError as error:
+            raise PlanningError(f'the motion leaves the reachable space: {error}') from None
+        machine = self._machine
+        velocity = float(np.max(np.abs(rho_v) / machine.max_actuator_velocity))
+        acceleration = float(np.max(np.abs(rho_a) / machine.max_actuator_acceleration))
+        jerk = float(np.max(np.abs(rho_j) / machine.max_actuator_jerk)) / (
+            1.0 + self._settings.jerk_tolerance)
+        return max(velocity, math.sqrt(acceleration), jerk ** (1.0 / 3.0))
+
+    def _brake(self, start: int, keep_queue: bool) -> None:
+        """Replace the plan from ``start`` on with a jerk-limited stop on the path."""
+        state = self._state_at(start)
+        targets = self._pending_targets(start)
+        velocity, acceleration = state.v[0], state.a[0]
+        speed = float(np.linalg.norm(velocity))
+        if speed <= _AT_REST and np.linalg.norm(acceleration) <= _AT_REST:
+            self._finish_at(start, state.p[0])
+            self._queue = deque(targets if keep_queue else [])
+            return
+        try:
+            move = self._line_brake(start, state, targets[0])
+        except PlanningError:
+            move = None
+        if move is None:
+            try:
+                move = self._free_move(start, state, None)
+            except PlanningError:
+                # Fall back to the verified plan: stop at the end of the moves already started.
+                self._moves = [m for m in self._moves if m.start <= start]
+                self._queue = deque(targets[1:] if keep_queue else [])
+                return
+        self._moves = [move]
+        self._queue = deque(targets if keep_queue else [])
+        self._next = start
+
+    def _line_brake(self, start: int, state: States, target: FloatArray) -> Move | None:
+        """Brake along the current line, or stop at its target if that comes first; None when
+        the state is not on a line."""
+        origin, velocity, acceleration = state.p[0], state.v[0], state.a[0]
+        speed = float(np.linalg.norm(velocity))
+        direction = velocity / speed
+        accel = float(acceleration @ direction)
+        if np.linalg.norm(acceleration - accel * direction) > _COLLINEAR * (1.0 + abs(accel)):
+            return None
+        remaining = float((target - origin) @ direction)
+        if remaining <= 0.0 or np.linalg.norm(target - origin - remaining * direction) > 1e-9:
+            return None
+        limits = line_limits(self._machine, origin, target, max(self.speed_factor, 1.0), speed)
+
+        def build(scaled: CartesianLimits) -> Move:
+            trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, None)
+            if trajectory.at_time(trajectory.duration)[0][0] > remaining:
+                trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, np.array([remaining]))
+            return Move(start, origin.copy(), direction[:, np.newaxis], trajectory,
+                        target.copy(), scaled, self._dt)
+        return self._verified(build, limits, guard=True)
+
+    # --- the path queue -----------------------------------------------------------------------
+    def _extend(self, until: int) -> None:
+        """Plan queued segments early enough that their overlap lies ahead of ``until``."""
+        while self._queue and not self._holding:
+            last = self._moves[-1]
+            if last.end - last.decel_samples > until + 1:
+                return
+            target = self._next_chord(last.final)
+            if target is None:
+                return
+            self._append_segment(last, target)
+
+    def _next_chord(self, origin: FloatArray) -> FloatArray | None:
+        """Pop the next target, merging following vertices that stay within half the junction
+        tolerance of the chord (and keep moving forward along it)."""
+        while self._queue and np.linalg.norm(self._queue[0] - origin) < _MIN_SEGMENT:
+            self._queue.popleft()
+        if not self._queue:
+            return None
+        end = self._queue.popleft()
+        passed: list[FloatArray] = []
+        half_tolerance = 0.5 * self._settings.junction_tolerance
+        while self._queue and len(passed) < _MERGE_LOOKAHEAD and not self._settings.exact_stop:
+            candidate = self._queue[0]
+            chord = candidate - origin
+            length = float(np.linalg.norm(chord))
+            if length < _MIN_SEGMENT:
+                break
+            vertices = np.array(passed + [end])
+            along = (vertices - origin) @ (chord / length)
+            forward = np.all(np.diff(np.concatenate([[0.0], along, [length]])) > 0.0)
+            if not forward or np.max(_distance_to_segment(vertices, origin, candidate)) > half_tolerance:
+                break
+            passed.append(end)
+            end = self._queue.popleft()
+        if passed and not check_positions(self._machine, self._guard,
+                                          origin + np.linspace(0, 1, 17)[:, np.newaxis] * (end - origin)).ok:
+            # The chord would cut outside the allowed region: take the programmed vertex instead.
+            for vertex in reversed([end] + passed[1:]):
+                self._queue.appendleft(vertex)
+            end = passed[0]
+        return end
+
+    def _append_segment(self, last: Move, target: FloatArray) -> None:
+        """Plan the rest-to-rest segment last.final -> target and place it (blend or stop)."""
+        move = self._line_move(0, last.final, target, 0.0, 0.0)
+        self._moves.append(move.placed(self._blend_start(last, move)))
+
+    def _blend_start(self, last: Move, move: Move) -> int:
+        """The earliest start index of ``move`` whose overlap with ``last`` passes every check."""
+        if self._settings.exact_stop or not last.is_line:
+            return max(last.end, self._next)
+        earliest = max(self._next, last.start + 1, last.end - min(last.decel_samples, move.accel_samples))
+        if len(self._moves) >= 2:
+            earliest = max(earliest, self._moves[-2].end)
+        if earliest >= last.end:
+            return max(last.end, self._next)
+        if self._blend_ok(last, move, earliest):
+            return earliest
+        good, bad = last.end, earliest
+        for _ in range(_BLEND_BISECTIONS):
+            if good - bad <= 1:
+                break
+            middle = (good + bad) // 2
+            if self._blend_ok(last, move, middle):
+                good = middle
+            else:
+                bad = middle
+        return good
+
+    def _blend_ok(self, last: Move, move: Move, start: int) -> bool:
+        """Do the superposed samples from ``start`` to last.end keep every limit and tolerance?"""
+        placed = move.placed(start)
+        indices = np.arange(start, last.end + 1)
+        first, second = last.states(indices), placed.states(indices)
+        total = first + replace(second, p=second.p - placed.origin)
+        deviation = np.minimum(_distance_to_segment(total.p, last.origin, placed.origin),
+                               _distance_to_segment(total.p, placed.origin, placed.target))
+        if np.max(deviation) > 0.5 * self._settings.junction_tolerance:
+            return False
+        cap = max(last.limits.velocity, placed.limits.velocity), \
+            max(last.limits.acceleration, placed.limits.acceleration), \
+            max(last.limits.jerk, placed.limits.jerk) * (1.0 + self._settings.jerk_tolerance)
+        norms = (np.linalg.norm(total.v, axis=1), np.linalg.norm(total.a, axis=1),
+                 np.linalg.norm(total.j, axis=1))
+        if any(np.max(norm) > limit * (1.0 + 1e-9) for norm, limit in zip(norms, cap)):
+            return False
+        try:
+            if self._time_scale_needed(total) > 1.0:
+                return False
+        except PlanningError:
+            return False
+        return check_positions(self._machine, self._guard, total.p).ok
