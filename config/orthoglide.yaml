@@ -24,3 +24,16 @@
       min_parallel_margin: 0.05    # |det A| / L^3 (the cube reaches 0.0999 at a corner)
       cube_tolerance: 1.0e-6       # m
       segment_check_step: 0.001    # m
+    trajectory:
+      sample_period: 0.001         # s, 1 kHz reference
+      chunk_duration: 0.02         # s per published chunk (20 samples)
+      lead_time: 0.1               # s published ahead of the clock
+      stall_margin: 0.05           # s filled beyond the lead (timer stalls of ~50 ms measured)
+      replan_delay: 0.02           # s from a command to the first re-planned sample
+      exact_stop: false
+      feed_override: 1.0           # [0, 2], dynamic
+      junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners
+      max_path_segments: 10000
+      jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
+      stamp_tolerance: 5.0         # s
+      resync_tolerance: 1.0e-4     # m

@@ -132,7 +132,39 @@ MACHINE: tuple[ParameterSpec, ...] = (
 )
 
 # --- node groups: each node declares MACHINE plus its own group --------------------------------
-TRAJECTORY: tuple[ParameterSpec, ...] = ()
+TRAJECTORY: tuple[ParameterSpec, ...] = (
+    ParameterSpec('trajectory.sample_period', Kind.DOUBLE, 'Time between two samples of '
+                  'cartesian_reference', 's', minimum=0.0001, maximum=0.1, read_only=True),
+    ParameterSpec('trajectory.chunk_duration', Kind.DOUBLE, 'Time covered by one published '
+                  'chunk (rounded to whole samples)', 's', minimum=0.0, above=True, maximum=0.5),
+    ParameterSpec('trajectory.lead_time', Kind.DOUBLE, 'How far ahead of the clock the reference '
+                  'is always published; also how far back a re-plan may replace samples', 's',
+                  minimum=0.005, maximum=2.0),
+    ParameterSpec('trajectory.stall_margin', Kind.DOUBLE, 'Extra horizon filled beyond the lead, '
+                  'so that a timer stall this long still leaves the lead published', 's',
+                  minimum=0.0, maximum=1.0),
+    ParameterSpec('trajectory.replan_delay', Kind.DOUBLE, 'Delay from a command (setpoint, hold, '
+                  'speed change) to the first re-planned sample', 's', minimum=0.0, maximum=1.0),
+    ParameterSpec('trajectory.exact_stop', Kind.BOOL, 'Stop at every corner of a path instead of '
+                  'blending it within junction_tolerance'),
+    ParameterSpec('trajectory.feed_override', Kind.DOUBLE, 'Feed override: scales the speed '
+                  '(above 1 only up to the actuator limits)', minimum=0.0, maximum=2.0),
+    ParameterSpec('trajectory.junction_tolerance', Kind.DOUBLE, 'Largest distance of the '
+                  'reference from a programmed path (merged vertices and corner blends)', 'm',
+                  minimum=0.0, above=True, maximum=0.01),
+    ParameterSpec('trajectory.max_path_segments', Kind.INTEGER, 'Most segments one Path message '
+                  'may hold', minimum=1, maximum=1000000),
+    ParameterSpec('trajectory.jerk_tolerance', Kind.DOUBLE, 'Allowed relative excess of an '
+                  'actuator jerk over its limit on a sample (velocity and acceleration have none)',
+                  minimum=0.0, maximum=1.0),
+    ParameterSpec('trajectory.stamp_tolerance', Kind.DOUBLE, 'A setpoint or path whose non-zero '
+                  'stamp is farther than this from the clock is refused', 's', minimum=0.0,
+                  above=True),
+    ParameterSpec('trajectory.resync_tolerance', Kind.DOUBLE, 'When idle, a measured tool '
+                  'position (FK of joint_states) farther than this from the reference '
+                  're-initialises the reference before the next move', 'm', minimum=0.0,
+                  maximum=0.1),
+)
 
 KINEMATICS: tuple[ParameterSpec, ...] = ()
 

@@ -51,7 +51,7 @@ _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
 _SPEED_UP_MIN = 1.01          # a move is sped up only when that gains at least 1 %
 _JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear acceleration
-_MERGE_LOOKAHEAD = 64         # most queued vertices merged into one chord
+_MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
 _BLEND_BISECTIONS = 12
@@ -196,7 +196,7 @@ class Move:
     @property
     def end(self) -> int:
         """First sample index at which the move is over (at its final state)."""
-        return self.start + int(math.ceil(self.duration / self.sample_period - 1e-9))
+        return self.start + int(math.ceil(self.duration / self.sample_period - 1e-6))
 
     @property
     def final(self) -> FloatArray:
@@ -223,12 +223,12 @@ class Move:
         dof = self.basis.shape[1]
         x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
         taus = (indices - self.start) * self.sample_period
-        duration = self.duration
-        final, _, _ = self.trajectory.at_time(duration)
-        for row, tau in enumerate(taus):
-            if tau <= 0.0:
+        end = self.end
+        final, _, _ = self.trajectory.at_time(self.duration)
+        for row, (index, tau) in enumerate(zip(indices, taus)):
+            if tau < 0.0:
                 continue
-            if tau >= duration:
+            if index >= end:     # the sample at rest: exactly the final state
                 x[row] = final
                 continue
             position, velocity, acceleration = self.trajectory.at_time(tau)
@@ -533,10 +533,10 @@ class Planner:
             self._finish_at(start, state.p[0])
             return
         # Moving with nothing left to reach (a target equal to where it is): brake to rest.
-        move = (self._move_from_state(start, state, targets[0]) if targets
+        self._queue = deque(targets)
+        move = (self._move_from_state(start, state, self._next_chord(state.p[0])) if targets
                 else self._free_move(start, state, None))
         self._moves = [move]
-        self._queue = deque(targets[1:])
         self._next = start
 
     def _finish_at(self, start: int, position: FloatArray) -> None:
