@@ -42,6 +42,7 @@ setup(
     entry_points={
         'console_scripts': [
             'orthoglide = orthoglide_ros.cli:main',
+            'trajectory_node = orthoglide_ros.nodes.trajectory:main',
         ],
     },
 )

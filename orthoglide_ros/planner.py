@@ -299,17 +299,24 @@ class Planner:
         self._next = 0                               # next sample index to produce
         self._feed_override = settings.feed_override
         self._speed_scale = 1.0
+        self._ended = False             # the last sample (at rest) of the moves has been produced
+        self.fault: str | None = None   # why a queued path was abandoned (cleared by a command)
 
     # --- configuration ------------------------------------------------------------------------
     @property
     def settings(self) -> PlannerSettings:
         return self._settings
 
-    def configure(self, settings: PlannerSettings) -> None:
-        """New settings for moves planned from now on (the sample period cannot change)."""
+    def configure(self, settings: PlannerSettings, guard: GuardLimits) -> None:
+        """New settings and guard thresholds for moves planned from now on.
+
+        The sample period cannot change; a new feed override is applied with
+        :meth:`set_feed_override`, not here.
+        """
         if settings.period_ns != self._settings.period_ns:
             raise PlanningError('the sample period cannot change while the planner runs')
-        self._settings = settings
+        self._settings = replace(settings, feed_override=self._feed_override)
+        self._guard = guard
 
     def reset(self, position: FloatArray) -> None:
         """Re-initialise the reference at rest at a measured ``position`` (m); only while idle."""
@@ -353,9 +360,9 @@ class Planner:
     def speed_factor(self) -> float:
         return self._feed_override * self._speed_scale
 
-    def remaining_time(self) -> float:
-        """Time until the planned moves end, s (segments still queued are not counted)."""
-        return max(0, self._moves[-1].end - self._next) * self._dt if self._moves else 0.0
+    def remaining_time(self, now: int) -> float:
+        """Time from sample ``now`` until the planned moves end, s (queued segments not counted)."""
+        return max(0, self._moves[-1].end - now) * self._dt if self._moves else 0.0
 
     # --- commands -----------------------------------------------------------------------------
     def move_to(self, target: FloatArray, at: int) -> None:
@@ -379,8 +386,9 @@ class Planner:
         self._validate_polyline(np.vstack([origin, targets]))
         if self.speed_factor <= _MIN_SPEED_FACTOR:
             raise PlanningError('the speed factor (feed override x speed scale) is 0')
-        self._holding = self._hold_by_user = False
         self._replan(start, list(targets))
+        self._holding = self._hold_by_user = False
+        self.fault = None
 
     def hold(self, at: int) -> None:
         """Decelerate to rest on the path (jerk-limited); the queue is kept for resume()."""
@@ -423,7 +431,7 @@ class Planner:
 
         Returns None when there is nothing to send (idle, or held at rest).
         """
-        if not self._moves:
+        if not self._moves or self._ended:
             return None
         until = self._next + count - 1
         self._extend(until)
@@ -435,12 +443,20 @@ class Planner:
                                 time_from_start=(indices - self._next) * self._dt,
                                 positions=states.p, velocities=states.v, accelerations=states.a)
         self._next = last + 1
-        if chain_ends and last == self._moves[-1].end:
+        self._ended = chain_ends and last == self._moves[-1].end
+        self._prune()
+        return chunk
+
+    def advance(self, now: int) -> None:
+        """The clock is at sample ``now``: once the last sample sent is due, the motion is over.
+
+        Until then the motion can still be re-planned, held or stopped (its samples may still be
+        replaced), and the state stays 'moving'.
+        """
+        if self._ended and now >= self._next - 1:
             self._position = self._moves[-1].final
             self._moves = []
-        else:
-            self._prune()
-        return chunk
+            self._ended = False
 
     # --- internals ----------------------------------------------------------------------------
     def _start_index(self, at: int) -> int:
@@ -538,17 +554,30 @@ class Planner:
                 else self._free_move(start, state, None))
         self._moves = [move]
         self._next = start
+        self._ended = False
 
     def _finish_at(self, start: int, position: FloatArray) -> None:
-        """Nothing to do at rest: the chain ends at ``start`` (its samples there are at rest)."""
-        if self._moves:
-            self._moves = [m for m in self._moves if m.start <= start]
-            if self._moves and self._moves[-1].end > start:
-                return
-        self._moves = []
+        """At rest at ``start`` with nothing to do: the stream ends with a sample there.
+
+        Samples already produced after ``start`` are replaced by that one sample at rest, unless
+        the motion has already ended at rest by then.
+        """
         self._queue.clear()
-        self._position = position.copy()
-        self._next = max(self._next, start)
+        if not self._moves:
+            self._position = position.copy()
+            return
+        if self._ended and start >= self._moves[-1].end:
+            return
+        self._moves = [self._rest_move(start, position)]
+        self._next = min(self._next, start)
+        self._ended = False
+
+    def _rest_move(self, start: int, position: FloatArray) -> Move:
+        """A move of no duration: the reference stays at ``position`` from ``start`` on."""
+        limits = CartesianLimits(1.0, 1.0, 1.0)
+        trajectory = _ruckig(1, ([0.0], [0.0], [0.0]), limits, np.array([0.0]))
+        return Move(start, position.copy(), np.array([[1.0], [0.0], [0.0]]), trajectory,
+                    position.copy(), limits, self._dt)
 
     @staticmethod
     def _drop_reached(position: FloatArray, targets: list[FloatArray]) -> list[FloatArray]:
@@ -699,10 +728,13 @@ class Planner:
                 # Fall back to the verified plan: stop at the end of the moves already started.
                 self._moves = [m for m in self._moves if m.start <= start]
                 self._queue = deque(targets[1:] if keep_queue else [])
+                self._next = min(self._next, start)
+                self._ended = False
                 return
         self._moves = [move]
         self._queue = deque(targets if keep_queue else [])
         self._next = start
+        self._ended = False
 
     def _line_brake(self, start: int, state: States, target: FloatArray) -> Move | None:
         """Brake along the current line, or stop at its target if that comes first; None when
@@ -736,7 +768,12 @@ class Planner:
             target = self._next_chord(last.final)
             if target is None:
                 return
-            self._append_segment(last, target)
+            try:
+                self._append_segment(last, target)
+            except PlanningError as error:
+                # The motion so far is verified and ends at rest: end it there, say why.
+                self.fault = f'path abandoned at {target}: {error}'
+                self._queue.clear()
 
     def _next_chord(self, origin: FloatArray) -> FloatArray | None:
         """Pop the next target, merging following vertices that stay within half the junction

@@ -7,11 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orthoglide_ros.chunk import TrajectoryChunk
 from orthoglide_ros.guard import GuardLimits
-from orthoglide_ros.kinematics import actuator_derivatives
 from orthoglide_ros.machine import MachineDescription, load_machine, load_parameters
 from orthoglide_ros.planner import Planner, PlannerSettings, PlanningError
+from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
 
 MACHINE = load_machine()
 VALUES = load_parameters()
@@ -22,53 +21,21 @@ CHUNK = 20
 START = 1_000          # first sample index of every test motion
 
 
-class Stream:
-    """What a receiver holds: samples by absolute index, later chunks replacing from their start."""
-
-    def __init__(self) -> None:
-        self.p: dict[int, np.ndarray] = {}
-        self.v: dict[int, np.ndarray] = {}
-        self.a: dict[int, np.ndarray] = {}
-        self.chunks: list[TrajectoryChunk] = []
-
-    def add(self, chunk: TrajectoryChunk) -> None:
-        first = chunk.stamp_ns // SETTINGS.period_ns
-        assert chunk.stamp_ns == first * SETTINGS.period_ns, 'stamp off the sample grid'
-        assert np.all(np.diff(chunk.times_ns) == SETTINGS.period_ns), 'samples not at exact times'
-        if self.p:
-            last = max(self.p)
-            # Only a new motion after a sample at rest may leave a gap (the stream pauses).
-            at_rest = not np.any(self.v[last]) and not np.any(self.a[last])
-            assert first <= last + 1 or at_rest, 'gap between chunks during a motion'
-            for table in (self.p, self.v, self.a):
-                for index in [i for i in table if i >= first]:
-                    del table[index]
-        for offset in range(len(chunk)):
-            self.p[first + offset] = chunk.positions[offset]
-            self.v[first + offset] = chunk.velocities[offset]
-            self.a[first + offset] = chunk.accelerations[offset]
-        self.chunks.append(chunk)
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Sample indices and p, v, a; pauses at rest are closed up (nothing moves in them)."""
-        indices = np.array(sorted(self.p))
-        return (indices, np.array([self.p[i] for i in indices]), np.array([self.v[i] for i in indices]),
-                np.array([self.a[i] for i in indices]))
-
-
 def planner(machine: MachineDescription = MACHINE, **changes) -> Planner:
     result = Planner(machine, GUARD, replace(SETTINGS, **changes))
     result.reset(np.zeros(3))
     return result
 
 
-def drain(plan: Planner, stream: Stream | None = None, samples: int | None = None) -> Stream:
+def drain(plan: Planner, stream: ReferenceStream | None = None,
+          samples: int | None = None) -> ReferenceStream:
     """Sample chunks until the motion ends (or ``samples`` more have been produced)."""
-    stream = stream or Stream()
+    stream = stream or ReferenceStream(SETTINGS.period_ns)
     stop_at = None if samples is None else plan.next_index + samples
     while stop_at is None or plan.next_index < stop_at:
         chunk = plan.sample(CHUNK)
         if chunk is None:
+            plan.advance(plan.next_index)   # the clock reaches the last sample: motion over
             break
         stream.add(chunk)
     return stream
@@ -77,11 +44,7 @@ def drain(plan: Planner, stream: Stream | None = None, samples: int | None = Non
 def assert_limits(p: np.ndarray, v: np.ndarray, a: np.ndarray, machine: MachineDescription = MACHINE
                   ) -> tuple[float, float, float]:
     """Actuator v, a within limits on every sample; jerk (forward difference) within tolerance."""
-    j = np.vstack([np.diff(a, axis=0) / DT, np.zeros((1, 3))])
-    _, rho_v, rho_a, rho_j = actuator_derivatives(p, v, a, j, machine.leg_length)
-    ratios = (float(np.max(np.abs(rho_v) / machine.max_actuator_velocity)),
-              float(np.max(np.abs(rho_a) / machine.max_actuator_acceleration)),
-              float(np.max(np.abs(rho_j) / machine.max_actuator_jerk)))
+    ratios = actuator_ratios(machine, p, v, a, DT)
     assert ratios[0] <= 1.0 + 1e-9, f'actuator velocity at {ratios[0]:.6f} of its limit'
     assert ratios[1] <= 1.0 + 1e-9, f'actuator acceleration at {ratios[1]:.6f} of its limit'
     # The forward difference averages the jerk over a period; it may catch a little of a
@@ -93,26 +56,15 @@ def assert_limits(p: np.ndarray, v: np.ndarray, a: np.ndarray, machine: MachineD
 def assert_continuous(p: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
     """No jump in p, v or a: each step is what a bounded jerk allows."""
     jerk = 2.0 * MACHINE.max_feed_jerk * (1.0 + SETTINGS.jerk_tolerance)
-    dp = p[1:] - p[:-1] - v[:-1] * DT - a[:-1] * DT ** 2 / 2
-    dv = v[1:] - v[:-1] - a[:-1] * DT
-    da = a[1:] - a[:-1]
-    assert np.max(np.linalg.norm(dp, axis=1)) <= jerk * DT ** 3 / 6 + 1e-12, 'position jumps'
-    assert np.max(np.linalg.norm(dv, axis=1)) <= jerk * DT ** 2 / 2 + 1e-12, 'velocity jumps'
-    assert np.max(np.linalg.norm(da, axis=1)) <= jerk * DT + 1e-9, 'acceleration jumps'
+    dp, dv, da = jump_sizes(p, v, a, DT)
+    assert dp <= jerk * DT ** 3 / 6 + 1e-12, f'position jumps by {dp}'
+    assert dv <= jerk * DT ** 2 / 2 + 1e-12, f'velocity jumps by {dv}'
+    assert da <= jerk * DT + 1e-9, f'acceleration jumps by {da}'
 
 
 def assert_at_rest(p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray) -> None:
     assert np.allclose(p[-1], target, atol=1e-9), f'ends at {p[-1]}, not at {target}'
-    assert np.allclose(v[-1], 0.0, atol=1e-12) and np.allclose(a[-1], 0.0, atol=1e-9)
-
-
-def distance_to_polyline(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    best = np.full(len(points), np.inf)
-    for start, end in zip(vertices[:-1], vertices[1:]):
-        span = end - start
-        fraction = np.clip((points - start) @ span / (span @ span), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(points - start - np.outer(fraction, span), axis=1))
-    return best
+    assert not np.any(v[-1]) and not np.any(a[-1]), 'the last sample is not exactly at rest'
 
 
 def random_points(rng: np.random.Generator, count: int, margin: float = 0.002) -> np.ndarray:
@@ -411,3 +363,42 @@ def test_reset_is_refused_while_moving() -> None:
     plan.move_to(np.array([0.02, 0.0, 0.0]), START)
     with pytest.raises(PlanningError, match='moving'):
         plan.reset(np.zeros(3))
+
+
+def test_commands_still_act_on_a_motion_produced_but_not_yet_due() -> None:
+    """The whole motion has been sent (lead time ahead) but the clock has not reached its end."""
+    target = np.array([0.06, 0.06, 0.0])
+    plan = planner()
+    plan.move_to(target, START)
+    stream = ReferenceStream(SETTINGS.period_ns)
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    assert plan.state == 'moving'
+    plan.advance(plan.next_index - 50)          # 50 ms before the end is due
+    assert plan.state == 'moving'
+    plan.stop(plan.next_index - 40)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert plan.state == 'idle'
+    assert np.linalg.norm(p[-1] - target) > 1e-6, 'the stop came too late to shorten the motion'
+    assert not np.any(v[-1]) and not np.any(a[-1])
+    assert_continuous(p, v, a)
+    assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
+
+
+def test_a_hold_at_rest_replaces_the_rest_of_the_stream_with_one_sample_at_rest() -> None:
+    vertices = np.array([[0.03, 0.0, 0.0], [0.03, -0.1, 0.0]])
+    dry = planner(exact_stop=True)
+    dry.follow(vertices, START)
+    indices, p, v, _ = drain(dry).arrays()
+    corner = int(indices[np.argmin(np.linalg.norm(p - vertices[0], axis=1))])
+    assert not np.any(v[corner - START])
+    plan = planner(exact_stop=True)
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=corner - START + 60)
+    plan.hold(corner)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert np.allclose(p[-1], vertices[0]) and not np.any(v[-1]) and not np.any(a[-1])
+    assert max(stream.p) == corner, 'the samples after the corner were not replaced'
+    plan.resume(plan.next_index)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_at_rest(p, v, a, vertices[-1])

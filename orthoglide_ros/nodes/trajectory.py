@@ -1,0 +1,233 @@
+"""trajectory_node (node ``trajectory``): setpoints and paths in, cartesian_reference out.
+
+A thin shell around :class:`orthoglide_ros.planner.Planner`: it turns messages into planner
+commands at the sample index ``now + replan_delay``, publishes the planner's chunks until the
+reference is ``lead_time + stall_margin`` ahead of the clock, and reports the planner's state.
+The timer only decides how far ahead to fill; every sample comes from the planner at its exact
+time on the grid n * sample_period.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
+from rclpy.node import Node
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from .. import params
+from ..errors import KinematicsError, MessageError
+from ..guard import GuardLimits
+from ..kinematics import FloatArray, forward_kinematics
+from ..machine import JOINT_NAMES
+from ..planner import Planner, PlannerSettings, PlanningError
+from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, declare_machine,
+                     run)
+from .messages import cartesian_chunk_to_msg, time_to_ns
+
+_STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
+_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
+           'fault': Level.ERROR}
+
+
+def _point_text(point: FloatArray | None) -> str:
+    return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
+
+
+class TrajectoryNode(Node):
+    """Wires the planner to topics, services and a fill timer."""
+
+    def __init__(self) -> None:
+        super().__init__('trajectory')
+        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
+                                                      on_change=self._on_parameter)
+        settings = PlannerSettings.from_parameters(self._values)
+        self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
+                                settings)
+        self._period_ns = settings.period_ns
+        self._measured: FloatArray | None = None
+        self._refusal = ''          # reason of the last refusal
+        self._refused_now = False   # the next status says state=refused
+        self._reported: tuple[str, str] | None = None
+        self._resyncs = 0
+        self._status = StatusReporter(self, 'trajectory_status')
+        self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
+                                                COMMAND_QOS)
+        self.create_subscription(PointStamped, 'setpoint', self._on_setpoint, INPUT_QOS)
+        self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
+        self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
+        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
+        self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
+        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
+        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._fill)
+        self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
+        self.get_logger().info(
+            f'sampling every {settings.sample_period * 1e3:g} ms, '
+            f'{self._values["trajectory.lead_time"] * 1e3:g} ms ahead; waiting for joint_states')
+        self._report(force=True)
+
+    # --- time ---------------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _command_index(self) -> int:
+        """The first sample a command may change: now + replan_delay, on the sample grid."""
+        at_ns = self._now_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        return -(-at_ns // self._period_ns)
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _on_setpoint(self, msg: PointStamped) -> None:
+        self._command('setpoint', msg.header,
+                      lambda at: self._planner.move_to(np.array([msg.point.x, msg.point.y,
+                                                                 msg.point.z]), at))
+
+    def _on_path(self, msg: Path) -> None:
+        def follow(at: int) -> None:
+            for index, pose in enumerate(msg.poses):
+                if pose.header.frame_id not in ('', self._machine.frame_id):
+                    raise MessageError(f'pose {index}: frame_id must be {self._machine.frame_id!r}'
+                                       f' or empty, got {pose.header.frame_id!r}')
+            points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                               for p in msg.poses], dtype=np.float64).reshape(-1, 3)
+            self._planner.follow(points, at)
+        self._command('path', msg.header, follow)
+
+    def _on_speed_scale(self, msg: Float64) -> None:
+        self._act('speed_scale', lambda: self._planner.set_speed_scale(float(msg.data),
+                                                                       self._command_index()))
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        try:
+            if sorted(msg.name) != sorted(JOINT_NAMES) or len(msg.position) != len(msg.name):
+                raise MessageError(f'joint_states must name {", ".join(JOINT_NAMES)} with one '
+                                   f'position each, got {list(msg.name)} / {len(msg.position)}')
+            names = list(msg.name)
+            rho = np.array([msg.position[names.index(name)] for name in JOINT_NAMES])
+            self._measured = forward_kinematics(rho, self._machine.leg_length)
+        except (MessageError, KinematicsError) as error:
+            reason = f'joint_states: {error}'
+            if reason != self._refusal:
+                self._refuse(reason)
+            return
+        if not self._planner.ready:
+            self._planner.reset(self._measured)
+            self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
+            self._report()
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        self._values[name] = value
+        if name == 'trajectory.feed_override':
+            self._act('feed_override', lambda: self._planner.set_feed_override(
+                value, self._command_index()))
+        elif name.startswith(('trajectory.', 'guard.')):
+            self._planner.configure(PlannerSettings.from_parameters(self._values),
+                                    GuardLimits.from_parameters(self._machine, self._values))
+
+    def _service(self, action: Callable[[int], None], done: str
+                 ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
+        def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            try:
+                action(self._command_index())
+                response.success, response.message = True, done
+            except PlanningError as error:
+                response.success, response.message = False, str(error)
+            self._fill()
+            self._report()
+            return response
+        return serve
+
+    # --- acting on commands -------------------------------------------------------------------
+    def _command(self, what: str, header: Header, action: Callable[[int], None]) -> None:
+        """Check the header, re-synchronise if idle and off, then run the planner command."""
+        def checked() -> None:
+            if header.frame_id != self._machine.frame_id:
+                raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
+                                   f'got {header.frame_id!r}')
+            stamp = time_to_ns(header.stamp)
+            tolerance = self._values['trajectory.stamp_tolerance']
+            if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
+                raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
+                                   f'clock (tolerance {tolerance:g} s)')
+            self._resync_if_idle()
+            action(self._command_index())
+        self._act(what, checked)
+
+    def _act(self, what: str, action: Callable[[], None]) -> None:
+        try:
+            action()
+        except (PlanningError, MessageError) as error:
+            self._refuse(f'{what}: {error}')
+            return
+        self._fill()
+        self._report()
+
+    def _resync_if_idle(self) -> None:
+        """After a stop by the guard or the driver, start from where the machine really is.
+
+        Only once the last sample sent has been due for a lead time: until then the machine may
+        still be on its way to it, and the next motion continues from the reference instead.
+        """
+        if self._measured is None or self._planner.state != 'idle':
+            return
+        settled_ns = (self._planner.next_index * self._period_ns
+                      + int(self._values['trajectory.lead_time'] * 1e9))
+        if self._now_ns() < settled_ns:
+            return
+        offset = float(np.linalg.norm(self._measured - self._planner.position))
+        if offset > self._values['trajectory.resync_tolerance']:
+            self._planner.reset(self._measured)
+            self._resyncs += 1
+            self.get_logger().warning(f're-synchronised to the measured position '
+                                      f'{_point_text(self._measured)} m ({offset * 1e3:.3f} mm off)')
+
+    def _refuse(self, reason: str) -> None:
+        self._refusal = reason
+        self._refused_now = True
+        self.get_logger().warning(f'refused: {reason}')
+        self._report(force=True)
+
+    # --- output -------------------------------------------------------------------------------
+    def _fill(self) -> None:
+        """Publish chunks until the reference reaches now + lead_time + stall_margin."""
+        samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
+        now = self._now_ns()
+        self._planner.advance(now // self._period_ns)
+        horizon = now + int((self._values['trajectory.lead_time']
+                             + self._values['trajectory.stall_margin']) * 1e9)
+        while self._planner.next_index * self._period_ns <= horizon:
+            chunk = self._planner.sample(samples)
+            if chunk is None:
+                break
+            self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+        self._report()
+
+    def _report(self, force: bool = False) -> None:
+        planner = self._planner
+        state = 'refused' if self._refused_now else 'fault' if planner.fault else planner.state
+        key = (state, self._refusal)
+        if not force and key == self._reported:
+            return
+        self._reported = key
+        self._refused_now = False
+        reason = planner.fault if state == 'fault' else self._refusal
+        message = {'refused': reason, 'fault': reason,
+                   'idle': 'waiting for joint_states' if not planner.ready else 'at rest',
+                   'moving': 'moving', 'holding': 'holding'}[state]
+        self._status.publish(_LEVELS[state], message, {
+            'state': state,
+            'target': _point_text(planner.target),
+            'measured': _point_text(self._measured),
+            'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
+            'speed_factor': planner.speed_factor,
+            'resyncs': self._resyncs,
+            'reason': reason,
+        })
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(TrajectoryNode, args)
