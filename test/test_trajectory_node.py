@@ -5,7 +5,7 @@ and reads the reference stream the way a receiver does (docs/interfaces.md).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -15,6 +15,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -33,6 +34,10 @@ PERIOD = VALUES['trajectory.sample_period']
 PERIOD_NS = int(round(PERIOD * 1e9))
 FRAME = MACHINE.frame_id
 TIMEOUT = 30.0
+# The node's status QoS (transient local), with a deep history on this side so that no status
+# is lost when two follow each other closely.
+STATUS_HISTORY = QoSProfile(reliability=STATUS_QOS.reliability, durability=STATUS_QOS.durability,
+                            history=STATUS_QOS.history, depth=100)
 
 
 def point_text(point: np.ndarray) -> str:
@@ -56,6 +61,7 @@ class Rig:
     speed_scale: Any
     reference: Inbox
     status: Inbox
+    services: dict[str, Any] = field(default_factory=dict)
     matched: int = 0
 
     def publish_joints(self, position: np.ndarray) -> None:
@@ -133,7 +139,10 @@ class Rig:
         return self.stream()
 
     def trigger(self, service: str) -> Trigger.Response:
-        return self.client.call(Trigger, f'/trajectory/{service}', Trigger.Request(), TIMEOUT)
+        """Call ~/hold, ~/resume or ~/stop through a client discovered at start-up."""
+        future = self.services[service].call_async(Trigger.Request())
+        wait_until(future.done, TIMEOUT, f'the response of {service}')
+        return future.result()
 
     def set_parameter(self, name: str, value: float) -> Any:
         request = SetParameters.Request(parameters=[Parameter(
@@ -149,10 +158,13 @@ def start_rig(launcher: Launcher, client: RosClient, *ros_args: str, joints: boo
               path=client.publisher(Path, 'path', INPUT_QOS),
               speed_scale=client.publisher(Float64, 'speed_scale', INPUT_QOS),
               reference=client.subscribe(MultiDOFJointTrajectory, 'cartesian_reference', COMMAND_QOS),
-              status=client.subscribe(DiagnosticStatus, 'trajectory_status', STATUS_QOS))
+              status=client.subscribe(DiagnosticStatus, 'trajectory_status', STATUS_HISTORY))
     for publisher in (rig.joints, rig.setpoint, rig.path, rig.speed_scale):
         client.wait_for_subscribers(publisher, timeout=TIMEOUT)
     client.wait_for_publishers('cartesian_reference', timeout=TIMEOUT)
+    for service in ('hold', 'resume', 'stop'):
+        rig.services[service] = client.node.create_client(Trigger, f'/trajectory/{service}')
+        wait_until(rig.services[service].service_is_ready, TIMEOUT, f'service {service}')
     rig.wait_status('the node to start', state='idle')
     if joints:
         rig.publish_joints(np.zeros(3))
@@ -289,10 +301,12 @@ def test_invalid_input_is_refused_and_nothing_moves(launcher: Launcher, ros_clie
     for send, reason in REFUSALS:
         since = rig.mark()
         send(rig)
-        values = rig.wait_status(f'a refusal with {reason!r}', since=since, state='refused',
-                                 reason=reason)
+        # Every status after a refusal carries its reason; the first says state=refused (the
+        # node's keep-last-1 writer may replace it if another status follows within a round trip).
+        values = rig.wait_status(f'a refusal with {reason!r}', since=since, reason=reason)
         assert values['reason'].startswith(('setpoint: ', 'path: ', 'speed_scale: ', 'joint_states: '))
     assert not rig.reference.messages, 'a refused input moved the machine'
+    assert any(status_values(m)['state'] == 'refused' for m in rig.status.messages)
     # Still alive and still obeying: a valid setpoint moves, from where it was.
     target = np.array([0.01, 0.01, 0.0])
     rig.send_setpoint(target)
