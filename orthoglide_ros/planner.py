@@ -54,7 +54,9 @@ _JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear ac
 _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
-_BLEND_BISECTIONS = 12
+_BLEND_JERK_SHARE = 0.5       # jerk share of each path segment: two superposed stay within 1
+_BLEND_CANDIDATES = 9        # overlaps tried at a corner before refining by bisection
+_BLEND_BISECTIONS = 6
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
 
@@ -202,20 +204,6 @@ class Move:
     def final(self) -> FloatArray:
         position, _, _ = self.trajectory.at_time(self.duration)
         return self.origin + self.basis @ np.asarray(position)
-
-    def phase_samples(self, phases: slice) -> int:
-        """Samples spanned by some of the seven phases of a rest-to-rest 1-DoF profile."""
-        if not self.is_line:
-            return 0
-        return int(sum(self.trajectory.profiles[0][0].t[phases]) / self.sample_period)
-
-    @property
-    def accel_samples(self) -> int:
-        return self.phase_samples(slice(0, 3))
-
-    @property
-    def decel_samples(self) -> int:
-        return self.phase_samples(slice(4, 7))
 
     def states(self, indices: np.ndarray) -> States:
         """Absolute position and derivatives at sample ``indices`` (before start: at origin)."""
@@ -597,7 +585,8 @@ class Planner:
                          + np.linalg.norm(acceleration - accel * direction))
         if perpendicular > _COLLINEAR * scale:
             return self._free_move(start, state, target)
-        return self._line_move(start, origin, target, speed, accel)
+        return self._line_move(start, origin, target, speed, accel,
+                               blended=bool(self._queue) and not self._settings.exact_stop)
 
     def _free_move(self, start: int, state: States, target: FloatArray | None) -> Move:
         """3-DoF Ruckig from (p, v, a) to ``target`` at rest, or braking to rest when None.
@@ -626,18 +615,21 @@ class Planner:
         return self._verified(build, limits, guard=True)
 
     def _verified(self, build: Callable[[CartesianLimits], Move], limits: CartesianLimits,
-                  guard: bool, caps: CartesianLimits | None = None) -> Move:
+                  guard: bool, caps: CartesianLimits | None = None, jerk_share: float = 1.0
+                  ) -> Move:
         """Plan, sample on the grid, check in actuator space; time-scale and re-plan if needed.
 
         With ``caps`` (the Cartesian feed caps), a move that keeps clear of the actuator limits
         is also sped up towards them (up to the caps), so that the conservative derivation of
-        :func:`line_limits` does not cost time. Returns the fastest move that passed.
+        :func:`line_limits` does not cost time. ``jerk_share`` keeps the actuator jerk within
+        that share of its limit (a blended segment leaves the rest to its neighbour). Returns
+        the fastest move that passed.
         """
         passed: Move | None = None
         for _ in range(_SCALE_ATTEMPTS):
             move = build(limits)
             states = move.states(np.arange(move.start, move.end + 1))
-            factor = self._time_scale_needed(states)
+            factor = self._time_scale_needed(states, jerk_share)
             if factor > 1.0:
                 if passed is not None:
                     break
@@ -663,11 +655,13 @@ class Planner:
         return passed
 
     def _line_move(self, start: int, origin: FloatArray, target: FloatArray, speed: float,
-                   accel: float) -> Move:
+                   accel: float, blended: bool = False) -> Move:
         """1-DoF Ruckig along origin -> target from (0, speed, accel) to the target at rest.
 
         Tightened to the actuator limits at full speed first, then slowed by the speed factor
-        (velocity only, so that braking stays as quick as the machine allows).
+        (velocity only, so that braking stays as quick as the machine allows). A ``blended``
+        segment (one of a path that may overlap its neighbours) gets half the jerk: where two
+        superposed jerk phases add up, they stay within the limit.
         """
         displacement = target - origin
         length = float(np.linalg.norm(displacement))
@@ -683,15 +677,19 @@ class Planner:
         full = max(factor, 1.0)
         caps = CartesianLimits(full * machine.max_feed_velocity, machine.max_feed_acceleration,
                                machine.max_feed_jerk)
-        fastest = self._verified(build, line_limits(machine, origin, target, full, abs(speed)),
-                                 guard=not at_rest, caps=caps)
+        share = _BLEND_JERK_SHARE if blended else 1.0
+        derived = line_limits(machine, origin, target, full, abs(speed))
+        fastest = self._verified(build, replace(derived, jerk=derived.jerk * share),
+                                 guard=not at_rest, caps=replace(caps, jerk=caps.jerk * share),
+                                 jerk_share=share)
         if factor >= 1.0:
             return fastest
         slowed = replace(fastest.limits, velocity=fastest.limits.velocity * factor)
-        return self._verified(build, slowed, guard=not at_rest)
+        return self._verified(build, slowed, guard=not at_rest, jerk_share=share)
 
-    def _time_scale_needed(self, states: States) -> float:
-        """The time scaling c that brings the worst sample exactly to its limit (<= 1: within).
+    def _time_scale_needed(self, states: States, jerk_share: float = 1.0) -> float:
+        """The time scaling c that brings the worst sample exactly to its limit (<= 1: within);
+        the jerk limit counts as ``jerk_share`` of the actuators' (with the tolerance).
 
         Raises PlanningError when a sample has no inverse kinematics.
         """
@@ -704,7 +702,7 @@ class Planner:
         velocity = float(np.max(np.abs(rho_v) / machine.max_actuator_velocity))
         acceleration = float(np.max(np.abs(rho_a) / machine.max_actuator_acceleration))
         jerk = float(np.max(np.abs(rho_j) / machine.max_actuator_jerk)) / (
-            1.0 + self._settings.jerk_tolerance)
+            jerk_share * (1.0 + self._settings.jerk_tolerance))
         return max(velocity, math.sqrt(acceleration), jerk ** (1.0 / 3.0))
 
     def _brake(self, start: int, keep_queue: bool) -> None:
@@ -763,7 +761,8 @@ class Planner:
         """Plan queued segments early enough that their overlap lies ahead of ``until``."""
         while self._queue and not self._holding:
             last = self._moves[-1]
-            if last.end - last.decel_samples > until + 1:
+            # The next segment may start as early as half-way through this one.
+            if last.end - (last.end - last.start) // 2 > until + 1:
                 return
             target = self._next_chord(last.final)
             if target is None:
@@ -808,23 +807,37 @@ class Planner:
 
     def _append_segment(self, last: Move, target: FloatArray) -> None:
         """Plan the rest-to-rest segment last.final -> target and place it (blend or stop)."""
-        move = self._line_move(0, last.final, target, 0.0, 0.0)
+        move = self._line_move(0, last.final, target, 0.0, 0.0,
+                               blended=not self._settings.exact_stop)
         self._moves.append(move.placed(self._blend_start(last, move)))
 
     def _blend_start(self, last: Move, move: Move) -> int:
-        """The earliest start index of ``move`` whose overlap with ``last`` passes every check."""
+        """The earliest start index of ``move`` whose overlap with ``last`` passes every check.
+
+        Feasibility is not monotonic in the overlap: a full overlap of the deceleration with
+        the acceleration phase cancels their jerks, a partial one adds them. So candidates are
+        scanned from the longest overlap down, then the first feasible one is refined by
+        bisection towards the infeasible longer overlap before it.
+        """
         if self._settings.exact_stop or not last.is_line:
             return max(last.end, self._next)
-        earliest = max(self._next, last.start + 1, last.end - min(last.decel_samples, move.accel_samples))
+        # At most half of either move overlaps: beyond, a third move would be needed to stay on
+        # the path's speed, and the last move's braking would no longer end on its own line.
+        half = min(last.end - last.start, move.end - move.start) // 2
+        earliest = max(self._next, last.start + 1, last.end - half)
         if len(self._moves) >= 2:
             earliest = max(earliest, self._moves[-2].end)
         if earliest >= last.end:
             return max(last.end, self._next)
-        if self._blend_ok(last, move, earliest):
-            return earliest
-        good, bad = last.end, earliest
+        candidates = np.unique(np.linspace(earliest, last.end, _BLEND_CANDIDATES).astype(int))
+        bad = None
+        for good in candidates:
+            if good == last.end or self._blend_ok(last, move, int(good)):
+                break
+            bad = int(good)
+        good = int(good)
         for _ in range(_BLEND_BISECTIONS):
-            if good - bad <= 1:
+            if bad is None or good - bad <= 1:
                 break
             middle = (good + bad) // 2
             if self._blend_ok(last, move, middle):
@@ -843,9 +856,9 @@ class Planner:
                                _distance_to_segment(total.p, placed.origin, placed.target))
         if np.max(deviation) > 0.5 * self._settings.junction_tolerance:
             return False
-        cap = max(last.limits.velocity, placed.limits.velocity), \
-            max(last.limits.acceleration, placed.limits.acceleration), \
-            max(last.limits.jerk, placed.limits.jerk) * (1.0 + self._settings.jerk_tolerance)
+        machine = self._machine
+        cap = (max(last.limits.velocity, placed.limits.velocity), machine.max_feed_acceleration,
+               machine.max_feed_jerk * (1.0 + self._settings.jerk_tolerance))
         norms = (np.linalg.norm(total.v, axis=1), np.linalg.norm(total.a, axis=1),
                  np.linalg.norm(total.j, axis=1))
         if any(np.max(norm) > limit * (1.0 + 1e-9) for norm, limit in zip(norms, cap)):
