@@ -12,6 +12,7 @@ On a fixed set of random rest-to-rest moves in the workspace cube:
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -152,6 +153,9 @@ def main() -> str:
     ours, naive, bound = np.array(ours), np.array(naive), np.array(bound)
     worst_ours, worst_naive = np.max(ours_ratios, axis=0), np.max(naive_ratios, axis=0)
     motion, cpu = _path_throughput(planner)
+    stopping = Planner(machine, GuardLimits.from_parameters(machine, values),
+                       dataclasses.replace(settings, exact_stop=True))
+    motion_stopping, _ = _path_throughput(stopping)
     ruckig_1, ruckig_3 = _ruckig_calculation_us(1), _ruckig_calculation_us(3)
 
     moves = table(['planner', 'total move time s', 'mean move s', 'vs ours', 'vs TOPP-RA bound',
@@ -174,6 +178,8 @@ def main() -> str:
         ['Ruckig calculate, 1 DoF, p50 (us)', ruckig_1],
         ['Ruckig calculate, 3 DoF, p50 (us)', ruckig_3],
         [f'{PATH_SEGMENTS}-segment circle: motion time (s)', motion],
+        [f'{PATH_SEGMENTS}-segment circle with exact_stop: motion time (s)', motion_stopping],
+        ['exact stop / blended (merged chords + corner blends)', motion_stopping / motion],
         [f'{PATH_SEGMENTS}-segment circle: CPU to plan and sample it (s)', cpu],
         ['CPU / motion time (must stay < 1)', cpu / motion],
     ])
