@@ -24,3 +24,7 @@ class WorkspaceError(OrthoglideError):
 
 class MessageError(OrthoglideError):
     """An incoming message is malformed (wrong names, lengths, frame, NaN, stamps)."""
+
+
+class PlanningError(OrthoglideError):
+    """A target or path is refused, or no motion within the limits exists; the message says why."""

@@ -2,28 +2,25 @@
 
 Method (docs/planning.md):
 
-- A straight segment A -> B is a 1-DoF Ruckig trajectory sigma(t) along its unit direction u,
-  p = A + sigma u: exactly straight. Its Cartesian limits (V, A, J) are derived per segment from
-  the exact IK derivatives along the line (seed eq. 4b): with g = d rho / ds, h = d^2 rho / ds^2
-  and k = d^3 rho / ds^3 (maxima of |.| over points of the segment, per actuator),
-  rho_dot = g sigma_dot, rho_ddot = g sigma_ddot + h sigma_dot^2 and
-  rho_dddot = g sigma_dddot + 3 h sigma_dot sigma_ddot + k sigma_dot^3, so
-  G V <= v_max, G A + H V^2 <= a_max and G J + 3 H V A + K V^3 <= j_max.
-- Every trajectory is then sampled on the output grid and checked in actuator space through
+- Each straight segment is a 1-DoF Ruckig move along its line with Cartesian limits derived from
+  the exact IK derivatives along it (:mod:`orthoglide_ros.moves`, seed eq. 4b).
+- Every move is then sampled on the output grid and checked in actuator space through
   :func:`~orthoglide_ros.kinematics.actuator_derivatives`; when a sample exceeds a limit the
   move is time-scaled (V/c, A/c^2, J/c^3, which divides rho_dot by c, rho_ddot by c^2 and
-  rho_dddot by c^3) and planned again. Nothing is emitted that has not passed this check and the
-  guard rules (:mod:`orthoglide_ros.guard`).
+  rho_dddot by c^3) and planned again, and a move that keeps clear of the limits is sped up the
+  same way. Nothing is emitted that has not passed this check and the guard rules
+  (:mod:`orthoglide_ros.guard`).
 - A path is a queue of segments. Consecutive nearly collinear segments are merged into one
   chord (look-ahead over the queue); at a corner the next rest-to-rest segment starts before the
   previous one has stopped and the two are superposed (p = p_k + p_{k+1} - corner): position,
-  velocity and acceleration stay continuous, and the overlap is the longest that keeps the blend
-  within the junction tolerance, the limits and the guard rules (bisection). ``exact_stop``
-  disables the overlap.
+  velocity and acceleration stay continuous, and the overlap is the longest found that keeps
+  the blend within the junction tolerance, the limits and the guard rules. Path segments are
+  planned with half the jerk so that two superposed jerk phases stay within the limit.
+  ``exact_stop`` disables the overlap (and the merging).
 - A re-plan (new target, hold, resume, stop, speed factor) starts from the reference state at an
   index on the sample grid: 1-DoF along the line when that state is collinear with the new
   direction (still exactly straight), otherwise 3-DoF Ruckig from (p, v, a) (continuous, but not
-  straight).
+  straight; checked by the guard rules on every sample).
 
 Times are integer sample indices n on an absolute grid: sample n is executed at
 n * sample_period (ns since the clock's epoch).
@@ -33,36 +30,28 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from .chunk import TrajectoryChunk
-from .errors import KinematicsError, OrthoglideError
+from .errors import KinematicsError, PlanningError
 from .guard import GuardLimits, check_positions
 from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
+from .moves import CartesianLimits, Move, States, distance_to_segment, line_limits, ruckig_trajectory
 
-_LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
-_CENTRIPETAL_SHARE = 0.5      # at most this share of a_max goes to h sigma_dot^2
-_JERK_SHARE = 0.5             # the jerk left for sigma_dddot must be at least this share of G J
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
 _SPEED_UP_MIN = 1.01          # a move is sped up only when that gains at least 1 %
-_JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear acceleration
 _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
 _BLEND_JERK_SHARE = 0.5       # jerk share of each path segment: two superposed stay within 1
-_BLEND_CANDIDATES = 9        # overlaps tried at a corner before refining by bisection
-_BLEND_BISECTIONS = 6
+_BLEND_CANDIDATES = 9         # overlaps tried at a corner before refining by bisection
+_BLEND_BISECTIONS = 6         # refinements of the overlap after the scan
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
-
-
-class PlanningError(OrthoglideError):
-    """A target or path is refused, or no motion within the limits exists; says why."""
 
 
 @dataclass(frozen=True)
@@ -90,178 +79,6 @@ class PlannerSettings:
     @property
     def period_ns(self) -> int:
         return int(round(self.sample_period * 1e9))
-
-
-@dataclass(frozen=True)
-class CartesianLimits:
-    """Limits Ruckig plans with along a line (or per axis for a 3-DoF move): m/s, m/s^2, m/s^3."""
-
-    velocity: float
-    acceleration: float
-    jerk: float
-
-    def capped(self, caps: 'CartesianLimits') -> 'CartesianLimits':
-        return CartesianLimits(min(self.velocity, caps.velocity),
-                               min(self.acceleration, caps.acceleration), min(self.jerk, caps.jerk))
-
-    def time_scaled(self, factor: float) -> 'CartesianLimits':
-        """The limits of the same motion run ``factor`` times slower."""
-        return CartesianLimits(self.velocity / factor, self.acceleration / factor ** 2,
-                               self.jerk / factor ** 3)
-
-
-@dataclass(frozen=True)
-class States:
-    """Sampled positions, velocities, accelerations and jerks, each (N, 3)."""
-
-    p: FloatArray
-    v: FloatArray
-    a: FloatArray
-    j: FloatArray
-
-    def __add__(self, other: 'States') -> 'States':
-        return States(self.p + other.p, self.v + other.v, self.a + other.a, self.j + other.j)
-
-
-def _per_actuator_max(values: FloatArray) -> FloatArray:
-    return np.max(np.abs(values), axis=0)
-
-
-def _safe_ratio(numerator: FloatArray, denominator: FloatArray) -> FloatArray:
-    """numerator / denominator with +inf where the denominator is 0 (no constraint)."""
-    out = np.full(np.broadcast(numerator, denominator).shape, np.inf)
-    np.divide(numerator, denominator, out=out, where=denominator > 0.0)
-    return out
-
-
-def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
-                speed_factor: float, speed_floor: float = 0.0) -> CartesianLimits:
-    """Cartesian limits for the straight segment start -> end under the actuator limits.
-
-    ``speed_factor`` (feed override x speed scale) scales the velocity: below 1 it slows the
-    move; above 1 it only raises the Cartesian feed cap, never past the actuator bound.
-    ``speed_floor`` (m/s) is a speed the move may already have (a re-plan from a moving state):
-    the centripetal budget is reserved for it as well.
-    """
-    displacement = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
-    length = float(np.linalg.norm(displacement))
-    direction = displacement / length
-    points = start + np.linspace(0.0, 1.0, _LIMIT_POINTS)[:, np.newaxis] * displacement
-    units = np.broadcast_to(direction, points.shape)
-    zeros = np.zeros_like(points)
-    _, g, h, k = actuator_derivatives(points, units, zeros, zeros, machine.leg_length)
-    big_g, big_h, big_k = _per_actuator_max(g), _per_actuator_max(h), _per_actuator_max(k)
-    v_max, a_max, j_max = (machine.max_actuator_velocity, machine.max_actuator_acceleration,
-                           machine.max_actuator_jerk)
-    v_actuators = float(np.min(_safe_ratio(v_max, big_g)))
-    velocity = min(v_actuators, speed_factor * min(v_actuators, machine.max_feed_velocity))
-    velocity = min(velocity, float(np.min(np.sqrt(_safe_ratio(_CENTRIPETAL_SHARE * a_max, big_h)))))
-    free_jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(j_max, big_g))))
-    while True:
-        reserved = max(velocity, speed_floor)
-        acceleration = min(machine.max_feed_acceleration, float(np.min(
-            _safe_ratio(a_max - big_h * reserved ** 2, big_g))))
-        jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(
-            j_max - 3.0 * big_h * reserved * acceleration - big_k * reserved ** 3, big_g))))
-        if jerk >= _JERK_SHARE * free_jerk and acceleration > 0.0:
-            return CartesianLimits(velocity, acceleration, jerk)
-        # Too little jerk left for the path itself: trade speed and acceleration for it.
-        velocity *= 0.9
-        speed_floor *= 0.9
-
-
-@dataclass(frozen=True)
-class Move:
-    """One Ruckig trajectory placed on the sample grid.
-
-    Position at local time tau = (n - start) * dt is origin + basis @ x(tau), with x the Ruckig
-    state (1 DoF along a line, basis = u as a 3x1 column; or 3 DoF, basis = identity).
-    ``target`` is the queued point this move heads for (re-queued when the move is re-planned).
-    """
-
-    start: int
-    origin: FloatArray
-    basis: FloatArray
-    trajectory: Trajectory
-    target: FloatArray
-    limits: CartesianLimits
-    sample_period: float
-
-    @property
-    def is_line(self) -> bool:
-        return self.basis.shape[1] == 1
-
-    @property
-    def duration(self) -> float:
-        return float(self.trajectory.duration)
-
-    @property
-    def end(self) -> int:
-        """First sample index at which the move is over (at its final state)."""
-        return self.start + int(math.ceil(self.duration / self.sample_period - 1e-6))
-
-    @property
-    def final(self) -> FloatArray:
-        position, _, _ = self.trajectory.at_time(self.duration)
-        return self.origin + self.basis @ np.asarray(position)
-
-    def states(self, indices: np.ndarray) -> States:
-        """Absolute position and derivatives at sample ``indices`` (before start: at origin)."""
-        count = len(indices)
-        dof = self.basis.shape[1]
-        x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
-        taus = (indices - self.start) * self.sample_period
-        end = self.end
-        final, _, _ = self.trajectory.at_time(self.duration)
-        for row, (index, tau) in enumerate(zip(indices, taus)):
-            if tau < 0.0:
-                continue
-            if index >= end:     # the sample at rest: exactly the final state
-                x[row] = final
-                continue
-            position, velocity, acceleration = self.trajectory.at_time(tau)
-            ahead = self.trajectory.at_time(tau + _JERK_STEP)[2]
-            x[row], xd[row], xdd[row] = position, velocity, acceleration
-            xddd[row] = (np.asarray(ahead) - acceleration) / _JERK_STEP
-        basis_t = self.basis.T
-        return States(self.origin + x @ basis_t, xd @ basis_t, xdd @ basis_t, xddd @ basis_t)
-
-    def placed(self, start: int) -> 'Move':
-        return replace(self, start=start)
-
-
-def _ruckig(dofs: int, current: Sequence[FloatArray], limits: CartesianLimits,
-            target: FloatArray | None) -> Trajectory:
-    """Offline Ruckig calculation; ``target`` None brakes to rest (velocity interface)."""
-    parameters = InputParameter(dofs)
-    parameters.current_position, parameters.current_velocity, parameters.current_acceleration = (
-        [float(x) for x in values] for values in current)
-    parameters.max_velocity = [limits.velocity] * dofs
-    parameters.max_acceleration = [limits.acceleration] * dofs
-    parameters.max_jerk = [limits.jerk] * dofs
-    parameters.synchronization = Synchronization.Phase
-    if target is None:
-        parameters.control_interface = ControlInterface.Velocity
-        parameters.target_velocity = [0.0] * dofs
-    else:
-        parameters.target_position = [float(x) for x in target]
-    trajectory = Trajectory(dofs)
-    try:
-        result = Ruckig(dofs).calculate(parameters, trajectory)
-    except RuntimeError as error:
-        raise PlanningError(f'Ruckig rejected the input: {str(error).splitlines()[0]}') from None
-    if result not in (Result.Working, Result.Finished):
-        raise PlanningError(f'Ruckig found no trajectory ({result.name})')
-    return trajectory
-
-
-def _distance_to_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
-    """Distance of each point (N, 3) to the segment start-end, m."""
-    span = end - start
-    length2 = float(span @ span)
-    fraction = np.clip((points - start) @ span / length2, 0.0, 1.0) if length2 > 0 else 0.0
-    closest = start + np.multiply.outer(fraction, span)
-    return np.linalg.norm(points - closest, axis=-1)
 
 
 class Planner:
@@ -563,7 +380,7 @@ class Planner:
     def _rest_move(self, start: int, position: FloatArray) -> Move:
         """A move of no duration: the reference stays at ``position`` from ``start`` on."""
         limits = CartesianLimits(1.0, 1.0, 1.0)
-        trajectory = _ruckig(1, ([0.0], [0.0], [0.0]), limits, np.array([0.0]))
+        trajectory = ruckig_trajectory(1, ([0.0], [0.0], [0.0]), limits, np.array([0.0]))
         return Move(start, position.copy(), np.array([[1.0], [0.0], [0.0]]), trajectory,
                     position.copy(), limits, self._dt)
 
@@ -609,7 +426,7 @@ class Planner:
         goal = None if target is None else target - origin
 
         def build(scaled: CartesianLimits) -> Move:
-            trajectory = _ruckig(3, (np.zeros(3), velocity, state.a[0]), scaled, goal)
+            trajectory = ruckig_trajectory(3, (np.zeros(3), velocity, state.a[0]), scaled, goal)
             return Move(start, origin.copy(), np.eye(3), trajectory,
                         (origin if target is None else target).copy(), scaled, self._dt)
         return self._verified(build, limits, guard=True)
@@ -670,7 +487,7 @@ class Planner:
         machine = self._machine
 
         def build(scaled: CartesianLimits) -> Move:
-            trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, np.array([length]))
+            trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), scaled, np.array([length]))
             return Move(start, origin.copy(), direction[:, np.newaxis], trajectory,
                         np.asarray(target, dtype=np.float64).copy(), scaled, self._dt)
         at_rest = speed == 0.0 and accel == 0.0
@@ -749,9 +566,9 @@ class Planner:
         limits = line_limits(self._machine, origin, target, max(self.speed_factor, 1.0), speed)
 
         def build(scaled: CartesianLimits) -> Move:
-            trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, None)
+            trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), scaled, None)
             if trajectory.at_time(trajectory.duration)[0][0] > remaining:
-                trajectory = _ruckig(1, ([0.0], [speed], [accel]), scaled, np.array([remaining]))
+                trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), scaled, np.array([remaining]))
             return Move(start, origin.copy(), direction[:, np.newaxis], trajectory,
                         target.copy(), scaled, self._dt)
         return self._verified(build, limits, guard=True)
@@ -793,7 +610,7 @@ class Planner:
             vertices = np.array(passed + [end])
             along = (vertices - origin) @ (chord / length)
             forward = np.all(np.diff(np.concatenate([[0.0], along, [length]])) > 0.0)
-            if not forward or np.max(_distance_to_segment(vertices, origin, candidate)) > half_tolerance:
+            if not forward or np.max(distance_to_segment(vertices, origin, candidate)) > half_tolerance:
                 break
             passed.append(end)
             end = self._queue.popleft()
@@ -852,8 +669,8 @@ class Planner:
         indices = np.arange(start, last.end + 1)
         first, second = last.states(indices), placed.states(indices)
         total = first + replace(second, p=second.p - placed.origin)
-        deviation = np.minimum(_distance_to_segment(total.p, last.origin, placed.origin),
-                               _distance_to_segment(total.p, placed.origin, placed.target))
+        deviation = np.minimum(distance_to_segment(total.p, last.origin, placed.origin),
+                               distance_to_segment(total.p, placed.origin, placed.target))
         if np.max(deviation) > 0.5 * self._settings.junction_tolerance:
             return False
         machine = self._machine

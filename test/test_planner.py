@@ -7,9 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from orthoglide_ros.errors import PlanningError
 from orthoglide_ros.guard import GuardLimits
 from orthoglide_ros.machine import MachineDescription, load_machine, load_parameters
-from orthoglide_ros.planner import Planner, PlannerSettings, PlanningError
+from orthoglide_ros.planner import Planner, PlannerSettings
 from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
 
 MACHINE = load_machine()

@@ -20,11 +20,11 @@ from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from .. import params
-from ..errors import KinematicsError, MessageError
+from ..errors import KinematicsError, MessageError, PlanningError
 from ..guard import GuardLimits
 from ..kinematics import FloatArray, forward_kinematics
 from ..machine import JOINT_NAMES
-from ..planner import Planner, PlannerSettings, PlanningError
+from ..planner import Planner, PlannerSettings
 from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, declare_machine,
                      run)
 from .messages import cartesian_chunk_to_msg, time_to_ns
