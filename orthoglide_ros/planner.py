@@ -112,16 +112,18 @@ class Planner:
     def settings(self) -> PlannerSettings:
         return self._settings
 
-    def configure(self, settings: PlannerSettings, guard: GuardLimits) -> None:
-        """New settings and guard thresholds for moves planned from now on.
+    def configure(self, machine: MachineDescription, guard: GuardLimits,
+                  settings: PlannerSettings) -> None:
+        """New limits, guard thresholds and settings for the moves planned from now on.
 
         The sample period cannot change; a new feed override is applied with
         :meth:`set_feed_override`, not here.
         """
         if settings.period_ns != self._settings.period_ns:
             raise PlanningError('the sample period cannot change while the planner runs')
-        self._settings = replace(settings, feed_override=self._feed_override)
+        self._machine = machine
         self._guard = guard
+        self._settings = replace(settings, feed_override=self._feed_override)
 
     def reset(self, position: FloatArray) -> None:
         """Re-initialise the reference at rest at a measured ``position`` (m); only while idle."""

@@ -23,7 +23,7 @@ from .. import params
 from ..errors import KinematicsError, MessageError, PlanningError
 from ..guard import GuardLimits
 from ..kinematics import FloatArray, forward_kinematics
-from ..machine import JOINT_NAMES
+from ..machine import JOINT_NAMES, MachineDescription
 from ..planner import Planner, PlannerSettings
 from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, declare_machine,
                      run)
@@ -124,9 +124,12 @@ class TrajectoryNode(Node):
         if name == 'trajectory.feed_override':
             self._act('feed_override', lambda: self._planner.set_feed_override(
                 value, self._command_index()))
-        elif name.startswith(('trajectory.', 'guard.')):
-            self._planner.configure(PlannerSettings.from_parameters(self._values),
-                                    GuardLimits.from_parameters(self._machine, self._values))
+        else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
+            if name.startswith('limits.'):
+                self._machine = MachineDescription.from_parameters(self._values)
+            self._planner.configure(self._machine,
+                                    GuardLimits.from_parameters(self._machine, self._values),
+                                    PlannerSettings.from_parameters(self._values))
 
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
