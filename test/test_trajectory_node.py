@@ -221,6 +221,7 @@ def test_a_new_setpoint_replans_without_a_jump(rig: Rig) -> None:
     rig.reference.wait_for(lambda ms: len(ms) >= 3, TIMEOUT, 'some of the first motion')
     rig.send_setpoint(second)
     stream = rig.wait_at_rest_at(second)
+    assert stream.replacements >= 1, 'the re-plan did not replace the samples sent ahead'
     p, _, _ = assert_motion_ok(stream)
     assert np.linalg.norm(p - first, axis=1).min() > 1e-3, 'the first target was not abandoned'
 
