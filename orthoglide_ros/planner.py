@@ -356,9 +356,14 @@ class Planner:
             self._finish_at(start, state.p[0])
             return
         # Moving with nothing left to reach (a target equal to where it is): brake to rest.
+        kept = self._queue
         self._queue = deque(targets)
-        move = (self._move_from_state(start, state, self._next_chord(state.p[0])) if targets
-                else self._free_move(start, state, None))
+        try:
+            move = (self._move_from_state(start, state, self._next_chord(state.p[0])) if targets
+                    else self._free_move(start, state, None))
+        except PlanningError:
+            self._queue = kept      # refused: the current motion and its queue go on
+            raise
         self._moves = [move]
         self._next = start
         self._ended = False

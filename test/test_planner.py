@@ -342,15 +342,18 @@ def test_oversized_path_is_refused() -> None:
         plan.follow(np.zeros((11, 3)) + 0.01, START)
 
 
-def test_refused_target_during_motion_keeps_the_motion() -> None:
+@pytest.mark.parametrize('refused', [np.array([0.0, 0.0, 0.3]), np.array([0.03, 0.0, 0.092])])
+def test_refused_target_during_motion_keeps_the_motion_and_its_path(refused: np.ndarray) -> None:
+    """Refused at validation (outside the cube) or by the checks of the curved re-plan."""
     plan = planner()
-    target = np.array([0.05, 0.05, 0.0])
-    plan.move_to(target, START)
-    stream = drain(plan, samples=40)
+    vertices = np.array([[0.0, 0.0, 0.09], [0.05, 0.0, 0.09]])
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=100)
     with pytest.raises(PlanningError):
-        plan.move_to(np.array([0.0, 0.0, 0.3]), plan.next_index - 10)
+        plan.move_to(refused, plan.next_index - 10)
     _, p, v, a = drain(plan, stream).arrays()
-    assert_at_rest(p, v, a, target)
+    assert_at_rest(p, v, a, vertices[-1])
+    assert_continuous(p, v, a)
 
 
 def test_motion_needs_a_measured_state() -> None:
