@@ -346,7 +346,7 @@ def test_oversized_path_is_refused() -> None:
 def test_refused_target_during_motion_keeps_the_motion_and_its_path(refused: np.ndarray) -> None:
     """Refused at validation (outside the cube) or by the checks of the curved re-plan."""
     plan = planner()
-    vertices = np.array([[0.0, 0.0, 0.09], [0.05, 0.0, 0.09]])
+    vertices = np.array([[0.0, 0.0, 0.09], [0.05, 0.0, 0.09], [0.05, 0.05, 0.09]])
     plan.follow(vertices, START)
     stream = drain(plan, samples=100)
     with pytest.raises(PlanningError):
