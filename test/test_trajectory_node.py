@@ -360,3 +360,12 @@ def test_feed_override_is_a_checked_dynamic_parameter(rig: Rig) -> None:
     target = np.array([0.05, 0.05, 0.05])
     rig.send_setpoint(target)
     assert_motion_ok(rig.wait_at_rest_at(target))
+
+
+def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher) -> None:
+    process = launcher.start('trajectory_node', ros_args=['-p', 'trajectory.lead_time:=-1.0'])
+    process.process.wait(TIMEOUT)
+    assert process.process.returncode == 2
+    lines = [line for line in process.output().splitlines() if line.strip()]
+    assert lines[-1].startswith('trajectory_node: trajectory.lead_time')
+    assert 'Traceback' not in process.output()
