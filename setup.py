@@ -46,6 +46,7 @@ setup(
             'driver_node = orthoglide_ros.nodes.driver:main',
             'recorder_node = orthoglide_ros.nodes.recorder:main',
             'replay_node = orthoglide_ros.nodes.replay:main',
+            'trajectory_node = orthoglide_ros.nodes.trajectory:main',
         ],
     },
 )
