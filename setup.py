@@ -42,6 +42,8 @@ setup(
     entry_points={
         'console_scripts': [
             'orthoglide = orthoglide_ros.cli:main',
+            'ik_node = orthoglide_ros.nodes.kinematics:main',
+            'guard_node = orthoglide_ros.nodes.guard:main',
         ],
     },
 )

@@ -15,6 +15,8 @@
       max_feed_velocity: 2.0        # m/s, Cartesian cap on top of the actuator limits
       max_feed_acceleration: 30.0   # m/s^2
       max_feed_jerk: 2000.0         # m/s^3
+    kinematics:
+      marker_rate: 10.0            # Hz, machine_markers
     guard:
       slow_psi_min: 0.5            # slow-down band (MoveIt Servo style lower threshold)
       slow_psi_max: 2.0
@@ -24,3 +26,10 @@
       min_parallel_margin: 0.05    # |det A| / L^3 (the cube reaches 0.0999 at a corner)
       cube_tolerance: 1.0e-6       # m
       segment_check_step: 0.001    # m
+      position_tolerance: 1.0e-4   # m beyond the workspace's actuator range
+      rate_tolerance: 0.01         # 1 % slack on actuator velocity/acceleration limits
+      min_speed_scale: 0.1         # floor of speed_scale in the slow-down band
+      watchdog_timeout: 0.04       # s without references mid-motion -> stop (lead is 0.1 s)
+      stale_tolerance: 0.01        # s: a chunk due longer ago than this is refused
+      stop_sample_period: 0.001    # s
+      status_period: 0.2           # s

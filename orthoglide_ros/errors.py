@@ -15,7 +15,14 @@ class ConfigError(OrthoglideError):
 
 
 class KinematicsError(OrthoglideError):
-    """A position has no solution in the machine's working or assembly mode."""
+    """A position has no solution in the machine's working or assembly mode.
+
+    ``sample`` is the index of the first failing point of a chunk, when the caller passed one.
+    """
+
+    def __init__(self, message: str, sample: int | None = None) -> None:
+        super().__init__(message)
+        self.sample = sample
 
 
 class WorkspaceError(OrthoglideError):

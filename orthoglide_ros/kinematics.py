@@ -45,7 +45,8 @@ def _leg_root(p: FloatArray, leg_length: float) -> FloatArray:
         bad = np.argwhere(np.atleast_1d(radicand <= 0.0).reshape(-1, 3))[0]
         raise KinematicsError(
             f'point out of reach: leg {bad[-1] + 1} of length {leg_length} m cannot reach it'
-            + (f' (sample {bad[0]})' if p.ndim == 2 else ''))
+            + (f' (sample {bad[0]})' if p.ndim == 2 else ''),
+            sample=int(bad[0]) if p.ndim == 2 else None)
     return np.sqrt(radicand)
 
 

@@ -134,7 +134,11 @@ MACHINE: tuple[ParameterSpec, ...] = (
 # --- node groups: each node declares MACHINE plus its own group --------------------------------
 TRAJECTORY: tuple[ParameterSpec, ...] = ()
 
-KINEMATICS: tuple[ParameterSpec, ...] = ()
+KINEMATICS: tuple[ParameterSpec, ...] = (
+    ParameterSpec('kinematics.marker_rate', Kind.DOUBLE, 'Rate of the machine_markers MarkerArray '
+                  '(rails, sliders, legs, platform, workspace cube at the measured state)', 'Hz',
+                  minimum=0.0, above=True, maximum=60.0),
+)
 
 GUARD: tuple[ParameterSpec, ...] = (
     ParameterSpec('guard.slow_psi_min', Kind.DOUBLE, 'Slow-down band: speed is scaled down where '
@@ -156,6 +160,26 @@ GUARD: tuple[ParameterSpec, ...] = (
     ParameterSpec('guard.segment_check_step', Kind.DOUBLE, 'Spacing of the points at which a '
                   'straight segment is checked before it may run', 'm', minimum=0.0, above=True,
                   maximum=0.05),
+    # --- the guard node's stream supervision (orthoglide_ros.guard_monitor) ---
+    ParameterSpec('guard.position_tolerance', Kind.DOUBLE, 'Halt band: how far an actuator may '
+                  'go beyond the workspace\'s actuator range [actuator_min, actuator_max]', 'm',
+                  minimum=0.0, maximum=0.01),
+    ParameterSpec('guard.rate_tolerance', Kind.DOUBLE, 'Halt band: relative slack on the actuator '
+                  'velocity and acceleration limits (0.01 = 1 % above the limit is refused)',
+                  minimum=0.0, maximum=0.5),
+    ParameterSpec('guard.min_speed_scale', Kind.DOUBLE, 'Lowest speed_scale the slow-down band '
+                  'publishes, so that a slowed motion creeps on into the halt band instead of '
+                  'stalling', minimum=0.0, above=True, maximum=1.0),
+    ParameterSpec('guard.watchdog_timeout', Kind.DOUBLE, 'Controlled stop when no reference '
+                  'arrived for this long while the last forwarded sample is not at rest; keep it '
+                  'well below the trajectory node\'s lead', 's', minimum=0.001, maximum=1.0),
+    ParameterSpec('guard.stale_tolerance', Kind.DOUBLE, 'A chunk whose first sample is due more '
+                  'than this long ago is refused as stale', 's', minimum=0.0, maximum=1.0),
+    ParameterSpec('guard.stop_sample_period', Kind.DOUBLE, 'Sample period of the jerk-limited '
+                  'stop trajectory', 's', minimum=0.0001, maximum=0.01),
+    ParameterSpec('guard.status_period', Kind.DOUBLE, 'Longest interval between two guard_status '
+                  'messages while references flow (state changes are sent at once)', 's',
+                  minimum=0.01, maximum=10.0),
 )
 
 DRIVER: tuple[ParameterSpec, ...] = ()

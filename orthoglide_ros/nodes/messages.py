@@ -10,6 +10,7 @@ from typing import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
 
@@ -121,3 +122,19 @@ def cartesian_chunk_from_msg(msg: MultiDOFJointTrajectory, frame_id: str) -> Tra
     return TrajectoryChunk(stamp_ns=time_to_ns(msg.header.stamp), time_from_start=table[:, 0],
                            positions=table[:, 1:4], velocities=table[:, 4:7],
                            accelerations=table[:, 7:10])
+
+
+def joint_state_from_msg(msg: JointState) -> tuple[int, np.ndarray, np.ndarray | None]:
+    """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s (None if not sent) of a
+    sensor_msgs/JointState with the three actuators in any order."""
+    order = _column_order(msg.name)
+    if len(msg.position) != 3:
+        raise MessageError(f'position has {len(msg.position)} values, expected 3')
+    if len(msg.velocity) not in (0, 3):
+        raise MessageError(f'velocity has {len(msg.velocity)} values, expected 3 or none')
+    positions = np.asarray(msg.position, dtype=np.float64)[order]
+    velocities = np.asarray(msg.velocity, dtype=np.float64)[order] if len(msg.velocity) else None
+    for field, values in (('position', positions), ('velocity', velocities)):
+        if values is not None and not np.all(np.isfinite(values)):
+            raise MessageError(f'{field} contains NaN or Inf')
+    return time_to_ns(msg.header.stamp), positions, velocities
