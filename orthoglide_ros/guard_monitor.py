@@ -214,7 +214,8 @@ class GuardMonitor:
         if not self._horizon.empty():
             remaining = self._horizon.end_ns() - now_ns
             if remaining > 0:
-                return False, f'still stopping: at rest in {remaining * 1e-9:.3f} s'
+                return False, (f'still stopping: the forwarded samples run for another '
+                               f'{remaining * 1e-9:.3f} s')
             rest = self._horizon.positions[-1:]
             verdict = check_actuator_samples(self._machine, self._limits, self._actuator_limits,
                                              rest, np.zeros((1, 3)), np.zeros((1, 3))).verdict
