@@ -15,8 +15,8 @@ from bench.report import update_performance_doc
 
 
 def main() -> int:
-    available = sorted(m.name[len('bench_'):] for m in pkgutil.iter_modules([str(Path(__file__).parent))
-                       if m.name.startswith('bench_'))
+    modules = pkgutil.iter_modules([str(Path(__file__).parent)])
+    available = sorted(m.name[len('bench_'):] for m in modules if m.name.startswith('bench_'))
     parser = argparse.ArgumentParser(prog='python -m bench', description=__doc__)
     parser.add_argument('names', nargs='*', metavar='NAME',
                         help=f'benchmarks to run (default: all of {", ".join(available)})')

@@ -28,9 +28,6 @@ from .kinematics import FloatArray
 from .machine import MachineDescription
 from .stopping import at_rest, stop_trajectory
 
-# Forwarded samples older than this are dropped from the horizon (ns); the newest is kept.
-_HISTORY_NS = 1_000_000_000
-
 
 class GuardState(enum.Enum):
     """What the guard is doing; the `state` of guard_status."""
@@ -118,9 +115,13 @@ class _Horizon:
         return int(due[-1]) if due.size else None
 
     def extend(self, chunk: TrajectoryChunk, now_ns: int) -> None:
-        """Replace the samples from the chunk's first time on by the chunk; forget old ones."""
+        """Replace the samples from the chunk's first time on by the chunk; forget those
+        executed before the newest one due (the driver is past them)."""
         times = chunk.times_ns
-        keep = (self.times_ns < times[0]) & (self.times_ns >= now_ns - _HISTORY_NS)
+        due_ns = self.last_due_ns(now_ns)
+        keep = self.times_ns < times[0]
+        if due_ns is not None:
+            keep &= self.times_ns >= due_ns
         self.times_ns = np.concatenate([self.times_ns[keep], times])
         self.positions = np.concatenate([self.positions[keep], chunk.positions])
         self.velocities = np.concatenate([self.velocities[keep], chunk.velocities])
@@ -161,19 +162,29 @@ class GuardMonitor:
         stamp_problem = self._check_stamps(chunk, now_ns)
         if stamp_problem is not None:
             return self._halt(*stamp_problem, now_ns)
-        check = check_actuator_samples(self._machine, self._limits, self._actuator_limits,
-                                       chunk.positions, chunk.velocities, chunk.accelerations)
-        verdict = check.verdict
-        worst = dict(worst_psi_max=verdict.worst_psi_max, worst_psi_min=verdict.worst_psi_min,
-                     worst_kappa=verdict.worst_kappa)
+        # The chunk and the stop from its last sample are judged in one pass over both.
+        stop = self._stop_after(chunk)
+        parts = (chunk,) if stop is None else (chunk, stop)
+        count = len(chunk)
+        check = check_actuator_samples(
+            self._machine, self._limits, self._actuator_limits,
+            *(np.concatenate([getattr(part, name) for part in parts])
+              for name in ('positions', 'velocities', 'accelerations')))
+        verdict, indices = check.verdict, check.indices
+        worst = {} if indices is None else dict(
+            worst_psi_max=float(indices.psi_max[:count].max()),
+            worst_psi_min=float(indices.psi_min[:count].min()),
+            worst_kappa=float(indices.kappa[:count].max()))
+        self.status = replace(self.status, **worst)
         if not verdict.ok:
-            self.status = replace(self.status, **worst)
+            if verdict.index is not None and verdict.index >= count:
+                return self._halt('stopping', count - 1,
+                                  f'a stop from the last sample would break {verdict.rule} '
+                                  f'at stop sample {verdict.index - count}: {verdict.reason}',
+                                  now_ns)
             return self._halt(verdict.rule, verdict.index, verdict.reason, now_ns)
-        stop = self._verified_stop(chunk)
-        if isinstance(stop, str):
-            return self._halt('stopping', len(chunk) - 1, stop, now_ns)
         replacing = not self._horizon.empty() and chunk.times_ns[0] <= self._horizon.end_ns()
-        margin = slow_down_margin(self._limits, check.indices)
+        margin = slow_down_margin(self._limits, indices)[:count]
         scale, slowest = speed_scale(margin, None if replacing else self._last_margin,
                                      self._settings.min_speed_scale)
         self._horizon.extend(chunk, now_ns)
@@ -184,7 +195,7 @@ class GuardMonitor:
             self.status, state=state, speed_scale=scale, forwarded=self.status.forwarded + 1,
             rule='slow_down' if slowest is not None else None, sample=slowest,
             reason=(f'approaching a bound: {margin[slowest]:.0%} of the slow-down band left'
-                    if slowest is not None else 'ok'), **worst)
+                    if slowest is not None else 'ok'))
         return Decision(forward=chunk, speed_scale=scale, status_changed=changed)
 
     def refuse(self, reason: str, now_ns: int) -> Decision:
@@ -239,20 +250,13 @@ class GuardMonitor:
                     f'(tolerance {self._settings.stale_tolerance_ns * 1e-9:.4f} s)')
         return None
 
-    def _verified_stop(self, chunk: TrajectoryChunk) -> TrajectoryChunk | None | str:
-        """The stop from the chunk's last sample if it passes the rules (None: ends at rest),
-        else the reason it does not."""
+    def _stop_after(self, chunk: TrajectoryChunk) -> TrajectoryChunk | None:
+        """The stop from the chunk's last sample (None when the chunk ends at rest)."""
         if at_rest(chunk.velocities[-1], chunk.accelerations[-1]):
             return None
-        stop = stop_trajectory(self._machine, chunk.positions[-1], chunk.velocities[-1],
+        return stop_trajectory(self._machine, chunk.positions[-1], chunk.velocities[-1],
                                chunk.accelerations[-1], chunk.end_ns,
                                self._settings.stop_sample_period)
-        verdict = check_actuator_samples(self._machine, self._limits, self._actuator_limits,
-                                         stop.positions, stop.velocities,
-                                         stop.accelerations).verdict
-        if verdict.ok:
-            return stop
-        return f'a stop from the last sample would break {verdict.rule}: {verdict.reason}'
 
     def _halt(self, rule: str, sample: int | None, reason: str, now_ns: int,
               refused_chunk: bool = True) -> Decision:

@@ -43,16 +43,28 @@ class Guard:
         self.references = client.publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         client.wait_for_subscribers(self.references)
         client.wait_for_publishers('speed_scale')
+        self._probes: set[int] = set()
 
     def now_ns(self) -> int:
         return self.client.node.get_clock().now().nanoseconds
 
     def prime(self) -> None:
-        """A rest sample at the isotropic point until it comes through; then clean inboxes."""
-        prime(lambda: self.send(rest_chunk(np.zeros(3), self.now_ns() + 100_000_000, 1, L)),
-              self.commands)
-        self.commands.clear()
+        """A rest sample at the isotropic point until it comes through; then clean inboxes.
+        It is due 1 s ahead, so that it is not stale even when discovery delays it."""
+        def probe() -> None:
+            chunk = rest_chunk(np.zeros(3), self.now_ns() + 1_000_000_000, 1, L)
+            self._probes.add(chunk.stamp_ns)
+            self.send(chunk)
+        prime(probe, self.commands)
         self.scales.clear()
+
+    def wait_commands(self, predicate, what: str, timeout: float = 20.0) -> list:
+        """joint_command messages other than the probes (a repeated probe may come late)."""
+        return self.commands.wait_for(lambda ms: predicate(self.commands_sent()), timeout, what)
+
+    def commands_sent(self) -> list:
+        return [m for m in self.commands.messages
+                if time_to_ns(m.header.stamp) not in self._probes]
 
     def send(self, chunk) -> None:
         self.references.publish(joint_chunk_to_msg(chunk))
@@ -74,19 +86,19 @@ def guard(launcher, ros_client):
     assert guard.process.alive(), guard.process.output()
 
 
-def walk(guard: Guard, speed: float, chunks: int, start_ns: int, chunk_size: int = 10) -> list:
+def walk(speed: float, chunks: int, start_ns: int, chunk_size: int = 10) -> list:
     """A diagonal walk from the isotropic point, chunk by chunk, the first due at start_ns."""
     return [joint_walk(np.zeros(3), speed * DIAGONAL, start_ns + k * chunk_size * PERIOD_NS,
                        chunk_size, L, first_index=k * chunk_size) for k in range(chunks)]
 
 
 def test_passing_chunks_are_forwarded_unchanged(guard: Guard) -> None:
-    chunks = walk(guard, 0.1, 5, guard.now_ns() + 200_000_000)
+    chunks = walk(0.1, 5, guard.now_ns() + 200_000_000)
     chunks.append(rest_chunk(np.full(3, 0.1 * 0.05 / math.sqrt(3.0)), chunks[-1].end_ns + PERIOD_NS, 1, L))
     sent = [joint_chunk_to_msg(chunk) for chunk in chunks]
     for msg in sent:
         guard.references.publish(msg)
-    received = guard.commands.wait_for(lambda ms: ms if len(ms) >= len(sent) else None, 20.0,
+    received = guard.wait_commands(lambda ms: ms if len(ms) >= len(sent) else None,
                                        'every chunk on joint_command')
     assert len(received) == len(sent)
     for out, into in zip(received, sent):
@@ -99,7 +111,7 @@ def test_passing_chunks_are_forwarded_unchanged(guard: Guard) -> None:
 
 def test_walk_toward_a_bound_is_slowed_then_halted_by_a_jerk_limited_stop(guard: Guard) -> None:
     start_ns = guard.now_ns() + 2_000_000_000      # the whole walk runs seconds ahead
-    chunks = walk(guard, 0.3, 80, start_ns)        # 0.24 m along the diagonal: beyond the corner
+    chunks = walk(0.3, 80, start_ns)        # 0.24 m along the diagonal: beyond the corner
     for chunk in chunks:
         guard.send(chunk)
     halted = guard.status_where(lambda v: v['state'] == 'halted', 'the halt')
@@ -110,10 +122,10 @@ def test_walk_toward_a_bound_is_slowed_then_halted_by_a_jerk_limited_stop(guard:
     slowing = [s for s in scales[:-1] if s < 1.0]
     assert scales[0] == 1.0 and slowing and min(slowing) < 0.6
     assert slowing == sorted(slowing, reverse=True)       # falls with the margin left
-    commands = guard.commands.wait_for(
+    commands = guard.wait_commands(
         lambda ms: ms if ms and at_rest(joint_chunk_from_msg(ms[-1]).velocities[-1],
                                         joint_chunk_from_msg(ms[-1]).accelerations[-1]) else None,
-        20.0, 'the stop trajectory')
+        'the stop trajectory')
     *forwarded, stop_msg = [joint_chunk_from_msg(m) for m in commands]
     # Forwarded: exactly a prefix of what was sent, the chunks before the one refused.
     assert len(forwarded) < len(chunks)
@@ -139,7 +151,7 @@ def test_walk_toward_a_bound_is_slowed_then_halted_by_a_jerk_limited_stop(guard:
     assert response.success, response.message
     assert guard.status_where(lambda v: v['state'] == 'ok', 'ok after the reset')['rule'] == ''
     guard.scales.wait_for(lambda ms: ms and ms[-1].data == 1.0, 20.0, 'speed_scale back to 1')
-    assert len(guard.commands.messages) == len(commands)
+    assert len(guard.commands_sent()) == len(commands)
 
 
 @pytest.mark.parametrize('mutate, reason', [
@@ -161,7 +173,7 @@ def test_malformed_chunks_are_refused_with_status(guard: Guard, mutate, reason) 
     wait_until(lambda: guard.reset().success, 20.0, 'a successful reset', period=0.05)
     good = rest_chunk(np.zeros(3), guard.now_ns() + 100_000_000, 1, L)
     guard.send(good)
-    received = guard.commands.wait_for(lambda ms: ms or None, 20.0, 'the good chunk')
+    received = guard.wait_commands(lambda ms: ms or None, 'the good chunk')
     assert [time_to_ns(m.header.stamp) for m in received] == [good.stamp_ns]
 
 
@@ -169,22 +181,22 @@ def test_stale_chunk_is_refused(guard: Guard) -> None:
     guard.send(rest_chunk(np.zeros(3), guard.now_ns() - 1_000_000_000, 2, L))
     refused = guard.status_where(lambda v: v['state'] == 'halted', 'the refusal')
     assert refused['rule'] == 'stale' and refused['sample'] == '0'
-    assert not guard.commands.messages
+    assert not guard.commands_sent()
 
 
 def test_watchdog_stops_the_machine_when_the_upstream_process_dies(launcher, ros_client) -> None:
     guard = Guard(launcher, ros_client)
     upstream = launcher.start(Path(sys.executable).name, str(SUPPORT / 'reference_publisher.py'),
                               '--lead', '0.3', '--speed', '0.02', name='reference_publisher')
-    guard.commands.wait_for(lambda ms: len(ms) >= 20 or None, 30.0, '20 forwarded chunks')
+    guard.wait_commands(lambda ms: len(ms) >= 20 or None, '20 forwarded chunks', 30.0)
     assert guard.statuses.latest()
     upstream.kill()
     halted = guard.status_where(lambda v: v['state'] == 'halted', 'the watchdog halt', 30.0)
     assert halted['rule'] == 'watchdog' and 'no joint_reference' in halted['reason']
     # Sent before the driver's buffer ran out: the stop's first sample was still ahead.
     assert float(halted['stop_lead']) > 0.0
-    commands = [joint_chunk_from_msg(m) for m in guard.commands.wait_for(
-        lambda ms: ms if int(halted['forwarded']) < len(ms) else None, 20.0, 'the stop')]
+    commands = [joint_chunk_from_msg(m) for m in guard.wait_commands(
+        lambda ms: ms if int(halted['forwarded']) < len(ms) else None, 'the stop')]
     *forwarded, stop = commands
     assert len(forwarded) == int(halted['forwarded'])
     assert stop.stamp_ns == forwarded[-1].end_ns + PERIOD_NS

@@ -17,11 +17,18 @@ from orthoglide_ros.nodes.common import COMMAND_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import (cartesian_chunk_to_msg, joint_chunk_from_msg,
                                            ns_to_time, time_to_ns)
 from support.pipeline import prime, status_values
+from support.ros import wait_until
 from support.streams import cartesian_walk
 
 MACHINE = load_machine()
 L = MACHINE.leg_length
 FRAME = MACHINE.frame_id
+PROBE_STAMP_NS = 1      # the priming chunk's stamp; a repeated probe may come through late
+
+
+def mapped(inbox) -> list:
+    """joint_reference messages other than the probes."""
+    return [m for m in inbox.messages if time_to_ns(m.header.stamp) != PROBE_STAMP_NS]
 
 
 @pytest.fixture
@@ -34,9 +41,8 @@ def kinematics(launcher, ros_client):
     }
     publisher = client.publisher(MultiDOFJointTrajectory, 'cartesian_reference', COMMAND_QOS)
     client.wait_for_subscribers(publisher)
-    probe = cartesian_walk(np.zeros(3), np.zeros(3), 1, 1)
+    probe = cartesian_walk(np.zeros(3), np.zeros(3), PROBE_STAMP_NS, 1)
     prime(lambda: publisher.publish(cartesian_chunk_to_msg(probe, FRAME)), inboxes['joint_reference'])
-    inboxes['joint_reference'].clear()
     yield node, client, publisher, inboxes
     assert node.alive(), node.output()
 
@@ -48,8 +54,8 @@ def test_ik_output_matches_the_pure_core_sample_for_sample(kinematics) -> None:
               for k in range(5)]
     for chunk in chunks:
         publisher.publish(cartesian_chunk_to_msg(chunk, FRAME))
-    received = inboxes['joint_reference'].wait_for(lambda ms: ms if len(ms) >= 5 else None, 20.0,
-                                                   'five joint_reference chunks')
+    received = wait_until(lambda: len(mapped(inboxes['joint_reference'])) >= 5
+                          and mapped(inboxes['joint_reference']), 20.0, 'five joint_reference chunks')
     for chunk, msg in zip(chunks, received):
         assert list(msg.joint_names) == ['actuator_x', 'actuator_y', 'actuator_z']
         joints, expected = joint_chunk_from_msg(msg), joint_chunk(chunk, L)
@@ -71,7 +77,7 @@ def test_a_chunk_with_an_unreachable_sample_is_refused_and_named(kinematics) -> 
         20.0, 'a refusal on kinematics_status')
     values = status_values(status)
     assert values['sample'] == '4' and 'out of reach' in values['reason']   # y = 0.4 m > L
-    received = inboxes['joint_reference'].wait_for(lambda ms: ms or None, 20.0, 'the good chunk')
+    received = wait_until(lambda: mapped(inboxes['joint_reference']), 20.0, 'the good chunk')
     # Messages on one topic arrive in order: the refused chunk would have come first.
     assert [time_to_ns(m.header.stamp) for m in received] == [good.stamp_ns]
     assert node.alive()
@@ -92,7 +98,7 @@ def test_malformed_chunks_are_refused_with_a_reason(kinematics, mutate, reason) 
         lambda ms: next((m for m in ms if status_values(m).get('state') == 'refused'), None),
         20.0, 'a refusal on kinematics_status')
     assert reason in status_values(status)['reason']
-    assert not inboxes['joint_reference'].messages and node.alive()
+    assert not mapped(inboxes['joint_reference']) and node.alive()
 
 
 def test_joint_states_give_tool_state_twist_and_markers(launcher, ros_client) -> None:
