@@ -179,5 +179,7 @@ def main() -> str:
         'single-sample chunks (the baseline). The guard\'s cost includes the Ruckig stop from each '
         'chunk\'s last sample and its check.', processing_table,
         f'Round trips over DDS (Fast DDS, localhost), {ROUND_TRIPS} per path, one at a time, '
-        'against a bare rclpy relay of the same 10-sample JointTrajectory in the same run.',
+        'against a bare rclpy relay of the same 10-sample JointTrajectory in the same run; '
+        'added per hop = (RTT p50 - relay RTT p50) / relays: a node\'s work plus, for two '
+        'relays, the third transport.',
         latency_table])
