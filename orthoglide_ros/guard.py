@@ -216,8 +216,9 @@ def check_actuator_samples(machine: MachineDescription, limits: GuardLimits,
          _actuator_message(too_fast, lambda i, axis: f'speed {abs(velocities[i, axis]):.4f} m/s > '
                                                      f'{actuator_limits.velocity[axis]:.4f} m/s')),
         ('actuator_acceleration', too_hard.any(axis=-1),
-         _actuator_message(too_hard, lambda i, axis: f'acceleration {abs(accelerations[i, axis]):.3f} '
-                                                     f'm/s^2 > {actuator_limits.acceleration[axis]:.3f} m/s^2')),
+         _actuator_message(too_hard, lambda i, axis: (
+             f'acceleration {abs(accelerations[i, axis]):.3f} m/s^2 > '
+             f'{actuator_limits.acceleration[axis]:.3f} m/s^2'))),
     )
     rules = actuator_rules + _tool_rules(machine, limits, points, indices)
     return SampleCheck(_first_failure(rules, indices), points, indices)

@@ -149,6 +149,15 @@ def test_actuator_positions_without_forward_kinematics_name_the_sample() -> None
     assert (verdict.rule, verdict.index) == ('reach', 2)
 
 
+def test_check_positions_keeps_its_contract_for_the_trajectory_node() -> None:
+    assert check_positions(MACHINE, LIMITS, np.zeros((2, 3))).ok
+    verdict = check_positions(MACHINE, LIMITS, np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]]))
+    assert (verdict.rule, verdict.index) == ('reach', 1)     # the sample is named now
+    outside = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, MACHINE.workspace.cube_max + 0.01]])
+    verdict = check_positions(MACHINE, LIMITS, outside)
+    assert (verdict.rule, verdict.index) == ('workspace', 1) and verdict.worst_kappa > 1.0
+
+
 def test_slow_band_outside_the_halt_band_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match='slow_psi_max'):
         dataclasses.replace(LIMITS, slow_psi_max=3.5)

@@ -71,12 +71,18 @@ def test_a_chunk_with_an_unreachable_sample_is_refused_and_named(kinematics) -> 
     bad = cartesian_walk(np.zeros(3), np.array([0.0, 100.0, 0.0]), 20_000_000_000, 6)  # 0.1 m/ms
     good = cartesian_walk(np.zeros(3), np.zeros(3), 30_000_000_000, 3)
     publisher.publish(cartesian_chunk_to_msg(bad, FRAME))
-    publisher.publish(cartesian_chunk_to_msg(good, FRAME))
     status = inboxes['status'].wait_for(
         lambda ms: next((m for m in ms if status_values(m).get('state') == 'refused'), None),
         20.0, 'a refusal on kinematics_status')
     values = status_values(status)
     assert values['sample'] == '4' and 'out of reach' in values['reason']   # y = 0.4 m > L
+    # (The good chunk only now: its 'ok' status could replace the refusal in the keep-last-1
+    # status history before this client has it.)
+    publisher.publish(cartesian_chunk_to_msg(good, FRAME))
+    ok = inboxes['status'].wait_for(
+        lambda ms: status_values(ms[-1]) if status_values(ms[-1])['state'] == 'ok' else None,
+        20.0, 'ok again after the good chunk')
+    assert 'out of reach' in ok['last_refusal'] and ok['refused'] == '1'
     received = wait_until(lambda: mapped(inboxes['joint_reference']), 20.0, 'the good chunk')
     # Messages on one topic arrive in order: the refused chunk would have come first.
     assert [time_to_ns(m.header.stamp) for m in received] == [good.stamp_ns]

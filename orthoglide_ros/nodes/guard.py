@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.timer import Timer
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -43,7 +44,7 @@ class GuardNode(Node):
         self._status = StatusReporter(self, 'guard_status')
         self.create_subscription(JointTrajectory, 'joint_reference', self._on_reference, COMMAND_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self._watchdog = self.create_timer(settings.watchdog_timeout_ns * 0.25e-9, self._on_tick)
+        self._watchdog = self._watchdog_timer(self._values['guard.watchdog_timeout'])
         self._status_period_ns = round(self._values['guard.status_period'] * 1e9)
         self._status_sent_ns = 0
         self._status_dirty = False
@@ -67,6 +68,13 @@ class GuardNode(Node):
         self._values = candidate
         self._monitor.configure(*configuration)
         self._status_period_ns = round(candidate['guard.status_period'] * 1e9)
+        if name == 'guard.watchdog_timeout':
+            self._watchdog.cancel()
+            self._watchdog = self._watchdog_timer(value)
+
+    def _watchdog_timer(self, timeout: float) -> Timer:
+        """The watchdog (and periodic status) tick: four per timeout, so it fires <= 1.25 x late."""
+        return self.create_timer(timeout / 4.0, self._on_tick)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -48,6 +48,7 @@ class KinematicsNode(Node):
         self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
         self._mapped = 0
         self._refused = 0
+        self._last_refusal = ''
         self._report(Level.OK, 'ok', 'waiting for cartesian_reference')
 
     def _on_parameter(self, name: str, value: Any) -> None:
@@ -61,6 +62,7 @@ class KinematicsNode(Node):
                                 self._machine.leg_length)
         except (MessageError, KinematicsError) as error:
             self._refused += 1
+            self._last_refusal = str(error)
             sample = getattr(error, 'sample', None)
             self.get_logger().warning(f'cartesian_reference refused: {error}')
             self._report(Level.ERROR, 'refused', str(error),
@@ -126,7 +128,7 @@ class KinematicsNode(Node):
         self._state, self._reason = state, reason
         self._status.publish(level, reason, {'state': state, 'reason': reason,
                                              'mapped': self._mapped, 'refused': self._refused,
-                                             **values})
+                                             'last_refusal': self._last_refusal, **values})
 
 
 def main(args: list[str] | None = None) -> int:
