@@ -47,6 +47,8 @@ setup(
             'recorder_node = orthoglide_ros.nodes.recorder:main',
             'replay_node = orthoglide_ros.nodes.replay:main',
             'trajectory_node = orthoglide_ros.nodes.trajectory:main',
+            'ik_node = orthoglide_ros.nodes.kinematics:main',
+            'guard_node = orthoglide_ros.nodes.guard:main',
         ],
     },
 )
