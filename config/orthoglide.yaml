@@ -26,6 +26,13 @@
       min_parallel_margin: 0.05    # |det A| / L^3 (the cube reaches 0.0999 at a corner)
       cube_tolerance: 1.0e-6       # m
       segment_check_step: 0.001    # m
+      position_tolerance: 1.0e-4   # m beyond the workspace's actuator range
+      rate_tolerance: 0.01         # 1 % slack on actuator velocity/acceleration limits
+      min_speed_scale: 0.1         # floor of speed_scale in the slow-down band
+      watchdog_timeout: 0.04       # s without references mid-motion -> stop (lead is 0.1 s)
+      stale_tolerance: 0.01        # s: a chunk due longer ago than this is refused
+      stop_sample_period: 0.001    # s
+      status_period: 0.2           # s
     driver:
       servo_period: 0.001          # s, the servo loop and simulation step
       publish_rate: 500.0          # Hz of joint_states (simulated time)
@@ -104,10 +111,3 @@
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
-      position_tolerance: 1.0e-4   # m beyond the workspace's actuator range
-      rate_tolerance: 0.01         # 1 % slack on actuator velocity/acceleration limits
-      min_speed_scale: 0.1         # floor of speed_scale in the slow-down band
-      watchdog_timeout: 0.04       # s without references mid-motion -> stop (lead is 0.1 s)
-      stale_tolerance: 0.01        # s: a chunk due longer ago than this is refused
-      stop_sample_period: 0.001    # s
-      status_period: 0.2           # s
