@@ -327,3 +327,19 @@ def test_batch_decoding_matches_one_by_one_and_isolates_bad_messages() -> None:
     states, errors = cdr.decode_batch(JOINT_STATE, [joint_state(i) for i in range(100)])
     assert errors == [] and len(states) == 1
     np.testing.assert_allclose(states[0].values[:, 2], np.arange(100) * 1e-3)
+
+
+def test_joint_states_with_varying_effort_decode_in_one_batch() -> None:
+    """The driver's effort changes every message: it must not split the batch (one per message
+    made the checker quadratic in the number of joint states)."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from orthoglide_ros.bag.cdr import decode_batch
+    messages = [serialize_message(JointState(name=['actuator_x', 'actuator_y', 'actuator_z'],
+                                             position=[0.3, 0.31, 0.32 + i * 1e-6],
+                                             velocity=[0.0, 0.1, 0.2], effort=[i * 0.5, -i, 2.0 * i]))
+                for i in range(500)]
+    batches, errors = decode_batch('sensor_msgs/msg/JointState', messages)
+    assert not errors and len(batches) == 1
+    assert batches[0].values[:, 2] == pytest.approx(0.32 + np.arange(500) * 1e-6)

@@ -166,6 +166,7 @@ class Layout(NamedTuple):
     frame_id: str
     doubles: np.ndarray
     durations: np.ndarray
+    ignored: np.ndarray = np.zeros(0, np.int64)   # float64 values not decoded (effort)
 
 
 def _double_offsets(data: bytes, position: int, expected: int) -> tuple[list[int], int]:
@@ -185,7 +186,10 @@ def joint_state_layout(data: bytes) -> Layout:
     positions, position = _double_offsets(data, position, len(names))
     count, _ = _count(data, position)
     velocities, position = _double_offsets(data, position, len(names) if count else 0)
-    return Layout(names, frame_id, np.array(positions + velocities, np.int64), np.zeros(0, np.int64))
+    count, _ = _count(data, position)
+    efforts, position = _double_offsets(data, position, len(names) if count else 0)
+    return Layout(names, frame_id, np.array(positions + velocities, np.int64), np.zeros(0, np.int64),
+                  np.array(efforts, np.int64))
 
 
 def trajectory_layout(data: bytes) -> Layout:
@@ -313,7 +317,8 @@ def decode_batch(type_name: str, messages: list[bytes]) -> tuple[list[Batch], li
                 remaining = remaining[1:]
                 continue
             value_bytes = np.concatenate([np.arange(4, 12), (layout.doubles[:, None] + np.arange(8)).ravel(),
-                                          (layout.durations[:, None] + np.arange(8)).ravel()])
+                                          (layout.durations[:, None] + np.arange(8)).ravel(),
+                                          (layout.ignored[:, None] + np.arange(8)).ravel()])
             structure = np.ones(length, bool)
             structure[value_bytes] = False
             same = np.all(rows[remaining][:, structure] == rows[first, structure], axis=1)
