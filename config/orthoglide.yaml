@@ -17,6 +17,7 @@
       max_feed_jerk: 2000.0         # m/s^3
     kinematics:
       marker_rate: 10.0            # Hz, machine_markers
+      tool_state_decimation: 5     # tool_state / tool_twist at 500 / 5 = 100 Hz
     guard:
       slow_psi_min: 0.5            # slow-down band (MoveIt Servo style lower threshold)
       slow_psi_max: 2.0
@@ -29,7 +30,7 @@
       position_tolerance: 1.0e-4   # m beyond the workspace's actuator range
       rate_tolerance: 0.01         # 1 % slack on actuator velocity/acceleration limits
       min_speed_scale: 0.1         # floor of speed_scale in the slow-down band
-      watchdog_timeout: 0.04       # s without references mid-motion -> stop (lead is 0.1 s)
+      watchdog_timeout: 0.1        # s without references mid-motion -> stop (lead is 0.25 s; stalls of 50 ms happen)
       stale_tolerance: 0.01        # s: a chunk due longer ago than this is refused
       stop_sample_period: 0.001    # s
       status_period: 0.2           # s
@@ -101,9 +102,9 @@
     trajectory:
       sample_period: 0.001         # s, 1 kHz reference
       chunk_duration: 0.02         # s per published chunk (20 samples)
-      lead_time: 0.1               # s published ahead of the clock
+      lead_time: 0.25              # s published ahead of the clock (5 Python nodes on 2 cores)
       stall_margin: 0.05           # s filled beyond the lead (timer stalls of ~50 ms measured)
-      replan_delay: 0.02           # s from a command to the first re-planned sample
+      replan_delay: 0.08           # s from a command to the first re-planned sample (covers the pipeline latency under load)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners

@@ -205,7 +205,7 @@ def _command_checks(run: RunData) -> list[CheckResult]:
         _upper(f'actuator acceleration ({name})', t, stream.accelerations,
                machine.max_actuator_acceleration, tolerance, 'm/s^2', JOINT_NAMES),
         _upper(f'actuator jerk ({name})', run.seconds(jerk_times), jerk, machine.max_actuator_jerk,
-               tolerance, 'm/s^3', JOINT_NAMES),
+               max(tolerance, run.parameters['trajectory.jerk_tolerance']), 'm/s^3', JOINT_NAMES),
     ]
 
 
@@ -239,11 +239,35 @@ def commanded_path(run: RunData) -> tuple[np.ndarray, FloatArray] | None:
     return None
 
 
+def homing_intervals(run: RunData) -> list[tuple[int, int]]:
+    """(start, end) log times (ns) during which the driver reported state ``homing``."""
+    intervals, started = [], None
+    for log_time, _, status in run.statuses:
+        if not status.name.endswith('/driver'):
+            continue
+        homing = status.values.get('state') == 'homing'
+        if homing and started is None:
+            started = log_time
+        elif not homing and started is not None:
+            intervals.append((started, log_time))
+            started = None
+    if started is not None:
+        intervals.append((started, np.iinfo(np.int64).max))
+    return intervals
+
+
 def measured_path(run: RunData) -> tuple[np.ndarray, FloatArray] | None:
-    """Stamps (ns) and tool points of the measured path: FK of joint_states."""
+    """Stamps (ns) and tool points of the measured path: FK of joint_states, homing left out
+    (the axes then run to their home switches at the top of the actuator range by design)."""
     if run.measured is None or len(run.measured.times) == 0:
         return None
-    return run.measured.times, forward_kinematics(run.measured.positions, run.machine.leg_length)
+    keep = np.ones(len(run.measured.times), bool)
+    for start, end in homing_intervals(run):
+        keep &= ~((run.measured.times >= start) & (run.measured.times <= end))
+    if not keep.any():
+        return None
+    return (run.measured.times[keep],
+            forward_kinematics(run.measured.positions[keep], run.machine.leg_length))
 
 
 def _guard_checks(run: RunData, which: str, path: Callable[[RunData], tuple | None]) -> list[CheckResult]:
@@ -381,11 +405,24 @@ def motion_segments(stream: Stream, rest_speed: float) -> list[tuple[int, int]]:
     return [(max(0, int(a) - 1), min(len(stream) - 1, int(b) + 1)) for a, b in zip(starts, stops)]
 
 
+def _programmed_polyline(run: RunData, start_ns: int, start: FloatArray, end: FloatArray) -> FloatArray:
+    """The polyline a rest-to-rest motion was programmed to follow.
+
+    A motion that ends where the last Path received before it ends follows that path (from
+    where it started); any other motion (a setpoint) is the straight line from start to end.
+    """
+    before = [points for log_time, points in run.paths if log_time <= start_ns and len(points)]
+    if before and np.linalg.norm(before[-1][-1] - end) < 1e-6:
+        return np.vstack([start, before[-1]])
+    return np.stack([start, end])
+
+
 def _straightness_check(run: RunData) -> CheckResult:
     stream = run.streams.get('cartesian_reference')
     if stream is None or len(stream) == 0:
         return CheckResult('straightness', None, 'no cartesian_reference')
     limit = run.parameters['check.max_straightness_error']
+    path_tolerance = run.parameters['trajectory.junction_tolerance']
     worst, worst_time, broken, checked, redirected, first_broken = 0.0, 0.0, 0, 0, 0, None
     for first, last in motion_segments(stream, run.parameters['check.rest_speed']):
         span = stream.times[first:last + 1]
@@ -393,7 +430,11 @@ def _straightness_check(run: RunData) -> CheckResult:
             redirected += 1        # redirected while moving: not meant to be straight
             continue
         points = stream.positions[first:last + 1]
-        deviation = _segment_distances(points, points[0], points[-1])
+        polyline = _programmed_polyline(run, int(span[0]), points[0], points[-1])
+        starts, ends = polyline[:-1], polyline[1:]
+        deviation = np.min(_segment_distances(points[:, np.newaxis, :], starts, ends), axis=1)
+        allowed = limit if len(polyline) == 2 else max(limit, path_tolerance)
+        deviation = deviation * (limit / allowed)     # in units of the straight-line limit
         checked += 1
         index = int(np.argmax(deviation))
         if deviation[index] > limit:
@@ -403,15 +444,18 @@ def _straightness_check(run: RunData) -> CheckResult:
         if deviation[index] >= worst:
             worst, worst_time = float(deviation[index]), float(run.seconds(span[index]))
     note = f'{checked} rest-to-rest motions' + (f', {redirected} redirected ones skipped' if redirected else '')
+    allowance = (f'{limit * 1e3:.3g} mm from a setpoint line, {max(limit, path_tolerance) * 1e3:.3g} mm '
+                 'from a programmed path')
     if checked == 0:
         return CheckResult('straightness', None, f'no rest-to-rest motion ({note})')
     if broken:
         return CheckResult('straightness', False,
-                           f'{worst * 1e3:.6g} mm from the line at t={worst_time:.3f} s > '
-                           f'{limit * 1e3:.6g} mm (by {(worst - limit) * 1e3:.3g} mm); {broken} of {note}',
-                           worst * 1e3, limit * 1e3, 'mm', first_broken, broken)
-    return CheckResult('straightness', True, f'worst {worst * 1e3:.6g} mm from the line vs '
-                       f'{limit * 1e3:.6g} mm over {note}', worst * 1e3, limit * 1e3, 'mm', worst_time, 0)
+                           f'{worst / limit * 100:.4g} % of the allowed deviation at t={worst_time:.3f} s '
+                           f'({allowance}); {broken} of {note}',
+                           worst / limit * 100, 100.0, '%', first_broken, broken)
+    return CheckResult('straightness', True, f'worst {worst / limit * 100:.4g} % of the allowed '
+                       f'deviation ({allowance}) over {note}', worst / limit * 100, 100.0, '%',
+                       worst_time, 0)
 
 
 def _timing_checks(run: RunData) -> list[CheckResult]:

@@ -170,6 +170,9 @@ KINEMATICS: tuple[ParameterSpec, ...] = (
     ParameterSpec('kinematics.marker_rate', Kind.DOUBLE, 'Rate of the machine_markers MarkerArray '
                   '(rails, sliders, legs, platform, workspace cube at the measured state)', 'Hz',
                   minimum=0.0, above=True, maximum=60.0),
+    ParameterSpec('kinematics.tool_state_decimation', Kind.INTEGER, 'Publish tool_state and '
+                  'tool_twist for every N-th joint_states message (1: all; FK of every message at '
+                  '500 Hz costs a Python node about a fifth of a core)', minimum=1, maximum=100),
 )
 
 GUARD: tuple[ParameterSpec, ...] = (

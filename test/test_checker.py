@@ -57,7 +57,7 @@ FAST = with_changes(moves=(((0.0, 0.0, 0.0), (0.05, 0.0, 0.0), 0.05),))
     (FAST, 'actuator acceleration (joint_command)', (0.2, 0.26), (17.0, 200.0)),
     (FAST, 'feed speed', (0.2, 0.26), (2.0, 2.3)),
     (with_changes(following_offset=0.005), 'following error', (0.15, 0.7), (5.0, 5.5)),
-    (with_changes(bend=0.001), 'straightness', (0.2, 0.7), (0.99, 1.01)),
+    (with_changes(bend=0.001), 'straightness', (0.2, 0.7), (99_000, 101_000)),  # % of 1 um
     (with_changes(dropped_chunk=8), 'stream continuity (joint_command)', (0.2, 0.4), None),
     (with_changes(late_chunk=3), 'late chunks (joint_command)', (0.2, 0.3), (5.1, 5.3)),
     (with_changes(fault_at=0.5), 'faults', (0.5, 0.81), None),

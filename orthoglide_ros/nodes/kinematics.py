@@ -46,12 +46,16 @@ class KinematicsNode(Node):
         self._marker_timer = self.create_timer(1.0 / values['kinematics.marker_rate'],
                                                self._publish_markers)
         self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
+        self._decimation = values['kinematics.tool_state_decimation']
+        self._joint_states_seen = 0
         self._mapped = 0
         self._refused = 0
         self._last_refusal = ''
         self._report(Level.OK, 'ok', 'waiting for cartesian_reference')
 
     def _on_parameter(self, name: str, value: Any) -> None:
+        if name == 'kinematics.tool_state_decimation':
+            self._decimation = value
         if name == 'kinematics.marker_rate':
             self._marker_timer.cancel()
             self._marker_timer = self.create_timer(1.0 / value, self._publish_markers)
@@ -74,6 +78,9 @@ class KinematicsNode(Node):
             self._report(Level.OK, 'ok', 'mapping cartesian_reference')
 
     def _on_joint_state(self, msg: JointState) -> None:
+        self._joint_states_seen += 1
+        if (self._joint_states_seen - 1) % self._decimation:
+            return
         try:
             stamp_ns, actuators, velocities = joint_state_from_msg(msg)
             position, velocity = tool_state(actuators, np.zeros(3) if velocities is None
