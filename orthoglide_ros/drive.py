@@ -40,8 +40,9 @@ from .machine import JOINT_NAMES, MachineDescription
 # A sample is at rest when its velocity and acceleration are zero to this tolerance (m/s, m/s^2).
 AT_REST = 1e-9
 # A clock jump larger than this (either way) re-anchors the servo grid instead of simulating it.
-MAX_CATCH_UP_NS = 1_000_000_000
-
+# Larger than any stall of a process on a loaded 2-core machine (1.2 s seen at load 17), so that
+# a late wake-up is simulated step by step rather than taken for a jump.
+MAX_CATCH_UP_NS = 5_000_000_000
 
 class DriveRefusal(OrthoglideError):
     """A request or command the drive does not accept in its state; the message says why."""

@@ -326,9 +326,17 @@ def test_the_hard_limit_switch_faults_the_drive() -> None:
 
 def test_a_clock_jump_restarts_the_servo_grid() -> None:
     drive = operational()
-    drive.advance(drive.time_ns + 5 * 1_000_000_000)
+    drive.advance(drive.time_ns + 10 * 1_000_000_000)
     assert drive.time_jumps == 1
     assert drive.state is DriveState.OPERATION                  # at rest: nothing to stop
+
+
+def test_a_stall_of_a_loaded_machine_is_simulated_not_taken_for_a_jump() -> None:
+    drive = operational()
+    start = drive.time_ns
+    drive.advance(start + 1_500_000_000)                        # 1.2 s stalls were seen at load 17
+    assert drive.time_jumps == 0
+    assert drive.time_ns >= start + 1_499_000_000
 
 
 def test_stop_ramp_stops_exactly_at_a_limit() -> None:

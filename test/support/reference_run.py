@@ -1,5 +1,4 @@
-"""For integration (not used by the tests yet): record a real run of the pipeline, and compare
-two runs. Needs trajectory_node, ik_node, guard_node and driver_node (being written).
+"""Record a real run of the pipeline, replay its setpoints into a fresh one, compare the two.
 
 Typical use, in a node test with the ``launcher`` and ``ros_client`` fixtures:
 
@@ -20,13 +19,16 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
+from diagnostic_msgs.msg import DiagnosticStatus
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.bag import BagReader
-from orthoglide_ros.checker import check_run
+from orthoglide_ros.checker import check_run, motion_segments
 from orthoglide_ros.kinematics import forward_kinematics
 from orthoglide_ros.machine import load_machine
+from orthoglide_ros.nodes.common import STATUS_QOS
 from orthoglide_ros.run_data import load_run
+from orthoglide_ros.suite import status_value
 from support.ros import Inbox, wait_until
 
 PIPELINE = ('driver_node', 'guard_node', 'ik_node', 'trajectory_node')
@@ -40,6 +42,9 @@ def start_pipeline(launcher, ros_client, output: Path) -> object:
         launcher.start(executable)
     assert ros_client.call(SetBool, '/driver/enable', SetBool.Request(data=True), timeout=60.0).success
     assert ros_client.call(Trigger, '/driver/home', Trigger.Request(), timeout=60.0).success
+    driver = ros_client.subscribe(DiagnosticStatus, 'driver_status', STATUS_QOS)
+    driver.wait_for(lambda ms: ms and status_value(ms[-1], 'state') == 'operation', 60.0,
+                    'the driver to finish homing')
     return recorder
 
 
@@ -49,7 +54,8 @@ def _at_rest_at(joint_states: Inbox, target: tuple[float, float, float], leg_len
         return False
     last = messages[-1]
     position = forward_kinematics(np.array(last.position[:3]), leg_length)
-    return bool(np.linalg.norm(position - target) < 1e-5 and np.all(np.abs(last.velocity[:3]) < 1e-6))
+    # At rest within a few encoder counts (1 um): the servo may dither by one count.
+    return bool(np.linalg.norm(position - target) < 1e-5 and np.all(np.abs(last.velocity[:3]) < 1e-3))
 
 
 def record_reference_run(launcher, ros_client, output: Path) -> Path:
@@ -76,25 +82,38 @@ def record_reference_run(launcher, ros_client, output: Path) -> Path:
 
 def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) -> Path:
     """Replay bag A's setpoints into a new pipeline while recording run B."""
-    machine = load_machine()
     from sensor_msgs.msg import JointState
+    machine = load_machine()
     joint_states = ros_client.subscribe(JointState, 'joint_states', 50)
     recorder = start_pipeline(launcher, ros_client, output)
-    replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}', '-p', "replay.topics:='setpoint'"])
+    replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
+                                                     '-p', 'replay.topics:=setpoint'])
     wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
+    assert replay.process.returncode == 0, replay.output()
     wait_until(lambda: _at_rest_at(joint_states, TARGETS[-1], machine.leg_length), 60.0, 'rest at the end')
     assert recorder.stop() == 0
     return output
 
 
+def motions(bag: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The rest-to-rest motions of a bag's joint_command stream: (times from the motion's first
+    sample (s), actuator positions (N, 3) m) each."""
+    with BagReader(bag) as reader:
+        run = load_run(reader)
+    stream = run.streams['joint_command']
+    return [((stream.times[a:b + 1] - stream.times[a]) * 1e-9, stream.positions[a:b + 1])
+            for a, b in motion_segments(stream, run.parameters['check.rest_speed'])]
+
+
 def compare_actuator_trajectories(bag_a: Path, bag_b: Path) -> float:
-    """Largest |rho_A - rho_B| (m) of the joint_command streams, each timed from its first sample."""
-    streams = []
-    for path in (bag_a, bag_b):
-        with BagReader(path) as reader:
-            stream = load_run(reader).streams['joint_command']
-        streams.append(((stream.times - stream.times[0]) * 1e-9, stream.positions))
-    (t_a, rho_a), (t_b, rho_b) = streams
-    common = t_a[t_a <= t_b[-1]]
-    rho_b_at_a = np.stack([np.interp(common, t_b, rho_b[:, i]) for i in range(3)], axis=1)
-    return float(np.max(np.abs(rho_a[:len(common)] - rho_b_at_a)))
+    """Largest |rho_A - rho_B| (m) over the motions of two runs, motion by motion, each timed
+    from its own first sample (the pauses between motions differ by the replay's jitter)."""
+    runs_a, runs_b = motions(bag_a), motions(bag_b)
+    assert len(runs_a) == len(runs_b) == len(TARGETS), (len(runs_a), len(runs_b))
+    worst = 0.0
+    for (t_a, rho_a), (t_b, rho_b) in zip(runs_a, runs_b):
+        assert abs(t_a[-1] - t_b[-1]) < 2e-3, (t_a[-1], t_b[-1])     # same duration, +-2 samples
+        common = t_a[t_a <= t_b[-1]]
+        rho_b_at_a = np.stack([np.interp(common, t_b, rho_b[:, i]) for i in range(3)], axis=1)
+        worst = max(worst, float(np.max(np.abs(rho_a[:len(common)] - rho_b_at_a))))
+    return worst
