@@ -168,8 +168,9 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        # SIGTERM can shut the context down while the executor builds its wait set.
+    except (RCLError, RuntimeError):
+        # Ctrl-C/SIGTERM can shut the context down while the executor builds its wait set
+        # (RCLError) or takes a message (RuntimeError from the pybind layer): a clean shutdown.
         if node is None or node.context.ok():
             raise
     finally:
