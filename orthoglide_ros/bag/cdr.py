@@ -197,19 +197,23 @@ def trajectory_layout(data: bytes) -> Layout:
     _, frame_id, position = _header(data)
     names, position = _strings(data, position)
     count, position = _count(data, position)
-    doubles, durations = [], []
+    doubles, durations, ignored = [], [], []
     for _ in range(count):
         for _field in range(3):
             offsets, position = _double_offsets(data, position, len(names))
             doubles += offsets
         effort, position = _count(data, position)
-        position = _align(position, 8) + 8 * effort if effort else position
+        if effort:
+            position = _align(position, 8)
+            ignored += range(position, position + 8 * effort, 8)
+            position += 8 * effort
         position = _align(position, 4)
         durations.append(position)
         position += 8
     if position > len(data):
         raise DecodeError('the message is shorter than its points')
-    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64))
+    return Layout(names, frame_id, np.array(doubles, np.int64), np.array(durations, np.int64),
+                  np.array(ignored, np.int64))
 
 
 def multi_dof_layout(data: bytes) -> Layout:
