@@ -8,6 +8,8 @@ time on the grid n * sample_period.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from typing import Any, Callable
 
 import numpy as np
@@ -20,6 +22,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from .. import params
+from ..chunk import TrajectoryChunk
 from ..errors import KinematicsError, MessageError, PlanningError
 from ..guard import GuardLimits
 from ..kinematics import FloatArray, forward_kinematics
@@ -52,6 +55,10 @@ class TrajectoryNode(Node):
         self._measured: FloatArray | None = None
         self._refusal = ''          # reason of the last refusal
         self._refused_now = False   # the next status says state=refused
+        # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
+        # published that much later as a whole: the planner's clock runs this far behind.
+        self._delay_ns = 0
+        self._check_start = False
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
         self._status = StatusReporter(self, 'trajectory_status')
@@ -72,8 +79,12 @@ class TrajectoryNode(Node):
         self._report(force=True)
 
     # --- time ---------------------------------------------------------------------------------
-    def _now_ns(self) -> int:
+    def _clock_ns(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    def _now_ns(self) -> int:
+        """The planner's clock: the ROS clock less the delay of a late-planned motion."""
+        return self._clock_ns() - self._delay_ns
 
     def _command_index(self) -> int:
         """The first sample a command may change: now + replan_delay, on the sample grid."""
@@ -157,7 +168,11 @@ class TrajectoryNode(Node):
                 raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
                                    f'clock (tolerance {tolerance:g} s)')
             self._resync_if_idle()
+            starting = self._planner.state == 'idle'
+            if starting:
+                self._delay_ns = 0
             action(self._command_index())
+            self._check_start = starting
         self._act(what, checked)
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
@@ -206,8 +221,27 @@ class TrajectoryNode(Node):
             chunk = self._planner.sample(samples)
             if chunk is None:
                 break
+            if self._check_start:
+                self._delay_late_start(chunk)
+            if self._delay_ns:
+                chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
             self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
         self._report()
+
+    def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
+        """Shift a motion from rest whose first sample is already (nearly) due.
+
+        Downstream refuses samples in the past (the guard halts on a stale chunk); a motion that
+        starts at rest can start later as a whole, so it is delayed until half a replan delay
+        ahead of the clock.
+        """
+        self._check_start = False
+        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 0.5e9)
+        late = earliest - chunk.stamp_ns
+        if late > 0:
+            self._delay_ns = late
+            self.get_logger().warning(f'planning outlasted the replan delay: motion delayed by '
+                                      f'{late * 1e-6:.1f} ms')
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
