@@ -123,39 +123,48 @@ def _measure(trip: _RoundTrip, message: Callable[[int], object]) -> np.ndarray:
     return np.array(times) * 1e3
 
 
+def round_trips(commands: list[tuple[str, ...]], out_topic: str, in_topic: str, kind: str) -> np.ndarray:
+    """ROUND_TRIPS round trips (ms) of a 10-sample chunk through ``commands`` started as processes
+    on a fresh isolated domain: published on ``out_topic`` (``kind`` 'cartesian' or 'joint'),
+    received back on ``in_topic``. bench_pipeline uses it for the bare-relay floor too."""
+    lease = DomainLease()
+    launcher = Launcher(lease, Path(tempfile.mkdtemp(prefix='bench_guard-')))
+    client = RosClient(lease, 'bench_guard')
+    try:
+        for command in commands:
+            launcher.start(*command)
+        out_type = MultiDOFJointTrajectory if kind == 'cartesian' else JointTrajectory
+        trip = _RoundTrip(client, out_type, out_topic, JointTrajectory, in_topic)
+
+        def message(k: int) -> object:
+            # Due one lead from now, as the trajectory node sends it (it replaces what the
+            # previous round trip put beyond that time, so the guard's horizon stays ~lead).
+            # The priming chunk (k = 0) is due 1 s ahead: it may wait for discovery.
+            lead_ns = 1_000_000_000 if k == 0 else LEAD_NS
+            chunk = _walk(10 * k, 10, client.node.get_clock().now().nanoseconds + lead_ns)
+            if kind == 'cartesian':
+                return cartesian_chunk_to_msg(chunk, MACHINE.frame_id)
+            return joint_chunk_to_msg(joint_chunk(chunk, L))
+        return _measure(trip, message)
+    finally:
+        client.close()
+        launcher.shutdown()
+        lease.release()
+
+
+RELAY = ([('python', '-m', 'bench.relay')], 'ping', 'pong', 'joint')
+
+
 def latency_rows() -> list[tuple]:
     cases = (
-        ('bare rclpy relay (baseline)', [('python', '-m', 'bench.relay')], 'ping', 'pong', 'joint'),
+        ('bare rclpy relay (baseline)', *RELAY),
         ('ik_node', [('ik_node',)], 'cartesian_reference', 'joint_reference', 'cartesian'),
         ('guard_node', [('guard_node',)], 'joint_reference', 'joint_command', 'joint'),
         ('ik_node + guard_node', [('ik_node',), ('guard_node',)], 'cartesian_reference',
          'joint_command', 'cartesian'),
     )
-    results = []
-    for name, commands, out_topic, in_topic, kind in cases:
-        lease = DomainLease()
-        launcher = Launcher(lease, Path(tempfile.mkdtemp(prefix='bench_guard-')))
-        client = RosClient(lease, 'bench_guard')
-        try:
-            for command in commands:
-                launcher.start(*command)
-            out_type = MultiDOFJointTrajectory if kind == 'cartesian' else JointTrajectory
-            trip = _RoundTrip(client, out_type, out_topic, JointTrajectory, in_topic)
-
-            def message(k: int) -> object:
-                # Due one lead from now, as the trajectory node sends it (it replaces what the
-                # previous round trip put beyond that time, so the guard's horizon stays ~lead).
-                # The priming chunk (k = 0) is due 1 s ahead: it may wait for discovery.
-                lead_ns = 1_000_000_000 if k == 0 else LEAD_NS
-                chunk = _walk(10 * k, 10, client.node.get_clock().now().nanoseconds + lead_ns)
-                if kind == 'cartesian':
-                    return cartesian_chunk_to_msg(chunk, MACHINE.frame_id)
-                return joint_chunk_to_msg(joint_chunk(chunk, L))
-            results.append((name, len(commands), _measure(trip, message)))
-        finally:
-            client.close()
-            launcher.shutdown()
-            lease.release()
+    results = [(name, len(commands), round_trips(commands, out_topic, in_topic, kind))
+               for name, commands, out_topic, in_topic, kind in cases]
     baseline = np.median(results[0][2])
     return [(name, hops, float(np.median(t)), float(np.percentile(t, 99)),
              (float(np.median(t)) - baseline) / hops if hops and name != results[0][0] else 0.0)

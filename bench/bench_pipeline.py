@@ -1,0 +1,407 @@
+"""The whole suite as separate processes: latency from a setpoint to motion, per hop, late
+samples at the driver, CPU per node, unloaded and with a busy-loop process on one core.
+
+The suite (orthoglide_ros.suite: trajectory, kinematics, guard, driver and recorder, default
+config/orthoglide.yaml) runs on an isolated domain; this process is its only client and the one
+subscriber that times every stream. For WINDOW_S it sends a loop of setpoints (random targets
+in the middle 40 % of the workspace cube; the next one as soon as the machine rests), so the
+machine moves nearly all the time. Per setpoint (publish time t0, system clock = ROS clock):
+
+- setpoint -> the first cartesian_reference / joint_reference / joint_command chunk received
+  after t0 (the pipeline's transport and work), matched hop to hop by chunk stamp;
+- setpoint -> the first joint_command sample in motion (its planned time: t0 +
+  trajectory.replan_delay by design) and -> the first joint_states sample whose speed exceeds
+  MOVING_SPEED (its stamp: the simulated actuator's first motion; its arrival).
+
+Per chunk, over every chunk of the window: kinematics hop (joint_reference arrival - the
+cartesian_reference arrival of the same stamp), guard hop (joint_command - joint_reference),
+the driver's margin (chunk stamp - joint_command arrival; negative = late) and the driver's
+publication (joint_states arrival - stamp). Driver counters late_samples and missing_steps are
+the difference of driver_status between the window's ends; CPU per process from
+/proc/<pid>/stat (utime + stime) over the window.
+
+Baseline: bench_guard.round_trips through the bare rclpy relay (bench/relay.py), measured in the
+same run under the same load; ratios are latency p50 / relay round trip p50.
+
+    ./run bench pipeline                       # WINDOW_S per condition, writes docs/performance.md
+    .venv/bin/python -m bench.bench_pipeline --quick    # QUICK_WINDOW_S, prints only
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from bench.bench_driver import _cpu_seconds
+from bench.bench_guard import RELAY, round_trips
+from bench.report import machine_line, table
+from orthoglide_ros.machine import load_machine
+from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
+from orthoglide_ros.paths import default_config_path
+from orthoglide_ros.process import ChildProcess
+from orthoglide_ros.suite import SHUTDOWN_ORDER, Suite, SuiteClient, status_value
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+from support.ros import DomainLease, wait_until  # noqa: E402
+
+WINDOW_S = 300.0             # per condition (unloaded, loaded): the numbers in docs/performance.md
+QUICK_WINDOW_S = 20.0        # --quick
+WARM_UP_SETPOINTS = 3
+MOVING_SPEED = 1e-3          # m/s: a joint_states sample faster than this is in motion
+REST_SPEED = 1e-4            # m/s: the machine rests when every axis is slower than this
+SETPOINT_TIMEOUT_S = 10.0    # a setpoint whose motion has not ended by then counts as lost
+TARGET_SPAN = 0.4            # targets in the middle 40 % of the cube side
+SEED = 20261213
+MACHINE = load_machine()
+
+
+def _stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+@dataclass
+class Probe:
+    """What the one subscriber saw: (arrival ns, stamp ns[, extra]) per message, per stream."""
+
+    cartesian: list[tuple[int, int]] = field(default_factory=list)
+    joint_reference: list[tuple[int, int]] = field(default_factory=list)
+    joint_command: list[tuple[int, int, int | None]] = field(default_factory=list)  # first moving sample
+    joint_states: list[tuple[int, int, float]] = field(default_factory=list)        # max |velocity|
+    last_moving_ns: int = 0     # arrival of the newest joint_states sample in motion
+
+    def attach(self, client: SuiteClient) -> None:
+        node = client.node
+        node.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
+                                 lambda m: self.cartesian.append((time.time_ns(), _stamp_ns(m.header))),
+                                 COMMAND_QOS)
+        node.create_subscription(JointTrajectory, 'joint_reference',
+                                 lambda m: self.joint_reference.append((time.time_ns(), _stamp_ns(m.header))),
+                                 COMMAND_QOS)
+        node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
+        node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+
+    def _on_command(self, msg: JointTrajectory) -> None:
+        arrival, stamp = time.time_ns(), _stamp_ns(msg.header)
+        moving = next((stamp + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                       for p in msg.points if max(map(abs, p.velocities), default=0.0) > MOVING_SPEED),
+                      None)
+        self.joint_command.append((arrival, stamp, moving))
+
+    def _on_state(self, msg: JointState) -> None:
+        arrival, speed = time.time_ns(), max(map(abs, msg.velocity), default=0.0)
+        self.joint_states.append((arrival, _stamp_ns(msg.header), speed))
+        if speed > MOVING_SPEED:
+            self.last_moving_ns = arrival
+
+    def resting(self) -> bool:
+        return bool(self.joint_states) and self.joint_states[-1][2] < REST_SPEED
+
+    def moved_since(self, t_ns: int) -> bool:
+        return self.last_moving_ns > t_ns
+
+
+def _first_after(samples: list[tuple], times_ns: list[int]) -> list[tuple | None]:
+    """For each time, the first sample (in arrival order) that arrived after it, or None."""
+    arrivals = np.array([s[0] for s in samples], dtype=np.int64)
+    indices = np.searchsorted(arrivals, np.array(times_ns, dtype=np.int64), side='right')
+    return [samples[i] if i < len(samples) else None for i in indices]
+
+
+def _arrivals_by_stamp(samples: list[tuple]) -> dict[int, int]:
+    """First arrival per chunk stamp."""
+    first: dict[int, int] = {}
+    for arrival, stamp, *_ in samples:
+        first.setdefault(stamp, arrival)
+    return first
+
+
+@dataclass
+class Window:
+    """One measured condition: the setpoint loop's latencies, hops, counters and CPU."""
+
+    label: str
+    floor_ms: np.ndarray
+    setpoints: int = 0
+    lost_setpoints: int = 0
+    latencies: dict[str, list[float]] = field(default_factory=dict)   # ms
+    events: dict[str, int] = field(default_factory=lambda: {
+        'guard halts (reset by the benchmark)': 0, 'driver left operation (reset, re-homed)': 0})
+    counters: dict[str, int] = field(default_factory=dict)
+    cpu: dict[str, float] = field(default_factory=dict)                # % of one core
+    wall_s: float = 0.0
+    load_average: float = 0.0
+
+    def add(self, what: str, values_ms: list[float]) -> None:
+        self.latencies.setdefault(what, []).extend(values_ms)
+
+
+def _counters(client: SuiteClient) -> dict[str, int]:
+    status: DiagnosticStatus = client.status['driver'].latest(10.0, 'driver_status')
+    guard: DiagnosticStatus = client.status['guard'].latest(10.0, 'guard_status')
+    return {'late_samples': int(status_value(status, 'late_samples') or 0),
+            'missing_steps': int(status_value(status, 'missing_steps') or 0),
+            'refused_commands': int(status_value(status, 'refused_commands') or 0),
+            'guard refused': int(status_value(guard, 'refused') or 0)}
+
+
+class SetpointLoop:
+    """Sends setpoints one after another (each once the machine rests) and times them."""
+
+    def __init__(self, client: SuiteClient, probe: Probe) -> None:
+        self.client, self.probe = client, probe
+        self.publisher = client.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
+        wait_until(lambda: self.publisher.get_subscription_count() > 0, 30.0, 'the setpoint subscriber')
+        cube = MACHINE.workspace
+        middle, half = 0.5 * (cube.cube_min + cube.cube_max), 0.5 * TARGET_SPAN * cube.side
+        self.rng = np.random.default_rng(SEED)
+        self.low, self.high = middle - half, middle + half
+
+    def send(self) -> tuple[int, bool]:
+        """One setpoint; (publish time ns, whether its motion started and ended in time)."""
+        try:
+            wait_until(self.probe.resting, SETPOINT_TIMEOUT_S, 'the machine to rest')
+        except AssertionError:
+            return time.time_ns(), False
+        message = PointStamped()
+        message.header.frame_id = MACHINE.frame_id
+        message.header.stamp = self.client.node.get_clock().now().to_msg()
+        message.point.x, message.point.y, message.point.z = (float(v) for v in
+                                                             self.rng.uniform(self.low, self.high, 3))
+        sent = time.time_ns()
+        self.publisher.publish(message)
+        try:
+            wait_until(lambda: self.probe.moved_since(sent) and self.probe.resting(),
+                       SETPOINT_TIMEOUT_S, 'the setpoint motion', period=0.005)
+        except AssertionError:
+            return sent, False
+        return sent, True
+
+
+def recover(client: SuiteClient, window: 'Window') -> None:
+    """After a lost setpoint: reset a halted guard, reset, re-enable and re-home a driver that
+    left operation (each counted), so that one overload event does not end the run."""
+    guard = client.status['guard'].newest()
+    if guard is not None and status_value(guard, 'state') == 'halted':
+        window.events['guard halts (reset by the benchmark)'] += 1
+        client.call(Trigger, 'guard/reset', Trigger.Request())
+    driver = client.status['driver'].newest()
+    if driver is not None and status_value(driver, 'state') != 'operation':
+        window.events['driver left operation (reset, re-homed)'] += 1
+        client.call(Trigger, 'driver/reset', Trigger.Request())
+        client.enable_and_home(120.0)
+
+
+def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> None:
+    """Per setpoint: the first chunk of each stream after it, and the first motion."""
+    ms = 1e-6
+    firsts = zip(sent_ns, _first_after(probe.cartesian, sent_ns),
+                 _first_after(probe.joint_reference, sent_ns),
+                 _first_after(probe.joint_command, sent_ns),
+                 _first_after([c for c in probe.joint_command if c[2] is not None], sent_ns),
+                 _first_after([s for s in probe.joint_states if s[2] > MOVING_SPEED], sent_ns))
+    for t0, cartesian, joint, command, moving_command, moving_state in firsts:
+        if None in (cartesian, joint, command, moving_command, moving_state):
+            window.lost_setpoints += 1
+            continue
+        window.add('setpoint -> cartesian_reference received', [(cartesian[0] - t0) * ms])
+        window.add('setpoint -> joint_reference received', [(joint[0] - t0) * ms])
+        window.add('setpoint -> joint_command received', [(command[0] - t0) * ms])
+        window.add('setpoint -> first moving joint_command sample (planned time)',
+                   [(moving_command[2] - t0) * ms])
+        window.add('setpoint -> first moving joint_states sample (stamp)', [(moving_state[1] - t0) * ms])
+        window.add('setpoint -> first moving joint_states sample (received)', [(moving_state[0] - t0) * ms])
+
+
+def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
+    """Per chunk of the window: each hop by stamp, the driver's margin and joint_states delay."""
+    ms = 1e-6
+    cartesian = _arrivals_by_stamp([c for c in probe.cartesian if c[0] > since_ns])
+    joint = _arrivals_by_stamp([c for c in probe.joint_reference if c[0] > since_ns])
+    command = _arrivals_by_stamp([c for c in probe.joint_command if c[0] > since_ns])
+    window.add('kinematics hop: joint_reference - cartesian_reference (same stamp)',
+               [(joint[s] - a) * ms for s, a in cartesian.items() if s in joint])
+    window.add('guard hop: joint_command - joint_reference (same stamp)',
+               [(command[s] - a) * ms for s, a in joint.items() if s in command])
+    window.add('driver margin: joint_command stamp - its arrival', [(s - a) * ms for s, a in command.items()])
+    window.add('driver publication: joint_states arrival - stamp',
+               [(a - s) * ms for a, s, _ in probe.joint_states if a > since_ns])
+
+
+def measure(label: str, suite: Suite, client: SuiteClient, probe: Probe, loop: SetpointLoop,
+            floor_ms: np.ndarray, window_s: float, extra: dict[str, ChildProcess]) -> Window:
+    """Run the setpoint loop for ``window_s`` and collect everything for one condition."""
+    window = Window(label, floor_ms, load_average=os.getloadavg()[0])
+    processes = {name: suite.processes[name].pid for name in SHUTDOWN_ORDER if name in suite.processes}
+    processes['bench client (subscriber)'] = os.getpid()
+    processes.update({name: child.pid for name, child in extra.items()})
+    before = _counters(client)
+    cpu_before = {name: _cpu_seconds(pid) for name, pid in processes.items()}
+    start_ns, start = time.time_ns(), time.monotonic()
+    sent = []
+    while time.monotonic() - start < window_s:
+        t0, completed = loop.send()
+        window.setpoints += 1
+        if completed:
+            sent.append(t0)
+        else:
+            window.lost_setpoints += 1
+            recover(client, window)
+    window.wall_s = time.monotonic() - start
+    window.cpu = {name: (_cpu_seconds(pid) - cpu_before[name]) / window.wall_s * 100
+                  for name, pid in processes.items()}
+    after = _counters(client)
+    window.counters = {key: after[key] - before[key] for key in after}
+    _setpoint_latencies(probe, sent, window)
+    _hop_latencies(probe, start_ns, window)
+    return window
+
+
+def busy_loop() -> int:
+    """The load: one core busy with Python arithmetic until SIGINT."""
+    value = 0
+    try:
+        while True:
+            value = (value * 1103515245 + 12345) % 2147483648
+    except KeyboardInterrupt:
+        return 0
+
+
+def _start_load(log_dir: Path) -> ChildProcess:
+    return ChildProcess('python', ['-m', 'bench.bench_pipeline', '--busy-loop'], os.environ,
+                        log_dir / 'busy_loop.log', 'busy loop')
+
+
+def _relay_floor() -> np.ndarray:
+    return round_trips(*RELAY)
+
+
+def run(window_s: float) -> list[Window]:
+    """Floors, then the suite unloaded, then with the busy loop; one suite for both windows."""
+    log_dir = Path(tempfile.mkdtemp(prefix='bench_pipeline-'))
+    floor_unloaded = _relay_floor()
+    load = _start_load(log_dir)
+    try:
+        floor_loaded = _relay_floor()
+    finally:
+        load.stop()
+    lease = DomainLease()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    suite = Suite(log_dir=log_dir, config=default_config_path(), bag=log_dir / 'pipeline.mcap',
+                  env=lease.environment())
+    client = None
+    try:
+        suite.start()
+        client = SuiteClient(lease.domain_id)
+        probe = Probe()
+        probe.attach(client)
+        client.wait_for_nodes(suite.names(), 60.0, suite.dead)
+        client.enable_and_home(120.0)
+        loop = SetpointLoop(client, probe)
+        for _ in range(WARM_UP_SETPOINTS):
+            loop.send()
+        windows = [measure('unloaded', suite, client, probe, loop, floor_unloaded, window_s, {})]
+        load = _start_load(log_dir)
+        try:
+            windows.append(measure('busy loop on one core', suite, client, probe, loop, floor_loaded,
+                                   window_s, {'busy loop': load}))
+        finally:
+            load.stop()
+        if suite.dead():
+            raise RuntimeError(f'node died during the benchmark: {", ".join(suite.dead())}')
+        return windows
+    finally:
+        if client is not None:
+            client.close()
+        suite.stop()
+        lease.release()
+        print(f'logs and bag in {log_dir}', file=sys.stderr)
+
+
+def _percentiles(values: list[float]) -> tuple[float, float, float]:
+    data = np.asarray(values)
+    return float(np.percentile(data, 50)), float(np.percentile(data, 99)), float(data.max())
+
+
+def tables(windows: list[Window]) -> tuple[str, str, str]:
+    """Latency (side by side, ratios to the floor), driver counters, CPU per process."""
+    unloaded, loaded = windows
+    headers = ['latency (ms)', 'n', 'p50', 'p99', 'max', 'p50 / RTT floor', 'loaded n', 'loaded p50',
+               'loaded p99', 'loaded max', 'loaded p50 / RTT floor']
+    floors = [float(np.median(w.floor_ms)) for w in windows]
+    rows = [['bare rclpy relay round trip (floor)', len(unloaded.floor_ms),
+             *_percentiles(list(unloaded.floor_ms)), 1.0, len(loaded.floor_ms),
+             *_percentiles(list(loaded.floor_ms)), 1.0]]
+    for what in unloaded.latencies:
+        row: list[object] = [what]
+        for window, floor in zip(windows, floors):
+            values = window.latencies.get(what, [])
+            if values:
+                p50, p99, worst = _percentiles(values)
+                row += [len(values), p50, p99, worst, f'{p50 / floor:.1f}x']
+            else:
+                row += [0, '', '', '', '']
+        rows.append(row)
+    latency = table(headers, rows)
+    counter_rows = [['setpoints sent', unloaded.setpoints, loaded.setpoints],
+                    ['setpoints lost (no motion or no rest within '
+                     f'{SETPOINT_TIMEOUT_S:g} s, or a stream missing)',
+                     unloaded.lost_setpoints, loaded.lost_setpoints],
+                    *[[f'driver {key}' if 'guard' not in key else key, unloaded.counters[key],
+                       loaded.counters[key]] for key in unloaded.counters],
+                    *[[key, unloaded.events[key], loaded.events[key]] for key in unloaded.events],
+                    ['window s', unloaded.wall_s, loaded.wall_s],
+                    ['1-min load average at start', unloaded.load_average, loaded.load_average]]
+    counters = table(['over the window', unloaded.label, loaded.label], counter_rows)
+    names = list(dict.fromkeys([*unloaded.cpu, *loaded.cpu]))
+    cpu = table(['process', f'CPU % of a core, {unloaded.label}', f'CPU %, {loaded.label}'],
+                [[name, unloaded.cpu.get(name, ''), loaded.cpu.get(name, '')] for name in names]
+                + [['all suite nodes', sum(v for k, v in unloaded.cpu.items() if k in SHUTDOWN_ORDER),
+                    sum(v for k, v in loaded.cpu.items() if k in SHUTDOWN_ORDER)]])
+    return latency, counters, cpu
+
+
+def main(window_s: float = WINDOW_S) -> str:
+    windows = run(window_s)
+    latency, counters, cpu = tables(windows)
+    print(latency, counters, cpu, sep='\n\n', flush=True)
+    return '\n\n'.join([
+        '## Pipeline, whole suite (bench/bench_pipeline.py)', machine_line(),
+        f'The five nodes as separate processes (default config, recorder on), {window_s:g} s per '
+        'condition of a loop of setpoints (random targets in the middle 40 % of the workspace '
+        'cube, the next one as soon as the machine rests), then the same with a second process '
+        'busy-looping on one core. One subscriber process (the benchmark) times every stream on '
+        'the system clock. The machine has 2 cores shared with other engineers running tests '
+        '(see the load average), so the "unloaded" column is not idle either. Floor: a bare '
+        f'rclpy relay round trip (bench/relay.py, {len(windows[0].floor_ms)} 10-sample '
+        'JointTrajectory chunks one at a time) measured in the same run under the same load; '
+        'one hop costs at least about half of it. A setpoint that does not lead to motion and '
+        'rest within the time-out is counted as lost; the benchmark then resets a halted guard '
+        '(or resets and re-homes a driver out of operation), counts that, and carries on.',
+        'The setpoint rows measure from the setpoint\'s publication. The first moving sample is '
+        'planned trajectory.replan_delay (80 ms) after the command by design (the lead that '
+        'absorbs stalls), so the actuator starts then; the "received" rows are the pipeline '
+        'itself. Hops are matched by chunk stamp over every chunk of the window; the driver '
+        'margin is how long before it is due a joint_command chunk arrives (below 0 = late).',
+        latency,
+        'Driver counters are the change of driver_status over the window (late_samples: '
+        'samples that arrived after their time; missing_steps: servo steps without a sample '
+        'mid-motion).', counters,
+        'CPU per process from /proc/<pid>/stat (utime + stime) over the window, in % of one '
+        'core (200 % = both cores).', cpu])
+
+
+if __name__ == '__main__':
+    if '--busy-loop' in sys.argv:
+        sys.exit(busy_loop())
+    print(main(QUICK_WINDOW_S if '--quick' in sys.argv else WINDOW_S))
