@@ -188,7 +188,7 @@ class SetpointLoop:
         return sent, True
 
 
-def recover(client: SuiteClient, window: 'Window') -> None:
+def recover(client: SuiteClient, window: Window) -> None:
     """After a lost setpoint: reset a halted guard, reset, re-enable and re-home a driver that
     left operation (each counted), so that one overload event does not end the run."""
     guard = client.status['guard'].newest()
