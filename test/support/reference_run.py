@@ -35,11 +35,12 @@ PIPELINE = ('driver_node', 'guard_node', 'ik_node', 'trajectory_node')
 TARGETS = ((0.02, 0.01, -0.01), (-0.015, 0.02, 0.01), (0.0, 0.0, 0.0))   # m, a short run
 
 
-def start_pipeline(launcher, ros_client, output: Path) -> object:
+def start_pipeline(launcher, ros_client, output: Path, trajectory_args: tuple[str, ...] = ()) -> object:
     """The four nodes and the recorder; returns the recorder process once the driver is ready."""
     recorder = launcher.start('recorder_node', ros_args=['-p', f'recorder.output:={output}'])
     for executable in PIPELINE:
-        launcher.start(executable)
+        launcher.start(executable, ros_args=list(trajectory_args) if executable == 'trajectory_node'
+                       and trajectory_args else None)
     assert ros_client.call(SetBool, '/driver/enable', SetBool.Request(data=True), timeout=60.0).success
     assert ros_client.call(Trigger, '/driver/home', Trigger.Request(), timeout=60.0).success
     driver = ros_client.subscribe(DiagnosticStatus, 'driver_status', STATUS_QOS)
@@ -85,7 +86,10 @@ def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) 
     from sensor_msgs.msg import JointState
     machine = load_machine()
     joint_states = ros_client.subscribe(JointState, 'joint_states', 50)
-    recorder = start_pipeline(launcher, ros_client, output)
+    # The replayed setpoints keep their recorded stamps, which the trajectory node refuses as
+    # stale by default (trajectory.stamp_tolerance, 5 s): run B accepts an hour-old stamp.
+    recorder = start_pipeline(launcher, ros_client, output,
+                              ('-p', 'trajectory.stamp_tolerance:=3600.0'))
     replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
                                                      '-p', 'replay.topics:=setpoint'])
     wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
