@@ -1,12 +1,6 @@
-"""Record a real run of the pipeline, replay its setpoints into a fresh one, compare the two.
+"""Record a real run of the pipeline (bags/reference_run.mcap is made with it).
 
-Typical use, in a node test with the ``launcher`` and ``ros_client`` fixtures:
-
-    bag_a = record_reference_run(launcher, ros_client, tmp_path / 'a.mcap')
-    shutil.copy(bag_a, 'bags/reference.mcap')      # the small reference bag of the repository
-    # end-to-end replay test: replay A's setpoints into a fresh pipeline, record B, compare
-    bag_b = replay_into_fresh_pipeline(launcher_b, ros_client_b, bag_a, tmp_path / 'b.mcap')
-    assert compare_actuator_trajectories(bag_a, bag_b) < 1e-6
+test/support/make_reference_bag.py re-records it; test/test_reference_bag.py checks it.
 
 Assumptions about the other nodes (adjust here when they differ): the driver starts disabled and
 is enabled by ~/enable (SetBool) and homed by ~/home (Trigger) to the isotropic point; a
@@ -23,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.bag import BagReader
-from orthoglide_ros.checker import check_run, motion_segments
+from orthoglide_ros.checker import check_run
 from orthoglide_ros.kinematics import forward_kinematics
 from orthoglide_ros.machine import load_machine
 from orthoglide_ros.nodes.common import STATUS_QOS
@@ -35,12 +29,11 @@ PIPELINE = ('driver_node', 'guard_node', 'ik_node', 'trajectory_node')
 TARGETS = ((0.02, 0.01, -0.01), (-0.015, 0.02, 0.01), (0.0, 0.0, 0.0))   # m, a short run
 
 
-def start_pipeline(launcher, ros_client, output: Path, trajectory_args: tuple[str, ...] = ()) -> object:
+def start_pipeline(launcher, ros_client, output: Path) -> object:
     """The four nodes and the recorder; returns the recorder process once the driver is ready."""
     recorder = launcher.start('recorder_node', ros_args=['-p', f'recorder.output:={output}'])
     for executable in PIPELINE:
-        launcher.start(executable, ros_args=list(trajectory_args) if executable == 'trajectory_node'
-                       and trajectory_args else None)
+        launcher.start(executable)
     assert ros_client.call(SetBool, '/driver/enable', SetBool.Request(data=True), timeout=60.0).success
     assert ros_client.call(Trigger, '/driver/home', Trigger.Request(), timeout=60.0).success
     driver = ros_client.subscribe(DiagnosticStatus, 'driver_status', STATUS_QOS)
@@ -79,45 +72,3 @@ def record_reference_run(launcher, ros_client, output: Path) -> Path:
         report = check_run(load_run(reader))
     assert report.passed, report.table()
     return output
-
-
-def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) -> Path:
-    """Replay bag A's setpoints into a new pipeline while recording run B."""
-    from sensor_msgs.msg import JointState
-    machine = load_machine()
-    joint_states = ros_client.subscribe(JointState, 'joint_states', 50)
-    # The replayed setpoints keep their recorded stamps, which the trajectory node refuses as
-    # stale by default (trajectory.stamp_tolerance, 5 s): run B accepts an hour-old stamp.
-    recorder = start_pipeline(launcher, ros_client, output,
-                              ('-p', 'trajectory.stamp_tolerance:=3600.0'))
-    replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
-                                                     '-p', 'replay.topics:=setpoint'])
-    wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
-    assert replay.process.returncode == 0, replay.output()
-    wait_until(lambda: _at_rest_at(joint_states, TARGETS[-1], machine.leg_length), 60.0, 'rest at the end')
-    assert recorder.stop() == 0
-    return output
-
-
-def motions(bag: Path) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The rest-to-rest motions of a bag's joint_command stream: (times from the motion's first
-    sample (s), actuator positions (N, 3) m) each."""
-    with BagReader(bag) as reader:
-        run = load_run(reader)
-    stream = run.streams['joint_command']
-    return [((stream.times[a:b + 1] - stream.times[a]) * 1e-9, stream.positions[a:b + 1])
-            for a, b in motion_segments(stream, run.parameters['check.rest_speed'])]
-
-
-def compare_actuator_trajectories(bag_a: Path, bag_b: Path) -> float:
-    """Largest |rho_A - rho_B| (m) over the motions of two runs, motion by motion, each timed
-    from its own first sample (the pauses between motions differ by the replay's jitter)."""
-    runs_a, runs_b = motions(bag_a), motions(bag_b)
-    assert len(runs_a) == len(runs_b) == len(TARGETS), (len(runs_a), len(runs_b))
-    worst = 0.0
-    for (t_a, rho_a), (t_b, rho_b) in zip(runs_a, runs_b):
-        assert abs(t_a[-1] - t_b[-1]) < 2e-3, (t_a[-1], t_b[-1])     # same duration, +-2 samples
-        common = t_a[t_a <= t_b[-1]]
-        rho_b_at_a = np.stack([np.interp(common, t_b, rho_b[:, i]) for i in range(3)], axis=1)
-        worst = max(worst, float(np.max(np.abs(rho_a[:len(common)] - rho_b_at_a))))
-    return worst
