@@ -230,7 +230,7 @@ def test_a_wake_up_pattern_does_not_change_the_simulation() -> None:
 
 # --- limits, watchdog and faults --------------------------------------------------------------
 def test_a_lost_stream_stops_on_the_quick_stop_ramp_and_faults() -> None:
-    drive = operational()
+    drive = operational(watchdog_timeout=0.05)
     move = plan_move(HOME, HOME + np.array([0.08, 0.0, -0.08]), drive.time_ns + 20 * MS,
                      velocity=0.6, acceleration=10.0)
     cut = move.times_ns < move.stamp_ns + 120 * MS          # the stream ends mid-motion
