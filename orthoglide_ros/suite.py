@@ -57,7 +57,6 @@ class Suite:
     record: bool = True
     env: Mapping[str, str] = field(default_factory=lambda: dict(os.environ))
     ros_args: Sequence[str] = ()
-    command_prefix: Callable[[str], Sequence[str]] | None = None
     processes: dict[str, ChildProcess] = field(default_factory=dict)
 
     def arguments(self, node: str) -> list[str]:
@@ -69,11 +68,11 @@ class Suite:
             arguments += ['-p', f'recorder.output:={self.bag}']
         return arguments + list(self.ros_args)
 
-    def start(self, only: Sequence[str] | None = None) -> None:
-        """Start every node of the suite (or those named in ``only``) that is not running."""
+    def start(self) -> None:
+        """Start every node of the suite that is not running (again, after one was killed)."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         for executable, name in SUITE:
-            if (name == 'recorder' and not self.record) or (only is not None and name not in only):
+            if name == 'recorder' and not self.record:
                 continue
             if name in self.processes and self.processes[name].alive():
                 continue
