@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
@@ -25,9 +25,14 @@ from .errors import PlanningError
 from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
 
+if TYPE_CHECKING:
+    from .lookahead import PathPiece
+
 _LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
 _CENTRIPETAL_SHARE = 0.5      # at most this share of a_max goes to h sigma_dot^2
 _JERK_SHARE = 0.5             # the jerk left for sigma_dddot must be at least this share of G J
+_CURVE_JERK_SHARE = 0.25      # the same on a curved piece (a blend), where speed matters more
+_CURVE_MIN_ACCELERATION_SHARE = 0.1  # sigma_ddot on a curve is cut down to this share first
 _JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear acceleration
 
 
@@ -73,6 +78,16 @@ def _safe_ratio(numerator: FloatArray, denominator: FloatArray) -> FloatArray:
     return out
 
 
+class Curve(Protocol):
+    """A piece of path parametrised by sigma in [0, length] (m)."""
+
+    @property
+    def length(self) -> float: ...
+
+    def frames(self, sigma: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """q(sigma) and its first three derivatives along sigma, each (N, 3)."""
+
+
 def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
                 speed_factor: float, speed_floor: float = 0.0) -> CartesianLimits:
     """Cartesian limits for the straight segment start -> end under the actuator limits.
@@ -83,27 +98,60 @@ def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
     the centripetal budget is reserved for it as well.
     """
     displacement = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
-    length = float(np.linalg.norm(displacement))
-    direction = displacement / length
+    direction = displacement / float(np.linalg.norm(displacement))
     points = start + np.linspace(0.0, 1.0, _LIMIT_POINTS)[:, np.newaxis] * displacement
     units = np.broadcast_to(direction, points.shape)
     zeros = np.zeros_like(points)
-    _, g, h, k = actuator_derivatives(points, units, zeros, zeros, machine.leg_length)
+    return path_limits(machine, (points, units, zeros, zeros), speed_factor, speed_floor)
+
+
+def curve_limits(machine: MachineDescription, curve: Curve, begin: float, speed_factor: float,
+                 speed_floor: float = 0.0) -> CartesianLimits:
+    """Limits on sigma along ``curve`` from sigma = ``begin`` to its end (see path_limits)."""
+    sigma = np.linspace(begin, curve.length, _LIMIT_POINTS)
+    return path_limits(machine, curve.frames(sigma), speed_factor, speed_floor)
+
+
+def path_limits(machine: MachineDescription,
+                frames: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+                speed_factor: float, speed_floor: float = 0.0) -> CartesianLimits:
+    """Limits (V, A, J) on the path parameter sigma from sampled frames (q and its first three
+    derivatives along sigma).
+
+    With g, h, k = d rho / d sigma, d^2 rho / d sigma^2, d^3 rho / d sigma^3 (exact IK
+    derivatives at unit sigma_dot), G V <= v_max, G A + H V^2 <= a_max and
+    G J + 3 H V A + K V^3 <= j_max bound every actuator; the Cartesian feed caps are bounded the
+    same way with |dq/dsigma| <= 1 and the largest norms of the second and third derivatives
+    (zero on a line).
+    """
+    points, tangents, bends, twists = frames
+    _, g, h, k = actuator_derivatives(points, tangents, bends, twists, machine.leg_length)
     big_g, big_h, big_k = _per_actuator_max(g), _per_actuator_max(h), _per_actuator_max(k)
+    bend = float(np.max(np.linalg.norm(bends, axis=1)))
+    twist = float(np.max(np.linalg.norm(twists, axis=1)))
     v_max, a_max, j_max = (machine.max_actuator_velocity, machine.max_actuator_acceleration,
                            machine.max_actuator_jerk)
+    a_cap, j_cap = machine.max_feed_acceleration, machine.max_feed_jerk
     v_actuators = float(np.min(_safe_ratio(v_max, big_g)))
     velocity = min(v_actuators, speed_factor * min(v_actuators, machine.max_feed_velocity))
     velocity = min(velocity, float(np.min(np.sqrt(_safe_ratio(_CENTRIPETAL_SHARE * a_max, big_h)))))
-    free_jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(j_max, big_g))))
+    if bend > 0.0:
+        velocity = min(velocity, math.sqrt(_CENTRIPETAL_SHARE * a_cap / bend))
+    free_jerk = min(j_cap, float(np.min(_safe_ratio(j_max, big_g))))
+    # On a curve the speed matters more than speed changes: sigma_ddot gives way first.
+    jerk_share, acceleration_share = (_CURVE_JERK_SHARE, 1.0) if bend > 0.0 else (_JERK_SHARE, 1.0)
     while True:
         reserved = max(velocity, speed_floor)
-        acceleration = min(machine.max_feed_acceleration, float(np.min(
+        acceleration = acceleration_share * min(a_cap - bend * reserved ** 2, float(np.min(
             _safe_ratio(a_max - big_h * reserved ** 2, big_g))))
-        jerk = min(machine.max_feed_jerk, float(np.min(_safe_ratio(
-            j_max - 3.0 * big_h * reserved * acceleration - big_k * reserved ** 3, big_g))))
-        if jerk >= _JERK_SHARE * free_jerk and acceleration > 0.0:
+        jerk = min(j_cap - 3.0 * bend * reserved * acceleration - twist * reserved ** 3,
+                   float(np.min(_safe_ratio(
+                       j_max - 3.0 * big_h * reserved * acceleration - big_k * reserved ** 3, big_g))))
+        if jerk >= jerk_share * free_jerk and acceleration > 0.0:
             return CartesianLimits(velocity, acceleration, jerk)
+        if bend > 0.0 and acceleration_share > _CURVE_MIN_ACCELERATION_SHARE:
+            acceleration_share *= 0.7
+            continue
         # Too little jerk left for the path itself: trade speed and acceleration for it.
         velocity *= 0.9
         speed_floor *= 0.9
@@ -113,9 +161,13 @@ def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
 class Move:
     """One Ruckig trajectory placed on the sample grid.
 
-    Position at local time tau = (n - start) * dt is origin + basis @ x(tau), with x the Ruckig
-    state (1 DoF along a line, basis = u as a 3x1 column; or 3 DoF, basis = identity).
-    ``target`` is the queued point this move heads for (re-queued when the move is re-planned).
+    The move begins ``lead`` seconds (0 <= lead < sample period) before sample ``start``: its
+    local time at sample n is tau = (n - start) * dt + lead, so that the pieces of a path join
+    at their exact end times, between samples. Position is origin + basis @ x(tau), with x the
+    Ruckig state (1 DoF along a line, basis = u as a 3x1 column; or 3 DoF, basis = identity);
+    on a curved path piece (``curve``, a 1-DoF x), it is curve(curve_from + x) instead.
+    ``target`` is the queued point this move heads for (re-queued when the move is re-planned);
+    ``piece`` is the path piece it runs on, if any (:mod:`orthoglide_ros.lookahead`).
     """
 
     start: int
@@ -125,10 +177,14 @@ class Move:
     target: FloatArray
     limits: CartesianLimits
     sample_period: float
+    lead: float = 0.0
+    piece: PathPiece | None = None
+    curve: Curve | None = None
+    curve_from: float = 0.0
 
     @property
     def is_line(self) -> bool:
-        return self.basis.shape[1] == 1
+        return self.basis.shape[1] == 1 and self.curve is None
 
     @property
     def duration(self) -> float:
@@ -137,41 +193,71 @@ class Move:
     @cached_property
     def end(self) -> int:
         """First sample index at which the move is over (at its final state)."""
-        return self.start + int(math.ceil(self.duration / self.sample_period - 1e-6))
+        return self.start + max(0, int(math.ceil((self.duration - self.lead) / self.sample_period
+                                                 - 1e-6)))
+
+    @property
+    def overrun(self) -> float:
+        """Time from the move's end to its sample ``end``, s (what the next piece leads by)."""
+        return min(max((self.end - self.start) * self.sample_period + self.lead - self.duration,
+                       0.0), self.sample_period * (1.0 - 1e-9))
 
     @cached_property
     def final(self) -> FloatArray:
-        position, _, _ = self.trajectory.at_time(self.duration)
-        return self.origin + self.basis @ np.asarray(position)
+        return self.at(self.duration)[0]
+
+    def at(self, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Absolute position, velocity and acceleration at local time ``tau`` (s)."""
+        states = self._mapped(*(np.atleast_2d(np.asarray(x, dtype=np.float64))
+                                for x in self.trajectory.at_time(tau)),
+                              np.zeros((1, self.basis.shape[1])))
+        return states.p[0], states.v[0], states.a[0]
+
+    def path_state(self, tau: float) -> tuple[float, float, float]:
+        """(sigma from the piece's geometry start, sigma_dot, sigma_ddot) of a 1-DoF move."""
+        position, velocity, acceleration = (float(np.asarray(x)[0]) for x in self.trajectory.at_time(tau))
+        return self.curve_from + position, velocity, acceleration
 
     def states(self, indices: np.ndarray) -> States:
         """Absolute position and derivatives at sample ``indices`` (before start: at origin)."""
         count = len(indices)
         dof = self.basis.shape[1]
         x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
-        taus = (indices - self.start) * self.sample_period
+        taus = np.maximum((indices - self.start) * self.sample_period + self.lead, 0.0)
         end = self.end
         final, _, _ = self.trajectory.at_time(self.duration)
         for row, (index, tau) in enumerate(zip(indices, taus)):
-            if tau < 0.0:
+            if index < self.start:
                 continue
-            if index >= end:     # the sample at rest: exactly the final state
+            if index >= end:     # after the move: exactly its final state, not moving
                 x[row] = final
                 continue
             position, velocity, acceleration = self.trajectory.at_time(tau)
             ahead = self.trajectory.at_time(tau + _JERK_STEP)[2]
             x[row], xd[row], xdd[row] = position, velocity, acceleration
             xddd[row] = (np.asarray(ahead) - acceleration) / _JERK_STEP
-        basis_t = self.basis.T
-        return States(self.origin + x @ basis_t, xd @ basis_t, xdd @ basis_t, xddd @ basis_t)
+        return self._mapped(x, xd, xdd, xddd)
+
+    def _mapped(self, x: FloatArray, xd: FloatArray, xdd: FloatArray, xddd: FloatArray) -> States:
+        """Ruckig states (N, dof) to absolute Cartesian states."""
+        if self.curve is None:
+            basis_t = self.basis.T
+            return States(self.origin + x @ basis_t, xd @ basis_t, xdd @ basis_t, xddd @ basis_t)
+        q, q1, q2, q3 = self.curve.frames(self.curve_from + x[:, 0])
+        speed, accel, jerk = xd[:, :1], xdd[:, :1], xddd[:, :1]
+        return States(q, q1 * speed, q2 * speed ** 2 + q1 * accel,
+                      q3 * speed ** 3 + 3.0 * q2 * speed * accel + q1 * jerk)
 
     def placed(self, start: int) -> 'Move':
         return replace(self, start=start)
 
 
 def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: CartesianLimits,
-            target: FloatArray | None) -> Trajectory:
-    """Offline Ruckig calculation; ``target`` None brakes to rest (velocity interface)."""
+                      target: FloatArray | None, target_velocity: float = 0.0) -> Trajectory:
+    """Offline Ruckig calculation; ``target`` None brakes to rest (velocity interface).
+
+    ``target_velocity`` (m/s, same on every DoF) is the velocity at the target position.
+    """
     parameters = InputParameter(dofs)
     parameters.current_position, parameters.current_velocity, parameters.current_acceleration = (
         [float(x) for x in values] for values in current)
@@ -184,6 +270,7 @@ def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: Cartesia
         parameters.target_velocity = [0.0] * dofs
     else:
         parameters.target_position = [float(x) for x in target]
+        parameters.target_velocity = [target_velocity] * dofs
     trajectory = Trajectory(dofs)
     try:
         result = Ruckig(dofs).calculate(parameters, trajectory)

@@ -10,13 +10,12 @@ Method (docs/planning.md):
   rho_dddot by c^3) and planned again, and a move that keeps clear of the limits is sped up the
   same way. Nothing is emitted that has not passed this check and the guard rules
   (:mod:`orthoglide_ros.guard`).
-- A path is a queue of segments. Consecutive nearly collinear segments are merged into one
-  chord (look-ahead over the queue); at a corner the next rest-to-rest segment starts before the
-  previous one has stopped and the two are superposed (p = p_k + p_{k+1} - corner): position,
-  velocity and acceleration stay continuous, and the overlap is the longest found that keeps
-  the blend within the junction tolerance, the limits and the guard rules. Path segments are
-  planned with half the jerk so that two superposed jerk phases stay within the limit.
-  ``exact_stop`` disables the overlap (and the merging).
+- A path is a queue of vertices. Nearly collinear vertices are merged into one chord; each
+  corner is passed along a blend curve of the junction tolerance, and every piece (straight or
+  blend) is a 1-DoF Ruckig profile of its path parameter between junction speeds chosen by a
+  look-ahead over the queue (:mod:`orthoglide_ros.lookahead`): the tool never goes faster than
+  it can stop at the end of what is planned. ``exact_stop`` stops at every vertex instead.
+  Holds, stops and speed changes on a path re-plan the speed along the same pieces.
 - A re-plan (new target, hold, resume, stop, speed factor) starts from the reference state at an
   index on the sample grid: 1-DoF along the line when that state is collinear with the new
   direction (still exactly straight), otherwise 3-DoF Ruckig from (p, v, a) (continuous, but not
@@ -39,7 +38,10 @@ from .errors import KinematicsError, PlanningError
 from .guard import GuardLimits, check_positions
 from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
-from .moves import CartesianLimits, Move, States, distance_to_segment, line_limits, ruckig_trajectory
+from .lookahead import (Blend, Line, PathPiece, blend_half_length, boundary_speeds,
+                        lowest_speed, reachable_speed, speed_change_distance)
+from .moves import (CartesianLimits, Move, States, curve_limits, distance_to_segment, line_limits,
+                    ruckig_trajectory)
 
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
@@ -47,9 +49,8 @@ _SPEED_UP_MIN = 1.01          # a move is sped up only when that gains at least 
 _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
-_BLEND_JERK_SHARE = 0.5       # jerk share of each path segment: two superposed stay within 1
-_BLEND_CANDIDATES = 9         # overlaps tried at a corner before refining by bisection
-_BLEND_BISECTIONS = 6         # refinements of the overlap after the scan
+_WINDOW_PIECES = 400          # most path pieces the look-ahead plans over
+_OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
 
@@ -98,7 +99,12 @@ class Planner:
         self._dt = settings.period_ns * 1e-9
         self._position: FloatArray | None = None   # reference position while idle
         self._moves: list[Move] = []
-        self._queue: deque[FloatArray] = deque()
+        self._queue: deque[FloatArray] = deque()     # path vertices not yet cut into pieces
+        self._ahead: deque[PathPiece] = deque()       # path pieces not yet timed
+        # The segment being cut into pieces: (where its straight part starts, its end vertex,
+        # the room it leaves for the blend at that vertex, m); None when the path is all cut.
+        self._open: tuple[FloatArray, FloatArray, float] | None = None
+        self._exit = (0.0, 0.0)         # sigma_dot, sigma_ddot at the end of the last move
         self._holding = False
         self._hold_by_user = False      # held by hold() rather than by a speed factor of 0
         self._next = 0                               # next sample index to produce
@@ -133,7 +139,7 @@ class Planner:
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise PlanningError(f're-synchronisation position must be 3 finite values, got {position}')
         self._position = position.copy()
-        self._queue.clear()
+        self._drop_path()
         self._holding = False
 
     # --- what the node reports ----------------------------------------------------------------
@@ -161,6 +167,10 @@ class Planner:
         """Where the queued motion ends (m), or None when there is nothing to do."""
         if self._queue:
             return self._queue[-1].copy()
+        if self._open is not None:
+            return self._open[1].copy()
+        if self._ahead:
+            return self._ahead[-1].target.copy()
         return self._moves[-1].target.copy() if self._moves else None
 
     @property
@@ -215,11 +225,11 @@ class Planner:
     def stop(self, at: int) -> None:
         """Decelerate to rest and drop the queue."""
         if not self._moves:
-            self._queue.clear()
+            self._drop_path()
             self._holding = self._hold_by_user = False
             return
         self._brake(self._start_index(at), keep_queue=False)
-        self._queue.clear()
+        self._drop_path()
         self._holding = self._hold_by_user = False
 
     def set_feed_override(self, value: float, at: int) -> None:
@@ -242,7 +252,7 @@ class Planner:
             return None
         until = self._next + count - 1
         self._extend(until)
-        chain_ends = self._holding or not self._queue
+        chain_ends = self._holding or not self._path_pending
         last = min(until, self._moves[-1].end) if chain_ends else until
         indices = np.arange(self._next, last + 1)
         states = self._sum_states(indices)
@@ -281,7 +291,13 @@ class Planner:
     def _sum_states(self, indices: np.ndarray) -> States:
         """The reference at ``indices``: chain origin plus every move's displacement."""
         total = self._moves[0].states(indices)
+        first, last = int(indices[0]), int(indices[-1])
         for move in self._moves[1:]:
+            if move.start > last:
+                continue      # not begun: no displacement
+            if move.end <= first:
+                total = replace(total, p=total.p + (move.final - move.origin))
+                continue
             states = move.states(indices)
             total = total + replace(states, p=states.p - move.origin)
         return total
@@ -293,11 +309,33 @@ class Planner:
         return self._sum_states(np.array([index]))
 
     def _pending_targets(self, index: int) -> list[FloatArray]:
-        """Targets not reached at ``index``: the current move's, later moves', the queue."""
+        """Vertices not reached at ``index``: the current move's target, later moves', the
+        pieces not yet timed, the segment being cut, the queue (each once)."""
         started = [move for move in self._moves if move.start <= index]
         later = [move.target for move in self._moves if move.start > index]
         current = [started[-1].target] if started else []
-        return current + later + list(self._queue)
+        cutting = [self._open[1]] if self._open is not None else []
+        targets: list[FloatArray] = []
+        for target in current + later + [piece.target for piece in self._ahead] + cutting + list(self._queue):
+            if not targets or np.linalg.norm(target - targets[-1]) >= _MIN_SEGMENT:
+                targets.append(target)
+        return targets
+
+    def _active_move(self, index: int) -> Move | None:
+        """The move the reference is on at ``index`` (the last one begun by then)."""
+        started = [move for move in self._moves if move.start <= index]
+        return started[-1] if started else None
+
+    @property
+    def _path_pending(self) -> bool:
+        """Is part of a path still to be timed (pieces, a segment being cut, vertices)?"""
+        return bool(self._ahead) or self._open is not None or bool(self._queue)
+
+    def _drop_path(self) -> None:
+        self._queue.clear()
+        self._ahead.clear()
+        self._open = None
+        self._exit = (0.0, 0.0)
 
     def _prune(self) -> None:
         """Drop moves over long enough ago that no re-plan can reach back to them."""
@@ -328,9 +366,8 @@ class Planner:
 
     def _leave_hold(self, at: int) -> None:
         start = self._start_index(at)
-        targets = self._pending_targets(start)
         self._holding = False
-        self._replan(start, targets)
+        self._replan_remaining(start)
 
     def _set_factors(self, feed_override: float, speed_scale: float, at: int) -> None:
         """A new speed factor: hold at 0, resume from a 0 hold, else re-plan what is left."""
@@ -344,25 +381,79 @@ class Planner:
             if not self._hold_by_user:
                 self._leave_hold(at)
         elif self._moves and abs(after - before) > 1e-3 * before:
-            start = self._start_index(at)
+            self._replan_remaining(self._start_index(at))
+
+    def _replan_remaining(self, start: int) -> None:
+        """Re-plan what is left from ``start``: along the same path pieces when on a path."""
+        active = self._active_move(start)
+        if active is not None and active.piece is not None:
+            self._replan_path(start, active)
+        elif active is None and self._ahead:
+            # Held at rest on a path, the braking long over: on along the pieces from rest.
+            self._exit = (0.0, 0.0)
+            self._moves = [self._commit_piece(start, 0.0)]
+            self._next = start
+            self._ended = False
+        else:
             self._replan(start, self._pending_targets(start))
 
+    def _pieces_from(self, start: int, active: Move) -> tuple[list[PathPiece], float, float]:
+        """The path pieces left from ``start`` on the path move ``active`` (the rest of its
+        piece, the later moves' pieces, the pieces ahead), and sigma_dot, sigma_ddot there."""
+        tau = min(max((start - active.start) * self._dt + active.lead, 0.0), active.duration)
+        sigma, speed, accel = active.path_state(tau)
+        later = self._moves[self._moves.index(active) + 1:]
+        pieces = [active.piece.cut(sigma)] + [move.piece.cut(move.curve_from) for move in later
+                                              if move.piece is not None]
+        ahead = list(self._ahead)
+        if ahead and ahead[0].geometry is pieces[-1].geometry:
+            ahead = ahead[1:]       # the rest of a piece a braking stopped inside
+        return [piece for piece in pieces + ahead if piece.length >= _MIN_SEGMENT], speed, accel
+
     def _replan(self, start: int, targets: list[FloatArray]) -> None:
-        """From the reference state at ``start`` towards targets[0], then the rest queued."""
+        """From the reference state at ``start`` through ``targets`` (a new path).
+
+        Straight along the first segment when the state is collinear with it (or at rest),
+        else a 3-DoF move to the first target at rest; refused (PlanningError), the current
+        motion and its path go on unchanged.
+        """
         state = self._state_at(start)
         targets = self._drop_reached(state.p[0], targets)
         at_rest = (np.linalg.norm(state.v) <= _AT_REST and np.linalg.norm(state.a) <= _AT_REST)
         if not targets and at_rest:
             self._finish_at(start, state.p[0])
             return
-        # Moving with nothing left to reach (a target equal to where it is): brake to rest.
-        kept = self._queue
-        self._queue = deque(targets)
+        kept = (list(self._queue), list(self._ahead), self._open, self._exit)
         try:
-            move = (self._move_from_state(start, state, self._next_chord(state.p[0])) if targets
-                    else self._free_move(start, state, None))
+            if not targets:
+                # Moving with nothing left to reach (a target equal to where it is): brake.
+                self._drop_path()
+                move = self._free_move(start, state, None)
+            else:
+                move = self._move_from_state(start, state, targets)
         except PlanningError:
-            self._queue = kept      # refused: the current motion and its queue go on
+            # Refused: the current motion and its path go on.
+            self._queue, self._ahead = deque(kept[0]), deque(kept[1])
+            self._open, self._exit = kept[2], kept[3]
+            raise
+        self._moves = [move]
+        self._next = start
+        self._ended = False
+
+    def _replan_path(self, start: int, active: Move) -> None:
+        """Re-time the path pieces left from ``start`` (on ``active``, a path move) from the
+        state there: the geometry stays, only the speed along it changes."""
+        pieces, speed, accel = self._pieces_from(start, active)
+        kept = (list(self._ahead), self._exit)
+        self._ahead = deque(pieces)
+        self._exit = (speed, accel)
+        if not self._path_pending:
+            self._finish_at(start, self._state_at(start).p[0])
+            return
+        try:
+            move = self._commit_piece(start, 0.0)
+        except PlanningError:
+            self._ahead, self._exit = deque(kept[0]), kept[1]
             raise
         self._moves = [move]
         self._next = start
@@ -374,7 +465,7 @@ class Planner:
         Samples already produced after ``start`` are replaced by that one sample at rest, unless
         the motion has already ended at rest by then.
         """
-        self._queue.clear()
+        self._drop_path()
         if not self._moves:
             self._position = position.copy()
             return
@@ -397,27 +488,48 @@ class Planner:
             targets = targets[1:]
         return targets
 
-    def _move_from_state(self, start: int, state: States, target: FloatArray) -> Move:
-        """The first move of a re-plan: straight when the state allows it, else 3-DoF."""
+    def _move_from_state(self, start: int, state: States, targets: list[FloatArray]) -> Move:
+        """The first move of a new path: along its first segment when the state allows it,
+        else a 3-DoF move to its first target at rest (the path goes on from there)."""
         origin, velocity, acceleration = state.p[0], state.v[0], state.a[0]
-        displacement = target - origin
-        length = float(np.linalg.norm(displacement))
-        direction = displacement / length
+        self._drop_path()
+        self._queue = deque(targets)
+        first = self._next_chord(origin)
+        displacement = first - origin
+        direction = displacement / float(np.linalg.norm(displacement))
         speed, accel = float(velocity @ direction), float(acceleration @ direction)
         scale = 1.0 + np.linalg.norm(velocity) + np.linalg.norm(acceleration)
         perpendicular = (np.linalg.norm(velocity - speed * direction)
                          + np.linalg.norm(acceleration - accel * direction))
         if perpendicular > _COLLINEAR * scale:
-            return self._free_move(start, state, target)
-        return self._line_move(start, origin, target, speed, accel,
-                               blended=bool(self._queue) and not self._settings.exact_stop)
+            move = self._free_move(start, state, first)
+            self._open = self._opening(first)
+            return move
+        self._open = (origin, first, 0.5 * float(np.linalg.norm(displacement)))
+        self._exit = (speed, accel)
+        try:
+            return self._commit_piece(start, 0.0)
+        except PlanningError:
+            if speed == 0.0 and accel == 0.0:
+                raise
+        # No junction speed fits from this state: straight to the first vertex, stopping there.
+        self._queue = deque(targets)
+        first = self._next_chord(origin)
+        piece = PathPiece(Line(origin, direction, float(np.linalg.norm(first - origin))), first, True)
+        move = self._line_move(start, origin, first, speed, accel, piece=piece)
+        self._ahead.clear()
+        self._open = self._opening(first)
+        self._exit = (0.0, 0.0)
+        return move
 
-    def _free_move(self, start: int, state: States, target: FloatArray | None) -> Move:
+    def _free_move(self, start: int, state: States, target: FloatArray | None,
+                   lead: float = 0.0) -> Move:
         """3-DoF Ruckig from (p, v, a) to ``target`` at rest, or braking to rest when None.
 
         The per-axis limits are the line limits of the chord (or of the first centimetre along
         the velocity when braking) divided by sqrt(3), so that the Cartesian norms stay within
-        them; the path is continuous but not straight.
+        them; the path is continuous but not straight. ``lead`` places it between samples
+        (see :class:`Move`).
         """
         origin, velocity = state.p[0], state.v[0]
         speed = float(np.linalg.norm(velocity))
@@ -435,25 +547,22 @@ class Planner:
         def build(scaled: CartesianLimits) -> Move:
             trajectory = ruckig_trajectory(3, (np.zeros(3), velocity, state.a[0]), scaled, goal)
             return Move(start, origin.copy(), np.eye(3), trajectory,
-                        (origin if target is None else target).copy(), scaled, self._dt)
+                        (origin if target is None else target).copy(), scaled, self._dt, lead=lead)
         return self._verified(build, limits, guard=True)
 
     def _verified(self, build: Callable[[CartesianLimits], Move], limits: CartesianLimits,
-                  guard: bool, caps: CartesianLimits | None = None, jerk_share: float = 1.0
-                  ) -> Move:
+                  guard: bool, caps: CartesianLimits | None = None) -> Move:
         """Plan, sample on the grid, check in actuator space; time-scale and re-plan if needed.
 
         With ``caps`` (the Cartesian feed caps), a move that keeps clear of the actuator limits
         is also sped up towards them (up to the caps), so that the conservative derivation of
-        :func:`line_limits` does not cost time. ``jerk_share`` keeps the actuator jerk within
-        that share of its limit (a blended segment leaves the rest to its neighbour). Returns
-        the fastest move that passed.
+        :func:`line_limits` does not cost time. Returns the fastest move that passed.
         """
         passed: Move | None = None
         for _ in range(_SCALE_ATTEMPTS):
             move = build(limits)
             states = move.states(np.arange(move.start, move.end + 1))
-            factor = self._time_scale_needed(states, jerk_share)
+            factor = self._time_scale_needed(states)
             if factor > 1.0:
                 if passed is not None:
                     break
@@ -479,41 +588,39 @@ class Planner:
         return passed
 
     def _line_move(self, start: int, origin: FloatArray, target: FloatArray, speed: float,
-                   accel: float, blended: bool = False) -> Move:
+                   accel: float, lead: float = 0.0, piece: PathPiece | None = None) -> Move:
         """1-DoF Ruckig along origin -> target from (0, speed, accel) to the target at rest.
 
         Tightened to the actuator limits at full speed first, then slowed by the speed factor
-        (velocity only, so that braking stays as quick as the machine allows). A ``blended``
-        segment (one of a path that may overlap its neighbours) gets half the jerk: where two
-        superposed jerk phases add up, they stay within the limit.
+        (velocity only, so that braking stays as quick as the machine allows). ``lead`` and
+        ``piece`` place it on a path (see :class:`Move`).
         """
         displacement = target - origin
         length = float(np.linalg.norm(displacement))
         direction = displacement / length
         factor = self.speed_factor
         machine = self._machine
+        begin = 0.0 if piece is None else piece.begin
 
         def build(scaled: CartesianLimits) -> Move:
             trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), scaled, np.array([length]))
             return Move(start, origin.copy(), direction[:, np.newaxis], trajectory,
-                        np.asarray(target, dtype=np.float64).copy(), scaled, self._dt)
+                        np.asarray(target if piece is None else piece.target, dtype=np.float64).copy(),
+                        scaled, self._dt, lead=lead, piece=piece, curve_from=begin)
         at_rest = speed == 0.0 and accel == 0.0
         full = max(factor, 1.0)
         caps = CartesianLimits(full * machine.max_feed_velocity, machine.max_feed_acceleration,
                                machine.max_feed_jerk)
-        share = _BLEND_JERK_SHARE if blended else 1.0
         derived = line_limits(machine, origin, target, full, abs(speed))
-        fastest = self._verified(build, replace(derived, jerk=derived.jerk * share),
-                                 guard=not at_rest, caps=replace(caps, jerk=caps.jerk * share),
-                                 jerk_share=share)
+        fastest = self._verified(build, derived, guard=not at_rest, caps=caps)
         if factor >= 1.0:
             return fastest
         slowed = replace(fastest.limits, velocity=fastest.limits.velocity * factor)
-        return self._verified(build, slowed, guard=not at_rest, jerk_share=share)
+        return self._verified(build, slowed, guard=not at_rest)
 
-    def _time_scale_needed(self, states: States, jerk_share: float = 1.0) -> float:
+    def _time_scale_needed(self, states: States) -> float:
         """The time scaling c that brings the worst sample exactly to its limit (<= 1: within);
-        the jerk limit counts as ``jerk_share`` of the actuators' (with the tolerance).
+        the jerk limit counts with its tolerance.
 
         Raises PlanningError when a sample has no inverse kinematics.
         """
@@ -526,7 +633,7 @@ class Planner:
         velocity = float(np.max(np.abs(rho_v) / machine.max_actuator_velocity))
         acceleration = float(np.max(np.abs(rho_a) / machine.max_actuator_acceleration))
         jerk = float(np.max(np.abs(rho_j) / machine.max_actuator_jerk)) / (
-            jerk_share * (1.0 + self._settings.jerk_tolerance))
+            1.0 + self._settings.jerk_tolerance)
         return max(velocity, math.sqrt(acceleration), jerk ** (1.0 / 3.0))
 
     def _brake(self, start: int, keep_queue: bool) -> None:
@@ -539,6 +646,15 @@ class Planner:
             self._finish_at(start, state.p[0])
             self._queue = deque(targets if keep_queue else [])
             return
+        active = self._active_move(start)
+        if active is not None and active.piece is not None:
+            try:
+                self._path_brake(start, active, keep_queue)
+                return
+            except PlanningError:
+                pass
+        self._ahead.clear()
+        self._open = None
         try:
             move = self._line_brake(start, state, targets[0])
         except PlanningError:
@@ -582,21 +698,191 @@ class Planner:
 
     # --- the path queue -----------------------------------------------------------------------
     def _extend(self, until: int) -> None:
-        """Plan queued segments early enough that their overlap lies ahead of ``until``."""
-        while self._queue and not self._holding:
+        """Time path pieces until the planned moves reach past ``until``."""
+        while self._path_pending and not self._holding:
             last = self._moves[-1]
-            # The next segment may start as early as half-way through this one.
-            if last.end - (last.end - last.start) // 2 > until + 1:
+            if last.end > until + 1:
                 return
-            target = self._next_chord(last.final)
-            if target is None:
-                return
+            moving = self._exit[0] > 0.0
+            start, lead = (last.end, last.overrun) if moving else (max(last.end, self._next), 0.0)
             try:
-                self._append_segment(last, target)
+                self._moves.append(self._commit_piece(start, lead))
             except PlanningError as error:
-                # The motion so far is verified and ends at rest: end it there, say why.
-                self.fault = f'path abandoned at {target}: {error}'
-                self._queue.clear()
+                # What is planned is verified; end the motion there (braking if moving), say why.
+                self.fault = f'path abandoned after {last.final}: {error}'
+                self._drop_path()
+                if moving:
+                    position, velocity, acceleration = last.at(last.duration)
+                    state = States(*(x[np.newaxis, :] for x in (position, velocity, acceleration)),
+                                   np.zeros((1, 3)))
+                    self._moves.append(self._free_move(start, state, None, lead))
+                return
+
+    def _opening(self, vertex: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
+        """The segment from ``vertex`` (at rest there) to the next chord, or None at the end."""
+        following = self._next_chord(vertex)
+        if following is None:
+            return None
+        return vertex, following, 0.5 * float(np.linalg.norm(following - vertex))
+
+    def _cut_segment(self) -> None:
+        """Cut the open segment into pieces: its straight part and the blend at its end vertex
+        (or a stop there), and open the next segment."""
+        begin, vertex, room = self._open
+        incoming = vertex - begin
+        length = float(np.linalg.norm(incoming))
+        direction = incoming / length
+        following = self._next_chord(vertex)
+        if following is None:
+            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True))
+            self._open = None
+            return
+        outgoing = following - vertex
+        out_length = float(np.linalg.norm(outgoing))
+        out_direction = outgoing / out_length
+        half = 0.0 if self._settings.exact_stop else blend_half_length(
+            direction, out_direction, 0.5 * self._settings.junction_tolerance, room,
+            0.5 * out_length)
+        if half == 0.0:
+            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True))
+            self._open = (vertex, following, 0.5 * out_length)
+            return
+        straight = length - half
+        if straight >= _MIN_SEGMENT:
+            self._ahead.append(PathPiece(Line(begin, direction, straight), vertex, False))
+        self._ahead.append(PathPiece(Blend(vertex - half * direction, direction,
+                                           out_direction - direction, half), following, False))
+        self._open = (vertex + half * out_direction, following, 0.5 * out_length)
+
+    def _fill_window(self) -> None:
+        """Cut segments until the pieces after the first are long enough to stop in from the
+        highest speed among them (or the path is all cut, or the window is full)."""
+        pieces = list(self._ahead)
+        limits = [self._piece_limits(piece) for piece in pieces[1:]]
+        room = sum(piece.length for piece in pieces[1:])
+        while self._open is not None and len(self._ahead) < _WINDOW_PIECES:
+            if limits:
+                fastest = CartesianLimits(max(limit.velocity for limit in limits),
+                                          min(limit.acceleration for limit in limits),
+                                          min(limit.jerk for limit in limits))
+                if room >= speed_change_distance(fastest.velocity, 0.0, fastest) / 0.9:
+                    return
+            count = len(self._ahead)
+            self._cut_segment()
+            for piece in list(self._ahead)[max(count, 1):]:
+                limits.append(self._piece_limits(piece))
+                room += piece.length
+
+    def _piece_limits(self, piece: PathPiece, speed_floor: float = 0.0) -> CartesianLimits:
+        """Limits on sigma along what is left of ``piece`` at the current speed factor: derived
+        at full speed, then the velocity slowed by the factor (as for a single move)."""
+        factor = self.speed_factor
+        cached = piece.limits.get(factor) if speed_floor == 0.0 else None
+        if cached is not None:
+            return cached
+        full = max(factor, 1.0)
+        geometry = piece.geometry
+        if piece.is_blend:
+            limits = curve_limits(self._machine, geometry, piece.begin, full, speed_floor)
+        else:
+            limits = line_limits(self._machine, piece.point(piece.begin), geometry.end, full,
+                                 speed_floor)
+        if factor < 1.0:
+            limits = replace(limits, velocity=limits.velocity * factor)
+        if speed_floor == 0.0:
+            piece.limits[factor] = limits
+        return limits
+
+    def _commit_piece(self, start: int, lead: float) -> Move:
+        """Time the first piece ahead from the last exit speed to the junction speed that the
+        look-ahead allows; it begins ``lead`` s before sample ``start``."""
+        self._fill_window()
+        pieces = list(self._ahead)
+        speed, accel = self._exit
+        limits = [self._piece_limits(pieces[0], speed)] + [self._piece_limits(p) for p in pieces[1:]]
+        exit_speed = boundary_speeds(speed, pieces, limits)[0]
+        piece = pieces[0]
+        if exit_speed == 0.0 and not piece.is_blend:
+            move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
+                                   accel, lead, piece)
+        else:
+            move, exit_speed, _ = self._piece_move(start, lead, piece, limits[0], speed, accel,
+                                                   exit_speed)
+        self._ahead.popleft()
+        self._exit = (exit_speed, 0.0)
+        return move
+
+    def _piece_move(self, start: int, lead: float, piece: PathPiece, limits: CartesianLimits,
+                    speed: float, accel: float, exit_speed: float, brake: bool = False
+                    ) -> tuple[Move, float, bool]:
+        """1-DoF Ruckig along ``piece`` from (sigma_dot, sigma_ddot) = (speed, accel) to its end
+        at ``exit_speed``, verified on every sample (actuators, guard rules).
+
+        ``brake``: stop as soon as possible instead, inside the piece if it is long enough,
+        else leave it at the lowest speed it allows. A profile beyond the limits is re-planned
+        with the limits time-scaled by its excess (the exit speed lowered into what they
+        allow). Returns the move, its exit speed and whether it stops inside the piece.
+        """
+        length = piece.length
+        geometry = piece.geometry
+        origin = piece.point(piece.begin)
+        basis = geometry.direction[:, np.newaxis]
+        for _ in range(_SCALE_ATTEMPTS):
+            capped = replace(limits, velocity=max(limits.velocity, exit_speed))
+            trajectory = None
+            stops = False
+            if brake:
+                trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped, None)
+                stops = trajectory.at_time(trajectory.duration)[0][0] <= length
+                if not stops:
+                    exit_speed = lowest_speed(speed, length, capped)
+                    trajectory = None
+            if trajectory is None:
+                trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped,
+                                               np.array([length]), exit_speed)
+            move = Move(start, origin, basis, trajectory, piece.target.copy(), capped, self._dt,
+                        lead=lead, piece=piece, curve=geometry if piece.is_blend else None,
+                        curve_from=piece.begin)
+            extrema = trajectory.position_extrema[0]
+            states = move.states(np.arange(move.start, move.end + 1))
+            factor = self._time_scale_needed(states)
+            if factor <= 1.0 and extrema.min >= -_OVERSHOOT and extrema.max <= length + _OVERSHOOT:
+                verdict = check_positions(self._machine, self._guard, states.p)
+                if not verdict.ok:
+                    raise PlanningError(f'the path would leave the allowed region: {verdict.reason}')
+                return move, (0.0 if stops else exit_speed), stops
+            limits = limits.time_scaled(max(factor, 1.0) * _SCALE_MARGIN)
+            exit_speed = max(min(exit_speed, limits.velocity, reachable_speed(speed, length, limits)),
+                             lowest_speed(speed, length, limits))
+        raise PlanningError('no speed profile within the actuator limits along a path piece')
+
+    def _path_brake(self, start: int, active: Move, keep_queue: bool) -> None:
+        """Stop as soon as the limits allow along the path pieces from ``start`` (on
+        ``active``): exactly on the path. The pieces after the stop are kept for a resume
+        (the rest of the piece it stops in first)."""
+        pieces, speed, accel = self._pieces_from(start, active)
+        moves: list[Move] = []
+        index, lead = start, 0.0
+        for count, piece in enumerate(pieces):
+            limits = self._piece_limits(piece, speed)
+            move, speed, stops = self._piece_move(index, lead, piece, limits, speed, accel, 0.0,
+                                                  brake=True)
+            moves.append(move)
+            accel = 0.0
+            if stops or speed == 0.0:
+                break
+            index, lead = move.end, move.overrun
+        else:
+            raise PlanningError('the path ends before the motion can stop')
+        self._moves = moves
+        stopped = pieces[count]
+        rest = [stopped.cut(moves[-1].path_state(moves[-1].duration)[0])] + pieces[count + 1:]
+        self._ahead = deque(piece for piece in rest if piece.length >= _MIN_SEGMENT)
+        if not keep_queue:
+            self._drop_path()
+        self._exit = (0.0, 0.0)
+        self._next = start
+        self._ended = False
 
     def _next_chord(self, origin: FloatArray) -> FloatArray | None:
         """Pop the next target, merging following vertices that stay within half the junction
@@ -628,68 +914,3 @@ class Planner:
                 self._queue.appendleft(vertex)
             end = passed[0]
         return end
-
-    def _append_segment(self, last: Move, target: FloatArray) -> None:
-        """Plan the rest-to-rest segment last.final -> target and place it (blend or stop)."""
-        move = self._line_move(0, last.final, target, 0.0, 0.0,
-                               blended=not self._settings.exact_stop)
-        self._moves.append(move.placed(self._blend_start(last, move)))
-
-    def _blend_start(self, last: Move, move: Move) -> int:
-        """The earliest start index of ``move`` whose overlap with ``last`` passes every check.
-
-        Feasibility is not monotonic in the overlap: a full overlap of the deceleration with
-        the acceleration phase cancels their jerks, a partial one adds them. So candidates are
-        scanned from the longest overlap down, then the first feasible one is refined by
-        bisection towards the infeasible longer overlap before it.
-        """
-        if self._settings.exact_stop or not last.is_line:
-            return max(last.end, self._next)
-        # At most half of either move overlaps: beyond, a third move would be needed to stay on
-        # the path's speed, and the last move's braking would no longer end on its own line.
-        half = min(last.end - last.start, move.end - move.start) // 2
-        earliest = max(self._next, last.start + 1, last.end - half)
-        if len(self._moves) >= 2:
-            earliest = max(earliest, self._moves[-2].end)
-        if earliest >= last.end:
-            return max(last.end, self._next)
-        candidates = np.unique(np.linspace(earliest, last.end, _BLEND_CANDIDATES).astype(int))
-        bad = None
-        for good in candidates:
-            if good == last.end or self._blend_ok(last, move, int(good)):
-                break
-            bad = int(good)
-        good = int(good)
-        for _ in range(_BLEND_BISECTIONS):
-            if bad is None or good - bad <= 1:
-                break
-            middle = (good + bad) // 2
-            if self._blend_ok(last, move, middle):
-                good = middle
-            else:
-                bad = middle
-        return good
-
-    def _blend_ok(self, last: Move, move: Move, start: int) -> bool:
-        """Do the superposed samples from ``start`` to last.end keep every limit and tolerance?"""
-        placed = move.placed(start)
-        indices = np.arange(start, last.end + 1)
-        first, second = last.states(indices), placed.states(indices)
-        total = first + replace(second, p=second.p - placed.origin)
-        deviation = np.minimum(distance_to_segment(total.p, last.origin, placed.origin),
-                               distance_to_segment(total.p, placed.origin, placed.target))
-        if np.max(deviation) > 0.5 * self._settings.junction_tolerance:
-            return False
-        machine = self._machine
-        cap = (max(last.limits.velocity, placed.limits.velocity), machine.max_feed_acceleration,
-               machine.max_feed_jerk * (1.0 + self._settings.jerk_tolerance))
-        norms = (np.linalg.norm(total.v, axis=1), np.linalg.norm(total.a, axis=1),
-                 np.linalg.norm(total.j, axis=1))
-        if any(np.max(norm) > limit * (1.0 + 1e-9) for norm, limit in zip(norms, cap)):
-            return False
-        try:
-            if self._time_scale_needed(total) > 1.0:
-                return False
-        except PlanningError:
-            return False
-        return check_positions(self._machine, self._guard, total.p).ok
