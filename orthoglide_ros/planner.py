@@ -55,6 +55,11 @@ _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
 
 
+def _peak_speed(speed: float, accel: float, limits: CartesianLimits) -> float:
+    """The speed reached before a deceleration can begin from (speed, accel), m/s."""
+    return speed + max(accel, 0.0) ** 2 / (2.0 * limits.jerk)
+
+
 @dataclass(frozen=True)
 class PlannerSettings:
     """The trajectory.* parameters the planner uses (SI units)."""
@@ -773,10 +778,12 @@ class Planner:
                 limits.append(self._piece_limits(piece))
                 room += piece.length
 
-    def _piece_limits(self, piece: PathPiece, speed_floor: float = 0.0) -> CartesianLimits:
-        """Limits on sigma along what is left of ``piece`` at the current speed factor: derived
-        at full speed, then the velocity slowed by the factor (as for a single move)."""
-        factor = self.speed_factor
+    def _piece_limits(self, piece: PathPiece, speed_floor: float = 0.0,
+                      full_speed: bool = False) -> CartesianLimits:
+        """Limits on sigma along what is left of ``piece`` at the current speed factor (or at
+        1 with ``full_speed``): derived at full speed, then the velocity slowed by the factor
+        (as for a single move)."""
+        factor = max(self.speed_factor, 1.0) if full_speed else self.speed_factor
         cached = piece.limits.get(factor) if speed_floor == 0.0 else None
         if cached is not None:
             return cached
@@ -800,8 +807,16 @@ class Planner:
         pieces = list(self._ahead)
         speed, accel = self._exit
         limits = [self._piece_limits(pieces[0], speed)] + [self._piece_limits(p) for p in pieces[1:]]
-        exit_speed = boundary_speeds(speed, pieces, limits)[0]
+        if speed > limits[0].velocity:
+            # Faster than the speed factor now allows: slow down with the full-speed budget.
+            limits[0] = self._piece_limits(pieces[0], speed, full_speed=True)
         piece = pieces[0]
+        # A speed above what the look-ahead wants now (a lower speed factor) comes down as
+        # quickly as the piece allows.
+        exit_speed = boundary_speeds(speed, pieces, limits)[0]
+        if len(pieces) > 1 and not piece.stops:
+            exit_speed = max(exit_speed, lowest_speed(_peak_speed(speed, accel, limits[0]),
+                                                      piece.length, limits[0]))
         if exit_speed == 0.0 and not piece.is_blend:
             move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
                                    accel, lead, piece)
@@ -827,15 +842,16 @@ class Planner:
         geometry = piece.geometry
         origin = piece.point(piece.begin)
         basis = geometry.direction[:, np.newaxis]
-        for _ in range(_SCALE_ATTEMPTS):
+        overshot = False        # a braking that passed the end: leave faster from now on
+        for _ in range(2 * _SCALE_ATTEMPTS):
             capped = replace(limits, velocity=max(limits.velocity, exit_speed))
             trajectory = None
             stops = False
-            if brake:
+            if brake and not overshot:
                 trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped, None)
                 stops = trajectory.at_time(trajectory.duration)[0][0] <= length
                 if not stops:
-                    exit_speed = lowest_speed(speed, length, capped)
+                    exit_speed = lowest_speed(_peak_speed(speed, accel, capped), length, capped)
                     trajectory = None
             if trajectory is None:
                 trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped,
@@ -851,9 +867,14 @@ class Planner:
                 if not verdict.ok:
                     raise PlanningError(f'the path would leave the allowed region: {verdict.reason}')
                 return move, (0.0 if stops else exit_speed), stops
-            limits = limits.time_scaled(max(factor, 1.0) * _SCALE_MARGIN)
+            if factor <= 1.0:
+                # The profile passes the piece's end and comes back: leave it faster.
+                exit_speed = min(1.2 * exit_speed + 1e-3, reachable_speed(speed, length, limits))
+                overshot = True
+                continue
+            limits = limits.time_scaled(factor * _SCALE_MARGIN)
             exit_speed = max(min(exit_speed, limits.velocity, reachable_speed(speed, length, limits)),
-                             lowest_speed(speed, length, limits))
+                             lowest_speed(_peak_speed(speed, accel, limits), length, limits))
         raise PlanningError('no speed profile within the actuator limits along a path piece')
 
     def _path_brake(self, start: int, active: Move, keep_queue: bool) -> None:
@@ -864,7 +885,7 @@ class Planner:
         moves: list[Move] = []
         index, lead = start, 0.0
         for count, piece in enumerate(pieces):
-            limits = self._piece_limits(piece, speed)
+            limits = self._piece_limits(piece, speed, full_speed=True)
             move, speed, stops = self._piece_move(index, lead, piece, limits, speed, accel, 0.0,
                                                   brake=True)
             moves.append(move)

@@ -9,6 +9,7 @@ import pytest
 
 from orthoglide_ros.errors import PlanningError
 from orthoglide_ros.guard import GuardLimits
+from orthoglide_ros.jobs import pocket_job
 from orthoglide_ros.machine import MachineDescription, load_machine, load_parameters
 from orthoglide_ros.planner import Planner, PlannerSettings
 from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
@@ -406,3 +407,162 @@ def test_a_hold_at_rest_replaces_the_rest_of_the_stream_with_one_sample_at_rest(
     plan.resume(plan.next_index)
     _, p, v, a = drain(plan, stream).arrays()
     assert_at_rest(p, v, a, vertices[-1])
+
+
+# --- paths with corner blends at non-zero junction speeds ------------------------------------
+def circle(radius: float, step: float, centre: np.ndarray = np.zeros(3)) -> np.ndarray:
+    """A closed circle in the x-y plane through ``centre``, in segments of about ``step`` (m)."""
+    count = int(round(2.0 * np.pi * radius / step))
+    angles = np.linspace(0.0, 2.0 * np.pi, count + 1)[1:]
+    return centre + np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
+                              np.zeros_like(angles)], axis=1)
+
+
+def mean_speed(p: np.ndarray) -> float:
+    """Path length over motion time, m/s."""
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) / (len(p) * DT))
+
+
+def test_hundreds_of_random_paths_keep_limits_tolerance_and_continuity() -> None:
+    """Sharp corners, dense wavy curves and short zigzags: limits on every sample, within the
+    junction tolerance of the polyline, continuous, and most corners passed moving."""
+    rng = np.random.default_rng(21)
+    plan = planner()
+    passed_moving = corners = 0
+    for trial in range(200):
+        start = random_points(rng, 1, margin=0.045)[0]
+        kind = trial % 3
+        if kind == 0:       # a few long segments with arbitrary corners
+            vertices = random_points(rng, int(rng.integers(2, 6)), margin=0.01)
+        elif kind == 1:     # a dense 3D curve of ~1 mm segments
+            count = int(rng.integers(20, 60))
+            phase = np.linspace(0.0, rng.uniform(1.0, 6.0), count)
+            amplitude = rng.uniform(0.003, 0.02, 3)
+            vertices = start + amplitude * np.stack([np.sin(phase), np.cos(1.3 * phase) - 1.0,
+                                                     np.sin(0.7 * phase)], axis=1)[1:]
+        else:               # short random zigzag (0.5 to 5 mm)
+            steps = rng.normal(size=(int(rng.integers(3, 12)), 3))
+            steps *= rng.uniform(5e-4, 5e-3, (len(steps), 1)) / np.linalg.norm(steps, axis=1)[:, None]
+            vertices = start + np.cumsum(steps, axis=0)
+        plan.reset(start)
+        plan.follow(vertices, plan.next_index + 5)
+        _, p, v, a = drain(plan).arrays()
+        assert_limits(p, v, a)
+        assert_continuous(p, v, a)
+        assert_at_rest(p, v, a, vertices[-1])
+        polyline = np.vstack([start, vertices])
+        assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+        if kind == 0:
+            for vertex in vertices[:-1]:
+                corners += 1
+                passed_moving += np.linalg.norm(v[np.argmin(np.linalg.norm(p - vertex, axis=1))]) > 1e-3
+    assert passed_moving > 0.8 * corners
+
+
+def test_a_sharp_right_angle_is_passed_moving_within_the_tolerance() -> None:
+    vertices = np.array([[0.06, 0.0, 0.0], [0.06, 0.06, 0.0]])
+    plan = planner()
+    plan.follow(vertices, START)
+    _, p, v, a = drain(plan).arrays()
+    at_corner = np.argmin(np.linalg.norm(p - vertices[0], axis=1))
+    assert np.linalg.norm(v[at_corner]) > 0.01
+    assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
+        <= SETTINGS.junction_tolerance + 1e-12
+    assert_limits(p, v, a)
+    assert_continuous(p, v, a)
+
+
+def test_dense_circle_and_demo_wave_run_much_faster_than_stopping_at_every_vertex() -> None:
+    """A 20 mm circle of 1 mm segments and the demo's 3D wave contour (pocket_job)."""
+    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+    for start, vertices, least in ((np.zeros(3), circle(0.02, 0.001), 0.17),
+                                   (wave[0], wave[1:], 0.2)):
+        speeds = {}
+        for exact_stop in (False, True):
+            plan = planner(exact_stop=exact_stop)
+            plan.reset(start)
+            plan.follow(vertices, START)
+            _, p, v, a = drain(plan).arrays()
+            assert_limits(p, v, a)
+            speeds[exact_stop] = mean_speed(p)
+        # Before the look-ahead (superposed rest-to-rest chords): 0.10 and 0.14 m/s.
+        assert speeds[False] > least
+        assert speeds[False] > 4.0 * speeds[True]
+
+
+def test_a_long_dense_path_starts_quickly_and_costs_little_cpu() -> None:
+    vertices = circle(0.04, 0.04 * 2.0 * np.pi / 3000)
+    plan = planner()
+    began = time.process_time()
+    plan.follow(vertices, START)
+    first = plan.sample(CHUNK)
+    latency = time.process_time() - began
+    assert first is not None and latency < 0.1, f'{latency:.3f} s to the first chunk'
+    stream = ReferenceStream(SETTINGS.period_ns)
+    stream.add(first)
+    drain(plan, stream)
+    compute = time.process_time() - began
+    _, p, _, _ = stream.arrays()
+    assert compute < len(p) * DT, f"{compute:.2f} s of CPU for {len(p) * DT:.2f} s of motion"
+
+
+def test_hold_and_resume_inside_blends_stay_on_the_path() -> None:
+    """Holds at many moments of a dense curve: braking follows the blends, resume continues."""
+    vertices = circle(0.02, 0.001)[:60]
+    polyline = np.vstack([np.zeros(3), vertices])
+    for delay in (37, 81, 143, 205):
+        plan = planner()
+        plan.follow(vertices, START)
+        stream = drain(plan, samples=delay)
+        plan.hold(plan.next_index - 20)
+        drain(plan, stream)
+        _, p, v, a = stream.arrays()
+        assert not np.any(v[-1]) and not np.any(a[-1])
+        assert np.linalg.norm(p[-1] - vertices[-1]) > 1e-3, 'the hold did not stop early'
+        plan.resume(plan.next_index + 5)
+        _, p, v, a = drain(plan, stream).arrays()
+        assert_at_rest(p, v, a, vertices[-1])
+        assert_continuous(p, v, a)
+        assert_limits(p, v, a)
+        assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+
+
+def test_feed_override_changes_during_a_dense_curve_are_continuous_and_on_the_path() -> None:
+    vertices = circle(0.02, 0.001)
+    polyline = np.vstack([np.zeros(3), vertices])
+    plan = planner()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=150)
+    for override, samples in ((0.3, 100), (1.5, 120), (0.0, 200), (1.0, None)):
+        plan.set_feed_override(override, plan.next_index - 20)
+        drain(plan, stream, samples=samples)
+    _, p, v, a = stream.arrays()
+    assert_at_rest(p, v, a, vertices[-1])
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+
+
+def test_stop_inside_a_dense_curve_brakes_on_the_path_and_drops_it() -> None:
+    vertices = circle(0.02, 0.001)
+    plan = planner()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=120)
+    plan.stop(plan.next_index - 15)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert plan.state == 'idle' and plan.target is None
+    assert not np.any(v[-1]) and not np.any(a[-1])
+    assert_continuous(p, v, a)
+    assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
+        <= SETTINGS.junction_tolerance + 1e-12
+
+
+def test_exact_stop_rests_at_every_vertex_of_a_dense_curve() -> None:
+    vertices = circle(0.02, 0.002)[:12]
+    plan = planner(exact_stop=True)
+    plan.follow(vertices, START)
+    _, p, v, a = drain(plan).arrays()
+    for vertex in vertices:
+        at_vertex = np.linalg.norm(p - vertex, axis=1) < 1e-12
+        assert at_vertex.any() and np.all(np.linalg.norm(v[at_vertex], axis=1) < 1e-12)
+    assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) < 1e-9
