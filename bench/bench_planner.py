@@ -179,7 +179,7 @@ def main() -> str:
         ['Ruckig calculate, 3 DoF, p50 (us)', ruckig_3],
         [f'{PATH_SEGMENTS}-segment circle: motion time (s)', motion],
         [f'{PATH_SEGMENTS}-segment circle with exact_stop: motion time (s)', motion_stopping],
-        ['exact stop / blended (merged chords + corner blends)', motion_stopping / motion],
+        ['exact stop / blended (merged chords + corner blends at junction speeds)', motion_stopping / motion],
         [f'{PATH_SEGMENTS}-segment circle: CPU to plan and sample it (s)', cpu],
         ['CPU / motion time (must stay < 1)', cpu / motion],
     ])
