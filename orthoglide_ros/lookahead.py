@@ -113,6 +113,8 @@ class PathPiece:
     stops: bool
     begin: float = 0.0
     limits: dict[float, CartesianLimits] = field(default_factory=dict, compare=False, repr=False)
+    # Backward-pass speed at the end of the piece per speed factor (see :class:`BackwardPass`).
+    ends: dict[float, float] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def length(self) -> float:
@@ -221,3 +223,35 @@ def boundary_speeds(entry: float, pieces: list[PathPiece], limits: list[Cartesia
                                                            limits[index]))
         previous = speeds[index]
     return speeds
+
+
+def first_junction_speed(entry: float, pieces: list[PathPiece], limits: list[CartesianLimits],
+                         factor: float) -> float:
+    """``boundary_speeds(entry, pieces, limits)[0]``, with the backward pass kept on the pieces.
+
+    The backward speed at the end of each piece (``PathPiece.ends[factor]``, the end of the
+    last piece a stop) is recomputed from the end of the pieces only until it equals the value
+    stored from the previous call: the recurrence then gives the same speeds further back
+    (pieces are only ever appended at the end of a path's window, and a cut piece is a new
+    object), so a call costs the pieces added since the last one plus the few whose speed
+    they raise. ``limits[0]`` may differ from the stored limits of ``pieces[0]`` (a speed
+    floor): the junction after it is computed here, not stored.
+    """
+    count = len(pieces)
+    if count == 1:
+        return 0.0
+    following = 0.0
+    for index in range(count - 2, 0, -1):
+        piece = pieces[index]
+        cap = 0.0 if piece.stops else min(limits[index].velocity, limits[index + 1].velocity)
+        speed = min(cap, reachable_speed(following, pieces[index + 1].length, limits[index + 1]))
+        if piece.ends.get(factor) == speed:
+            break
+        piece.ends[factor] = speed
+        following = speed
+    if count > 2:
+        following = pieces[1].ends[factor]
+    first = pieces[0]
+    cap = 0.0 if first.stops else min(limits[0].velocity, limits[1].velocity)
+    speed = min(cap, reachable_speed(following, pieces[1].length, limits[1]))
+    return min(speed, reachable_speed(entry, first.length, limits[0]))

@@ -28,7 +28,7 @@ from .machine import MachineDescription
 if TYPE_CHECKING:
     from .lookahead import PathPiece
 
-_LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
+LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
 _CENTRIPETAL_SHARE = 0.5      # at most this share of a_max goes to h sigma_dot^2
 _JERK_SHARE = 0.5             # the jerk left for sigma_dddot must be at least this share of G J
 _CURVE_JERK_SHARE = 0.25      # the same on a curved piece (a blend), where speed matters more
@@ -99,7 +99,7 @@ def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
     """
     displacement = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
     direction = displacement / float(np.linalg.norm(displacement))
-    points = start + np.linspace(0.0, 1.0, _LIMIT_POINTS)[:, np.newaxis] * displacement
+    points = start + np.linspace(0.0, 1.0, LIMIT_POINTS)[:, np.newaxis] * displacement
     units = np.broadcast_to(direction, points.shape)
     zeros = np.zeros_like(points)
     return path_limits(machine, (points, units, zeros, zeros), speed_factor, speed_floor)
@@ -108,7 +108,7 @@ def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
 def curve_limits(machine: MachineDescription, curve: Curve, begin: float, speed_factor: float,
                  speed_floor: float = 0.0) -> CartesianLimits:
     """Limits on sigma along ``curve`` from sigma = ``begin`` to its end (see path_limits)."""
-    sigma = np.linspace(begin, curve.length, _LIMIT_POINTS)
+    sigma = np.linspace(begin, curve.length, LIMIT_POINTS)
     return path_limits(machine, curve.frames(sigma), speed_factor, speed_floor)
 
 
@@ -124,37 +124,66 @@ def path_limits(machine: MachineDescription,
     same way with |dq/dsigma| <= 1 and the largest norms of the second and third derivatives
     (zero on a line).
     """
-    points, tangents, bends, twists = frames
+    return batch_path_limits(machine, [frames], speed_factor, [speed_floor])[0]
+
+
+def batch_path_limits(machine: MachineDescription,
+                      frames: Sequence[tuple[FloatArray, FloatArray, FloatArray, FloatArray]],
+                      speed_factor: float, speed_floors: Sequence[float]) -> list[CartesianLimits]:
+    """:func:`path_limits` of many pieces at once (one IK evaluation over all their points,
+    the budget split vectorised over the pieces): the same values as one at a time."""
+    sizes = [len(f[0]) for f in frames]
+    owner = np.repeat(np.arange(len(frames)), sizes)
+    points, tangents, bends, twists = (np.concatenate([f[i] for f in frames]) for i in range(4))
     _, g, h, k = actuator_derivatives(points, tangents, bends, twists, machine.leg_length)
-    big_g, big_h, big_k = _per_actuator_max(g), _per_actuator_max(h), _per_actuator_max(k)
-    bend = float(np.max(np.linalg.norm(bends, axis=1)))
-    twist = float(np.max(np.linalg.norm(twists, axis=1)))
-    v_max, a_max, j_max = (machine.max_actuator_velocity, machine.max_actuator_acceleration,
-                           machine.max_actuator_jerk)
+    count = len(frames)
+
+    def per_piece_max(values: FloatArray) -> FloatArray:
+        out = np.zeros((count,) + values.shape[1:])
+        np.maximum.at(out, owner, np.abs(values))
+        return out
+    big_g, big_h, big_k = per_piece_max(g), per_piece_max(h), per_piece_max(k)
+    bend = per_piece_max(np.linalg.norm(bends, axis=1))
+    twist = per_piece_max(np.linalg.norm(twists, axis=1))
+    v_max, a_max, j_max = (np.asarray(machine.max_actuator_velocity, dtype=np.float64),
+                           np.asarray(machine.max_actuator_acceleration, dtype=np.float64),
+                           np.asarray(machine.max_actuator_jerk, dtype=np.float64))
     a_cap, j_cap = machine.max_feed_acceleration, machine.max_feed_jerk
-    v_actuators = float(np.min(_safe_ratio(v_max, big_g)))
-    velocity = min(v_actuators, speed_factor * min(v_actuators, machine.max_feed_velocity))
-    velocity = min(velocity, float(np.min(np.sqrt(_safe_ratio(_CENTRIPETAL_SHARE * a_max, big_h)))))
-    if bend > 0.0:
-        velocity = min(velocity, math.sqrt(_CENTRIPETAL_SHARE * a_cap / bend))
-    free_jerk = min(j_cap, float(np.min(_safe_ratio(j_max, big_g))))
+    v_actuators = np.min(_safe_ratio(v_max, big_g), axis=1)
+    velocity = np.minimum(v_actuators, speed_factor * np.minimum(v_actuators,
+                                                                 machine.max_feed_velocity))
+    velocity = np.minimum(velocity, np.min(np.sqrt(_safe_ratio(_CENTRIPETAL_SHARE * a_max, big_h)),
+                                           axis=1))
+    curved = bend > 0.0
+    velocity = np.where(curved, np.minimum(velocity, np.sqrt(_safe_ratio(
+        np.full(count, _CENTRIPETAL_SHARE * a_cap), bend))), velocity)
+    free_jerk = np.minimum(j_cap, np.min(_safe_ratio(j_max, big_g), axis=1))
     # On a curve the speed matters more than speed changes: sigma_ddot gives way first.
-    jerk_share, acceleration_share = (_CURVE_JERK_SHARE, 1.0) if bend > 0.0 else (_JERK_SHARE, 1.0)
-    while True:
-        reserved = max(velocity, speed_floor)
-        acceleration = acceleration_share * min(a_cap - bend * reserved ** 2, float(np.min(
-            _safe_ratio(a_max - big_h * reserved ** 2, big_g))))
-        jerk = min(j_cap - 3.0 * bend * reserved * acceleration - twist * reserved ** 3,
-                   float(np.min(_safe_ratio(
-                       j_max - 3.0 * big_h * reserved * acceleration - big_k * reserved ** 3, big_g))))
-        if jerk >= jerk_share * free_jerk and acceleration > 0.0:
-            return CartesianLimits(velocity, acceleration, jerk)
-        if bend > 0.0 and acceleration_share > _CURVE_MIN_ACCELERATION_SHARE:
-            acceleration_share *= 0.7
-            continue
-        # Too little jerk left for the path itself: trade speed and acceleration for it.
-        velocity *= 0.9
-        speed_floor *= 0.9
+    jerk_share = np.where(curved, _CURVE_JERK_SHARE, _JERK_SHARE)
+    acceleration_share = np.ones(count)
+    floor = np.asarray(speed_floors, dtype=np.float64).copy()
+    out_v, out_a, out_j = np.zeros(count), np.zeros(count), np.zeros(count)
+    pending = np.ones(count, dtype=bool)
+    while pending.any():
+        reserved = np.maximum(velocity, floor)[:, np.newaxis]
+        acceleration = acceleration_share * np.minimum(
+            a_cap - bend * reserved[:, 0] ** 2,
+            np.min(_safe_ratio(a_max - big_h * reserved ** 2, big_g), axis=1))
+        jerk = np.minimum(
+            j_cap - 3.0 * bend * reserved[:, 0] * acceleration - twist * reserved[:, 0] ** 3,
+            np.min(_safe_ratio(j_max - 3.0 * big_h * reserved * acceleration[:, np.newaxis]
+                               - big_k * reserved ** 3, big_g), axis=1))
+        ok = pending & (jerk >= jerk_share * free_jerk) & (acceleration > 0.0)
+        out_v[ok], out_a[ok], out_j[ok] = velocity[ok], acceleration[ok], jerk[ok]
+        pending &= ~ok
+        # Too little jerk left for the path itself: on a curve sigma_ddot gives way first,
+        # then speed and acceleration are traded for it.
+        soften = pending & curved & (acceleration_share > _CURVE_MIN_ACCELERATION_SHARE)
+        acceleration_share[soften] *= 0.7
+        slow = pending & ~soften
+        velocity[slow] *= 0.9
+        floor[slow] *= 0.9
+    return [CartesianLimits(float(v), float(a), float(j)) for v, a, j in zip(out_v, out_a, out_j)]
 
 
 @dataclass(frozen=True)
@@ -219,7 +248,28 @@ class Move:
         return self.curve_from + position, velocity, acceleration
 
     def states(self, indices: np.ndarray) -> States:
-        """Absolute position and derivatives at sample ``indices`` (before start: at origin)."""
+        """Absolute position and derivatives at sample ``indices`` (before start: at origin).
+
+        Read from :attr:`grid_states` (evaluated once per move: the verification and every
+        chunk that samples the move share it)."""
+        indices = np.asarray(indices)
+        grid = self.grid_states
+        rows = np.clip(indices - self.start, 0, len(grid.p) - 1)
+        picked = [x[rows] for x in (grid.p, grid.v, grid.a, grid.j)]
+        before = indices < self.start
+        if np.any(before):
+            rest = self._mapped(*(np.zeros((1, self.basis.shape[1])) for _ in range(4)))
+            for value, at_rest in zip(picked, (rest.p, rest.v, rest.a, rest.j)):
+                value[before] = at_rest[0]
+        return States(*picked)
+
+    @cached_property
+    def grid_states(self) -> States:
+        """The states at samples start .. end (the last one: the final state, at rest)."""
+        return self._evaluate(np.arange(self.start, self.end + 1))
+
+    def _evaluate(self, indices: np.ndarray) -> States:
+        """Ruckig evaluated at sample ``indices`` (before start: at origin)."""
         count = len(indices)
         dof = self.basis.shape[1]
         x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Mapping
 
@@ -38,10 +39,10 @@ from .errors import KinematicsError, PlanningError
 from .guard import GuardLimits, check_positions
 from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
-from .lookahead import (Blend, Line, PathPiece, blend_half_length, boundary_speeds,
+from .lookahead import (Blend, Line, PathPiece, blend_half_length, first_junction_speed,
                         lowest_speed, reachable_speed, speed_change_distance)
-from .moves import (CartesianLimits, Move, States, curve_limits, distance_to_segment, line_limits,
-                    ruckig_trajectory)
+from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, batch_path_limits,
+                    distance_to_segment, line_limits, ruckig_trajectory)
 
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
@@ -50,6 +51,8 @@ _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
 _WINDOW_PIECES = 400          # most path pieces the look-ahead plans over
+_CUT_PER_CALL = 48            # most pieces cut per planner call (beyond the two a commit needs)
+_CUT_BATCH = 6                # segments cut between two checks of the window (limits batched)
 _OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
@@ -113,6 +116,8 @@ class Planner:
         self._holding = False
         self._hold_by_user = False      # held by hold() rather than by a speed factor of 0
         self._next = 0                               # next sample index to produce
+        self._cut_budget = _CUT_PER_CALL  # pieces this call may still cut (reset per call)
+        self._merge_hint = 0            # vertices the last chord took in
         self._feed_override = settings.feed_override
         self._speed_scale = 1.0
         self._ended = False             # the last sample (at rest) of the moves has been produced
@@ -208,6 +213,7 @@ class Planner:
         self._validate_polyline(np.vstack([origin, targets]))
         if self.speed_factor <= _MIN_SPEED_FACTOR:
             raise PlanningError('the speed factor (feed override x speed scale) is 0')
+        self._cut_budget = _CUT_PER_CALL
         self._replan(start, list(targets))
         self._holding = self._hold_by_user = False
         self.fault = None
@@ -255,6 +261,7 @@ class Planner:
         """
         if not self._moves or self._ended:
             return None
+        self._cut_budget = _CUT_PER_CALL
         until = self._next + count - 1
         self._extend(until)
         chain_ends = self._holding or not self._path_pending
@@ -761,22 +768,60 @@ class Planner:
 
     def _fill_window(self) -> None:
         """Cut segments until the pieces after the first are long enough to stop in from the
-        highest speed among them (or the path is all cut, or the window is full)."""
-        pieces = list(self._ahead)
-        limits = [self._piece_limits(piece) for piece in pieces[1:]]
-        room = sum(piece.length for piece in pieces[1:])
+        highest speed among them (or the path is all cut, or the window is full, or this call
+        has cut its share: the backward pass then simply plans to stop sooner)."""
         while self._open is not None and len(self._ahead) < _WINDOW_PIECES:
-            if limits:
-                fastest = CartesianLimits(max(limit.velocity for limit in limits),
-                                          min(limit.acceleration for limit in limits),
-                                          min(limit.jerk for limit in limits))
-                if room >= speed_change_distance(fastest.velocity, 0.0, fastest) / 0.9:
-                    return
+            if len(self._ahead) >= 2 and (self._cut_budget <= 0 or self._window_is_long()):
+                return
             count = len(self._ahead)
-            self._cut_segment()
-            for piece in list(self._ahead)[max(count, 1):]:
-                limits.append(self._piece_limits(piece))
-                room += piece.length
+            for _ in range(_CUT_BATCH):
+                if self._open is None:
+                    break
+                self._cut_segment()
+            added = [self._ahead[index] for index in range(count, len(self._ahead))]
+            self._batch_limits(added)
+            self._cut_budget -= len(added)
+
+    def _window_is_long(self) -> bool:
+        """Are the pieces after the first long enough to stop in from the fastest of them?"""
+        pieces = iter(self._ahead)
+        next(pieces)
+        velocity, acceleration, jerk, room = 0.0, math.inf, math.inf, 0.0
+        for piece in pieces:
+            limit = self._piece_limits(piece)
+            velocity = max(velocity, limit.velocity)
+            acceleration = min(acceleration, limit.acceleration)
+            jerk = min(jerk, limit.jerk)
+            room += piece.length
+        return room >= speed_change_distance(
+            velocity, 0.0, CartesianLimits(velocity, acceleration, jerk)) / 0.9
+
+    def _batch_limits(self, pieces: list[PathPiece]) -> None:
+        """The limits of ``pieces`` at the current speed factor, computed in one batch."""
+        factor = self.speed_factor
+        missing = [piece for piece in pieces if factor not in piece.limits]
+        if missing:
+            for piece, limits in zip(missing, self._limits_of(missing, factor, [0.0] * len(missing))):
+                piece.limits[factor] = limits
+
+    def _limits_of(self, pieces: list[PathPiece], factor: float, floors: list[float]
+                   ) -> list[CartesianLimits]:
+        """Limits on sigma along what is left of each piece (see :meth:`_piece_limits`)."""
+        full = max(factor, 1.0)
+        frames = []
+        for piece in pieces:
+            geometry = piece.geometry
+            if piece.is_blend:
+                frames.append(geometry.frames(np.linspace(piece.begin, geometry.length, LIMIT_POINTS)))
+            else:
+                begin = piece.point(piece.begin)
+                points = begin + np.linspace(0.0, 1.0, LIMIT_POINTS)[:, np.newaxis] * (geometry.end - begin)
+                zeros = np.zeros_like(points)
+                frames.append((points, np.broadcast_to(geometry.direction, points.shape), zeros, zeros))
+        limits = batch_path_limits(self._machine, frames, full, floors)
+        if factor < 1.0:
+            limits = [replace(limit, velocity=limit.velocity * factor) for limit in limits]
+        return limits
 
     def _piece_limits(self, piece: PathPiece, speed_floor: float = 0.0,
                       full_speed: bool = False) -> CartesianLimits:
@@ -784,18 +829,12 @@ class Planner:
         1 with ``full_speed``): derived at full speed, then the velocity slowed by the factor
         (as for a single move)."""
         factor = max(self.speed_factor, 1.0) if full_speed else self.speed_factor
-        cached = piece.limits.get(factor) if speed_floor == 0.0 else None
-        if cached is not None:
+        cached = piece.limits.get(factor)
+        # A floor within the velocity limit changes nothing (the centripetal reserve is the
+        # velocity limit's, and both shrink together while the jerk budget is short).
+        if cached is not None and speed_floor <= cached.velocity:
             return cached
-        full = max(factor, 1.0)
-        geometry = piece.geometry
-        if piece.is_blend:
-            limits = curve_limits(self._machine, geometry, piece.begin, full, speed_floor)
-        else:
-            limits = line_limits(self._machine, piece.point(piece.begin), geometry.end, full,
-                                 speed_floor)
-        if factor < 1.0:
-            limits = replace(limits, velocity=limits.velocity * factor)
+        limits = self._limits_of([piece], factor, [speed_floor])[0]
         if speed_floor == 0.0:
             piece.limits[factor] = limits
         return limits
@@ -813,7 +852,7 @@ class Planner:
         piece = pieces[0]
         # A speed above what the look-ahead wants now (a lower speed factor) comes down as
         # quickly as the piece allows.
-        exit_speed = boundary_speeds(speed, pieces, limits)[0]
+        exit_speed = first_junction_speed(speed, pieces, limits, self.speed_factor)
         if len(pieces) > 1 and not piece.stops:
             exit_speed = max(exit_speed, lowest_speed(_peak_speed(speed, accel, limits[0]),
                                                       piece.length, limits[0]))
@@ -905,6 +944,44 @@ class Planner:
         self._next = start
         self._ended = False
 
+    def _mergeable(self, origin: FloatArray, end: FloatArray) -> int:
+        """How many queued vertices after ``end`` the chord from ``origin`` may take in: the
+        first m for which the chord origin -> queue[m - 1] keeps every vertex before it (from
+        ``end`` on) within half the junction tolerance and moving forward along it, all the
+        earlier chords passing too (candidates checked in growing blocks, vectorised)."""
+        half_tolerance = 0.5 * self._settings.junction_tolerance
+        limit = min(len(self._queue), _MERGE_LOOKAHEAD)
+        points = [end]
+        # The first block: a little more than the previous chord took in (dense paths repeat).
+        taken, block = 0, self._merge_hint + 4
+        while taken < limit:
+            count = min(block, limit - taken)
+            points.extend(islice(self._queue, len(points) - 1, taken + count))
+            relative = np.array(points) - origin           # vertices from end on, from origin
+            candidates = relative[taken + 1:]              # (count, 3) chord ends
+            before = relative[:taken + count]              # (n, 3) vertices a chord passes
+            lengths = np.linalg.norm(candidates, axis=1)
+            safe = np.where(lengths > 0.0, lengths, 1.0)
+            along = (candidates / safe[:, np.newaxis]) @ before.T          # (count, n)
+            # Candidate k (W index taken + 1 + k) passes the vertices j <= taken + k.
+            last = taken + np.arange(count)
+            relevant = np.arange(len(before))[np.newaxis, :] <= last[:, np.newaxis]
+            steps = np.diff(along, axis=1)
+            forward = ((along[:, 0] > 0.0)
+                       & np.all(~relevant[:, 1:] | (steps > 0.0), axis=1)
+                       & (lengths > along[np.arange(count), last]))
+            fraction = np.clip(along / safe[:, np.newaxis], 0.0, 1.0)
+            offsets = before[np.newaxis, :, :] - fraction[:, :, np.newaxis] * candidates[:, np.newaxis, :]
+            distance = np.where(relevant, np.linalg.norm(offsets, axis=2), 0.0)
+            ok = (lengths >= _MIN_SEGMENT) & forward & (np.max(distance, axis=1) <= half_tolerance)
+            if not ok.all():
+                taken += int(np.argmin(ok))
+                break
+            taken += count
+            block *= 2
+        self._merge_hint = taken
+        return taken
+
     def _next_chord(self, origin: FloatArray) -> FloatArray | None:
         """Pop the next target, merging following vertices that stay within half the junction
         tolerance of the chord (and keep moving forward along it)."""
@@ -913,20 +990,10 @@ class Planner:
         if not self._queue:
             return None
         end = self._queue.popleft()
+        merged = 0 if self._settings.exact_stop else self._mergeable(origin, end)
         passed: list[FloatArray] = []
-        half_tolerance = 0.5 * self._settings.junction_tolerance
-        while self._queue and len(passed) < _MERGE_LOOKAHEAD and not self._settings.exact_stop:
-            candidate = self._queue[0]
-            chord = candidate - origin
-            length = float(np.linalg.norm(chord))
-            if length < _MIN_SEGMENT:
-                break
-            vertices = np.array(passed + [end])
-            along = (vertices - origin) @ (chord / length)
-            forward = np.all(np.diff(np.concatenate([[0.0], along, [length]])) > 0.0)
-            if not forward or np.max(distance_to_segment(vertices, origin, candidate)) > half_tolerance:
-                break
-            passed.append(end)
+        if merged:
+            passed = [end] + [self._queue.popleft() for _ in range(merged - 1)]
             end = self._queue.popleft()
         if passed and not check_positions(self._machine, self._guard,
                                           origin + np.linspace(0, 1, 17)[:, np.newaxis] * (end - origin)).ok:
