@@ -636,17 +636,21 @@ class Planner:
 
         Raises PlanningError when a sample has no inverse kinematics.
         """
+        return float(np.max(self._time_scales(states)))
+
+    def _time_scales(self, states: States) -> np.ndarray:
+        """:meth:`_time_scale_needed` of each sample."""
         try:
             _, rho_v, rho_a, rho_j = actuator_derivatives(states.p, states.v, states.a, states.j,
                                                           self._machine.leg_length)
         except KinematicsError as error:
             raise PlanningError(f'the motion leaves the reachable space: {error}') from None
         machine = self._machine
-        velocity = float(np.max(np.abs(rho_v) / machine.max_actuator_velocity))
-        acceleration = float(np.max(np.abs(rho_a) / machine.max_actuator_acceleration))
-        jerk = float(np.max(np.abs(rho_j) / machine.max_actuator_jerk)) / (
+        velocity = np.max(np.abs(rho_v) / machine.max_actuator_velocity, axis=1)
+        acceleration = np.max(np.abs(rho_a) / machine.max_actuator_acceleration, axis=1)
+        jerk = np.max(np.abs(rho_j) / machine.max_actuator_jerk, axis=1) / (
             1.0 + self._settings.jerk_tolerance)
-        return max(velocity, math.sqrt(acceleration), jerk ** (1.0 / 3.0))
+        return np.maximum(np.maximum(velocity, np.sqrt(acceleration)), np.cbrt(jerk))
 
     def _brake(self, start: int, keep_queue: bool) -> None:
         """Replace the plan from ``start`` on with a jerk-limited stop on the path."""
@@ -710,25 +714,85 @@ class Planner:
 
     # --- the path queue -----------------------------------------------------------------------
     def _extend(self, until: int) -> None:
-        """Time path pieces until the planned moves reach past ``until``."""
-        while self._path_pending and not self._holding:
-            last = self._moves[-1]
-            if last.end > until + 1:
-                return
-            moving = self._exit[0] > 0.0
-            start, lead = (last.end, last.overrun) if moving else (max(last.end, self._next), 0.0)
-            try:
-                self._moves.append(self._commit_piece(start, lead))
-            except PlanningError as error:
-                # What is planned is verified; end the motion there (braking if moving), say why.
-                self.fault = f'path abandoned after {last.final}: {error}'
-                self._drop_path()
-                if moving:
-                    position, velocity, acceleration = last.at(last.duration)
-                    state = States(*(x[np.newaxis, :] for x in (position, velocity, acceleration)),
-                                   np.zeros((1, 3)))
-                    self._moves.append(self._free_move(start, state, None, lead))
-                return
+        """Time path pieces until the planned moves reach past ``until``.
+
+        The pieces of one call are planned first and verified together (one actuator and one
+        guard evaluation over all their samples); from the first that does not pass, they are
+        planned again one at a time, each verified before the next (as :meth:`_piece_move`).
+        """
+        careful = False     # the next piece is verified on its own (a batch failed at it)
+        while True:
+            pending: list[tuple[int, tuple[float, float]]] = []
+            error: PlanningError | None = None
+            while self._path_pending and not self._holding:
+                last = self._moves[-1]
+                if last.end > until + 1:
+                    break
+                moving = self._exit[0] > 0.0
+                start, lead = (last.end, last.overrun) if moving else (max(last.end, self._next), 0.0)
+                exit_before = self._exit
+                try:
+                    move, deferred = self._commit_piece(start, lead, defer=not careful)
+                except PlanningError as caught:
+                    error = caught
+                    break
+                careful = False
+                self._moves.append(move)
+                if deferred:
+                    pending.append((len(self._moves) - 1, exit_before))
+            if pending and not self._verify_deferred(pending):
+                careful = True
+                continue
+            if error is not None:
+                self._abandon_path(error)
+            return
+
+    def _abandon_path(self, error: PlanningError) -> None:
+        """What is planned is verified; end the motion there (braking if moving), say why."""
+        last = self._moves[-1]
+        moving = self._exit[0] > 0.0
+        start, lead = (last.end, last.overrun) if moving else (max(last.end, self._next), 0.0)
+        self.fault = f'path abandoned after {last.final}: {error}'
+        self._drop_path()
+        if moving:
+            position, velocity, acceleration = last.at(last.duration)
+            state = States(*(x[np.newaxis, :] for x in (position, velocity, acceleration)),
+                           np.zeros((1, 3)))
+            self._moves.append(self._free_move(start, state, None, lead))
+
+    def _verify_deferred(self, pending: list[tuple[int, tuple[float, float]]]) -> bool:
+        """Check the moves planned without verification (their index in the moves, the exit
+        state before each) on every sample; on the first that fails, put it and the later ones
+        back (pieces ahead, exit state) and return False."""
+        moves = [self._moves[index] for index, _ in pending]
+        grids = [move.grid_states for move in moves]
+        sizes = np.array([len(grid.p) for grid in grids])
+        owner = np.repeat(np.arange(len(moves)), sizes)
+        states = States(*(np.concatenate([getattr(grid, name) for grid in grids])
+                          for name in ('p', 'v', 'a', 'j')))
+        bad = len(moves)
+        for number, move in enumerate(moves):
+            extrema = move.trajectory.position_extrema[0]
+            if extrema.min < -_OVERSHOOT or extrema.max > move.piece.length + _OVERSHOOT:
+                bad = number
+                break
+        try:
+            over = np.flatnonzero(self._time_scales(states) > 1.0)
+            if over.size:
+                bad = min(bad, int(owner[over[0]]))
+            verdict = check_positions(self._machine, self._guard, states.p)
+            if not verdict.ok:
+                bad = min(bad, int(owner[verdict.index]) if verdict.index is not None else 0)
+        except PlanningError:
+            bad = 0
+        if bad == len(moves):
+            return True
+        first, exit_before = pending[bad]
+        for index, _ in reversed(pending[bad:]):
+            self._ahead.appendleft(self._moves[index].piece)
+        del self._moves[first:]
+        self._exit = exit_before
+        return False
 
     def _opening(self, vertex: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
         """The segment from ``vertex`` (at rest there) to the next chord, or None at the end."""
@@ -839,9 +903,12 @@ class Planner:
             piece.limits[factor] = limits
         return limits
 
-    def _commit_piece(self, start: int, lead: float) -> Move:
+    def _commit_piece(self, start: int, lead: float, defer: bool = False) -> Move | tuple[Move, bool]:
         """Time the first piece ahead from the last exit speed to the junction speed that the
-        look-ahead allows; it begins ``lead`` s before sample ``start``."""
+        look-ahead allows; it begins ``lead`` s before sample ``start``.
+
+        ``defer``: a piece that :meth:`_piece_move` would plan is planned as its first attempt
+        and not verified; returns (move, whether its verification is deferred)."""
         self._fill_window()
         pieces = list(self._ahead)
         speed, accel = self._exit
@@ -856,15 +923,30 @@ class Planner:
         if len(pieces) > 1 and not piece.stops:
             exit_speed = max(exit_speed, lowest_speed(_peak_speed(speed, accel, limits[0]),
                                                       piece.length, limits[0]))
+        deferred = False
         if exit_speed == 0.0 and not piece.is_blend:
             move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
                                    accel, lead, piece)
+        elif defer:
+            move = self._piece_profile(start, lead, piece, replace(
+                limits[0], velocity=max(limits[0].velocity, exit_speed)), speed, accel, exit_speed)
+            deferred = True
         else:
             move, exit_speed, _ = self._piece_move(start, lead, piece, limits[0], speed, accel,
                                                    exit_speed)
         self._ahead.popleft()
         self._exit = (exit_speed, 0.0)
-        return move
+        return (move, deferred) if defer else move
+
+    def _piece_profile(self, start: int, lead: float, piece: PathPiece, limits: CartesianLimits,
+                       speed: float, accel: float, exit_speed: float) -> Move:
+        """The 1-DoF profile along ``piece`` to its end at ``exit_speed`` (not verified)."""
+        trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), limits,
+                                       np.array([piece.length]), exit_speed)
+        geometry = piece.geometry
+        return Move(start, piece.point(piece.begin), geometry.direction[:, np.newaxis], trajectory,
+                    piece.target.copy(), limits, self._dt, lead=lead, piece=piece,
+                    curve=geometry if piece.is_blend else None, curve_from=piece.begin)
 
     def _piece_move(self, start: int, lead: float, piece: PathPiece, limits: CartesianLimits,
                     speed: float, accel: float, exit_speed: float, brake: bool = False
@@ -893,11 +975,12 @@ class Planner:
                     exit_speed = lowest_speed(_peak_speed(speed, accel, capped), length, capped)
                     trajectory = None
             if trajectory is None:
-                trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped,
-                                               np.array([length]), exit_speed)
-            move = Move(start, origin, basis, trajectory, piece.target.copy(), capped, self._dt,
-                        lead=lead, piece=piece, curve=geometry if piece.is_blend else None,
-                        curve_from=piece.begin)
+                move = self._piece_profile(start, lead, piece, capped, speed, accel, exit_speed)
+                trajectory = move.trajectory
+            else:
+                move = Move(start, origin, basis, trajectory, piece.target.copy(), capped,
+                            self._dt, lead=lead, piece=piece,
+                            curve=geometry if piece.is_blend else None, curve_from=piece.begin)
             extrema = trajectory.position_extrema[0]
             states = move.states(np.arange(move.start, move.end + 1))
             factor = self._time_scale_needed(states)
