@@ -51,7 +51,8 @@ _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
 _WINDOW_PIECES = 400          # most path pieces the look-ahead plans over
-_CUT_PER_CALL = 48            # most pieces cut per planner call (beyond the two a commit needs)
+_CUT_PER_CALL = 16            # most pieces cut per planner call (beyond the two a commit needs)
+_CHORD_CHECK_POINTS = 17      # points where a merged chord is checked with the guard rules
 _CUT_BATCH = 6                # segments cut between two checks of the window (limits batched)
 _OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
@@ -118,6 +119,10 @@ class Planner:
         self._next = 0                               # next sample index to produce
         self._cut_budget = _CUT_PER_CALL  # pieces this call may still cut (reset per call)
         self._merge_hint = 0            # vertices the last chord took in
+        # While a batch of segments is cut: the vertices taken off the queue and the merged
+        # chords whose guard check is deferred to the end of the batch (else None).
+        self._popped: list[FloatArray] | None = None
+        self._chords: list[tuple[FloatArray, FloatArray]] | None = None
         self._feed_override = settings.feed_override
         self._speed_scale = 1.0
         self._ended = False             # the last sample (at rest) of the moves has been produced
@@ -363,7 +368,8 @@ class Planner:
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         counts = np.maximum(2, np.ceil(lengths / self._guard.segment_check_step).astype(int) + 1)
         owner = np.repeat(np.arange(len(lengths)), counts)
-        fractions = np.concatenate([np.linspace(0.0, 1.0, count) for count in counts])
+        starts = np.cumsum(counts) - counts
+        fractions = (np.arange(int(counts.sum())) - starts[owner]) / (counts[owner] - 1)
         dense = points[owner] + fractions[:, np.newaxis] * (points[owner + 1] - points[owner])
         verdict = check_positions(self._machine, self._guard, dense)
         if not verdict.ok:
@@ -838,13 +844,40 @@ class Planner:
             if len(self._ahead) >= 2 and (self._cut_budget <= 0 or self._window_is_long()):
                 return
             count = len(self._ahead)
+            self._cut_batch()
+            added = [self._ahead[index] for index in range(count, len(self._ahead))]
+            self._batch_limits(added)
+            self._cut_budget -= len(added)
+
+    def _cut_batch(self) -> None:
+        """Cut up to _CUT_BATCH segments, the merged chords checked with the guard rules in one
+        call; if one fails, the batch is undone and cut again checking each chord at once (the
+        failing chord then falls back to the programmed vertex, as :meth:`_next_chord` does)."""
+        count, opened, hint = len(self._ahead), self._open, self._merge_hint
+        self._popped, self._chords = [], []
+        try:
             for _ in range(_CUT_BATCH):
                 if self._open is None:
                     break
                 self._cut_segment()
-            added = [self._ahead[index] for index in range(count, len(self._ahead))]
-            self._batch_limits(added)
-            self._cut_budget -= len(added)
+            popped, chords = self._popped, self._chords
+        finally:
+            self._popped = self._chords = None
+        if not chords:
+            return
+        fractions = np.linspace(0.0, 1.0, _CHORD_CHECK_POINTS)[np.newaxis, :, np.newaxis]
+        origins, ends = np.array([c[0] for c in chords]), np.array([c[1] for c in chords])
+        points = origins[:, np.newaxis, :] + fractions * (ends - origins)[:, np.newaxis, :]
+        if check_positions(self._machine, self._guard, points.reshape(-1, 3)).ok:
+            return
+        while len(self._ahead) > count:
+            self._ahead.pop()
+        self._queue.extendleft(reversed(popped))
+        self._open, self._merge_hint = opened, hint
+        for _ in range(_CUT_BATCH):
+            if self._open is None:
+                break
+            self._cut_segment()
 
     def _window_is_long(self) -> bool:
         """Are the pieces after the first long enough to stop in from the fastest of them?"""
@@ -1065,21 +1098,30 @@ class Planner:
         self._merge_hint = taken
         return taken
 
+    def _pop_vertex(self) -> FloatArray:
+        vertex = self._queue.popleft()
+        if self._popped is not None:
+            self._popped.append(vertex)
+        return vertex
+
     def _next_chord(self, origin: FloatArray) -> FloatArray | None:
         """Pop the next target, merging following vertices that stay within half the junction
         tolerance of the chord (and keep moving forward along it)."""
         while self._queue and np.linalg.norm(self._queue[0] - origin) < _MIN_SEGMENT:
-            self._queue.popleft()
+            self._pop_vertex()
         if not self._queue:
             return None
-        end = self._queue.popleft()
+        end = self._pop_vertex()
         merged = 0 if self._settings.exact_stop else self._mergeable(origin, end)
         passed: list[FloatArray] = []
         if merged:
-            passed = [end] + [self._queue.popleft() for _ in range(merged - 1)]
-            end = self._queue.popleft()
-        if passed and not check_positions(self._machine, self._guard,
-                                          origin + np.linspace(0, 1, 17)[:, np.newaxis] * (end - origin)).ok:
+            passed = [end] + [self._pop_vertex() for _ in range(merged - 1)]
+            end = self._pop_vertex()
+            if self._chords is not None:
+                self._chords.append((origin, end))      # checked with its batch
+                return end
+        if passed and not check_positions(self._machine, self._guard, origin + np.linspace(
+                0, 1, _CHORD_CHECK_POINTS)[:, np.newaxis] * (end - origin)).ok:
             # The chord would cut outside the allowed region: take the programmed vertex instead.
             for vertex in reversed([end] + passed[1:]):
                 self._queue.appendleft(vertex)
