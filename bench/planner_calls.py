@@ -6,7 +6,8 @@ previous one has finished, at ``now + replan_delay``. A simulated clock ticks ev
 (the node's fill timer); on each tick ``advance(now)`` and ``sample(20)`` until the reference
 is ``lead_time + stall_margin`` ahead, like ``TrajectoryNode._fill``. Every ``follow`` and
 ``sample`` call is timed with ``time.thread_time`` (CPU of this thread only: the machine may be
-shared). Run: ``nice -n 19 python -m bench.planner_calls``.
+shared; and each call's least CPU over 3 identical runs is kept, see :func:`repeated`).
+Run: ``nice -n 19 python -m bench.planner_calls``.
 """
 from __future__ import annotations
 
@@ -84,6 +85,17 @@ def run_paths(paths: list[np.ndarray], start: np.ndarray | None = None,
     return costs
 
 
+def repeated(paths: list[np.ndarray], start: np.ndarray | None = None, repeats: int = 3
+             ) -> CallCosts:
+    """:func:`run_paths` ``repeats`` times; each call's cost is its least over the repeats (the
+    calls are the same work every time: the least is the one least disturbed by other load)."""
+    runs = [run_paths(paths, start, keep_positions=index == 0) for index in range(repeats)]
+    best = runs[0]
+    best.sample = list(np.min([run.sample for run in runs], axis=0))
+    best.follow = list(np.min([run.follow for run in runs], axis=0))
+    return best
+
+
 def circle_path(radius: float, segments: int) -> np.ndarray:
     angles = np.linspace(0.0, 2.0 * np.pi, segments + 1)[1:]
     return np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
@@ -97,7 +109,7 @@ def main() -> None:
              'circle 3000': ([circle_path(0.04, 3000)], None),
              'circle 20 mm / 1 mm': ([circle_path(0.02, 126)], None)}
     for name, (paths, start) in cases.items():
-        costs = run_paths(paths, start, keep_positions=True)
+        costs = repeated(paths, start)
         p = np.concatenate(costs.positions)
         speed = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) / (len(p) * 1e-3))
         s = costs.summary()

@@ -235,6 +235,11 @@ class Move:
     def final(self) -> FloatArray:
         return self.at(self.duration)[0]
 
+    @cached_property
+    def displacement(self) -> FloatArray:
+        """final - origin."""
+        return self.final - self.origin
+
     def at(self, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Absolute position, velocity and acceleration at local time ``tau`` (s)."""
         states = self._mapped(*(np.atleast_2d(np.asarray(x, dtype=np.float64))

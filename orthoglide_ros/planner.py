@@ -51,9 +51,9 @@ _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
 _WINDOW_PIECES = 400          # most path pieces the look-ahead plans over
-_CUT_PER_CALL = 16            # most pieces cut per planner call (beyond the two a commit needs)
+_CUT_PER_CALL = 12            # most pieces cut per planner call (beyond the two a commit needs)
 _CHORD_CHECK_POINTS = 17      # points where a merged chord is checked with the guard rules
-_CUT_BATCH = 6                # segments cut between two checks of the window (limits batched)
+_CUT_BATCH = 4                # segments cut between two checks of the window (limits batched)
 _OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
@@ -307,16 +307,20 @@ class Planner:
 
     def _sum_states(self, indices: np.ndarray) -> States:
         """The reference at ``indices``: chain origin plus every move's displacement."""
-        total = self._moves[0].states(indices)
+        total = self._moves[0].states(indices)      # fresh arrays: summed in place
+        p, v, a, j = total.p, total.v, total.a, total.j
         first, last = int(indices[0]), int(indices[-1])
         for move in self._moves[1:]:
             if move.start > last:
                 continue      # not begun: no displacement
             if move.end <= first:
-                total = replace(total, p=total.p + (move.final - move.origin))
+                p += move.displacement
                 continue
             states = move.states(indices)
-            total = total + replace(states, p=states.p - move.origin)
+            p += states.p - move.origin
+            v += states.v
+            a += states.a
+            j += states.j
         return total
 
     def _state_at(self, index: int) -> States:
