@@ -1127,7 +1127,7 @@ class Planner:
         if passed and not check_positions(self._machine, self._guard, origin + np.linspace(
                 0, 1, _CHORD_CHECK_POINTS)[:, np.newaxis] * (end - origin)).ok:
             # The chord would cut outside the allowed region: take the programmed vertex instead.
-            for vertex in reversed([end] + passed[1:]):
+            for vertex in reversed(passed[1:] + [end]):
                 self._queue.appendleft(vertex)
             end = passed[0]
         return end

@@ -506,6 +506,92 @@ def test_a_long_dense_path_starts_quickly_and_costs_little_cpu() -> None:
     assert compute < len(p) * DT, f"{compute:.2f} s of CPU for {len(p) * DT:.2f} s of motion"
 
 
+def node_like_run(paths: list[np.ndarray], start: np.ndarray) -> tuple[list[float], list[float], float]:
+    """CPU s of every follow() and sample(20) call, fed as the node and the demo feed it
+    (bench/planner_calls.py): each path once the previous one has ended, at now + replan
+    delay; on each 10 ms tick advance(now), then sample until the reference is lead_time +
+    stall_margin ahead. Returns the follow and sample costs and the seconds of motion."""
+    plan = Planner(MACHINE, GuardLimits.from_parameters(MACHINE, VALUES),
+                   PlannerSettings.from_parameters(VALUES))
+    plan.reset(start)
+    period = SETTINGS.period_ns
+    tick = int(0.5 * VALUES['trajectory.chunk_duration'] * 1e9)
+    ahead = int((VALUES['trajectory.lead_time'] + VALUES['trajectory.stall_margin']) * 1e9)
+    delay = int(round(VALUES['trajectory.replan_delay'] * 1e9 / period))
+    follows, samples, motion, now = [], [], 0.0, 10 ** 9
+    for points in paths:
+        began = time.thread_time()
+        plan.follow(points, now // period + delay)
+        follows.append(time.thread_time() - began)
+        produced = 0
+        while plan.state != 'idle':
+            now += tick
+            plan.advance(now // period)
+            while plan.next_index * period <= now + ahead:
+                began = time.thread_time()
+                chunk = plan.sample(CHUNK)
+                samples.append(time.thread_time() - began)
+                if chunk is None:
+                    break
+                produced += len(chunk.positions)
+            assert plan.fault is None, plan.fault
+        motion += produced * DT
+    return follows, samples, motion
+
+
+def test_every_planner_call_is_cheap_on_the_demo_job_and_a_dense_circle() -> None:
+    """The node samples 20 ms chunks from a 10 ms timer and the guard stops after 100 ms without
+    one: each call must be short, not only the mean. Targets (docs/planning.md, "Cost per
+    call"): sample(20) <= 5 ms, follow() <= 20 ms, <= 0.15 s of CPU per second of motion;
+    asserted at 3x (a shared 2-core machine), each call's cost the least over two runs."""
+    job = pocket_job(MACHINE.workspace)
+    cases = (([segment.points for segment in job], np.zeros(3)),
+             ([job[3].points[1:]], job[3].points[0]),
+             ([circle(0.04, 0.04 * 2.0 * np.pi / 3000)], np.zeros(3)))
+    for paths, start in cases:
+        runs = [node_like_run(paths, start) for _ in range(2)]
+        follows = np.min([run[0] for run in runs], axis=0)
+        samples = np.min([run[1] for run in runs], axis=0)
+        motion = runs[0][2]
+        assert samples.max() < 3 * 0.005, f'a sample(20) took {samples.max() * 1e3:.1f} ms of CPU'
+        assert follows.max() < 3 * 0.020, f'a follow() took {follows.max() * 1e3:.1f} ms of CPU'
+        per_second = (samples.sum() + follows.sum()) / motion
+        assert per_second < 3 * 0.15, f'{per_second:.3f} s of CPU per second of motion'
+
+
+def test_a_chord_refused_by_the_guard_falls_back_to_the_programmed_vertex(monkeypatch) -> None:
+    """Merged chords are guard-checked per batch of segments; one that fails undoes the batch,
+    which is cut again chord by chord, the failing chord replaced by the programmed vertex
+    (here a guard that refuses the straight line y = 0 in the middle of a shallow bump)."""
+    import orthoglide_ros.planner as planner_module
+    real = planner_module.check_positions
+
+    def banned(points: np.ndarray) -> np.ndarray:
+        points = np.atleast_2d(points)
+        return (np.abs(points[:, 1]) < 1e-6) & (points[:, 0] > 0.003) & (points[:, 0] < 0.007)
+
+    def guard(machine, limits, points):
+        verdict = real(machine, limits, points)
+        hits = np.flatnonzero(banned(points))
+        if verdict.ok and hits.size:
+            return replace(verdict, ok=False, rule='test', index=int(hits[0]), reason='test band')
+        return verdict
+    monkeypatch.setattr(planner_module, 'check_positions', guard)
+    x = np.arange(1, 11) * 0.001
+    bump = np.stack([x, 4e-5 * np.sin(np.pi * x / 0.01), np.zeros_like(x)], axis=1)
+    # Two corners first: the bump's chords are cut in a batch, not with the first move.
+    vertices = np.vstack([[[-0.002, 0.002, 0.0], [0.0005, 0.0, 0.0]], bump])
+    plan = planner()
+    plan.follow(vertices, START)
+    _, p, v, a = drain(plan).arrays()
+    assert plan.fault is None
+    assert not banned(p).any()
+    assert_at_rest(p, v, a, vertices[-1])
+    assert_limits(p, v, a)
+    assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
+        <= SETTINGS.junction_tolerance + 1e-12
+
+
 def test_hold_and_resume_inside_blends_stay_on_the_path() -> None:
     """Holds at many moments of a dense curve: braking follows the blends, resume continues."""
     vertices = circle(0.02, 0.001)[:60]
