@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Union
+from typing import Callable, Sequence, Union
 
 import numpy as np
 
@@ -225,33 +225,36 @@ def boundary_speeds(entry: float, pieces: list[PathPiece], limits: list[Cartesia
     return speeds
 
 
-def first_junction_speed(entry: float, pieces: list[PathPiece], limits: list[CartesianLimits],
-                         factor: float) -> float:
+def first_junction_speed(entry: float, pieces: Sequence[PathPiece], first: CartesianLimits,
+                         limits_of: Callable[[PathPiece], CartesianLimits], factor: float) -> float:
     """``boundary_speeds(entry, pieces, limits)[0]``, with the backward pass kept on the pieces.
 
-    The backward speed at the end of each piece (``PathPiece.ends[factor]``, the end of the
+    ``first`` is the limits of ``pieces[0]`` (they may differ from its stored limits: a speed
+    floor), ``limits_of`` those of any later piece at the speed factor ``factor``. The
+    backward speed at the end of each later piece (``PathPiece.ends[factor]``, the end of the
     last piece a stop) is recomputed from the end of the pieces only until it equals the value
-    stored from the previous call: the recurrence then gives the same speeds further back
+    stored by the previous call: the recurrence then gives the same speeds further back
     (pieces are only ever appended at the end of a path's window, and a cut piece is a new
     object), so a call costs the pieces added since the last one plus the few whose speed
-    they raise. ``limits[0]`` may differ from the stored limits of ``pieces[0]`` (a speed
-    floor): the junction after it is computed here, not stored.
+    they raise, not the whole window.
     """
     count = len(pieces)
     if count == 1:
         return 0.0
     following = 0.0
+    after = limits_of(pieces[count - 1])
     for index in range(count - 2, 0, -1):
         piece = pieces[index]
-        cap = 0.0 if piece.stops else min(limits[index].velocity, limits[index + 1].velocity)
-        speed = min(cap, reachable_speed(following, pieces[index + 1].length, limits[index + 1]))
+        limits = limits_of(piece)
+        cap = 0.0 if piece.stops else min(limits.velocity, after.velocity)
+        speed = min(cap, reachable_speed(following, pieces[index + 1].length, after))
         if piece.ends.get(factor) == speed:
             break
         piece.ends[factor] = speed
-        following = speed
+        following, after = speed, limits
     if count > 2:
         following = pieces[1].ends[factor]
-    first = pieces[0]
-    cap = 0.0 if first.stops else min(limits[0].velocity, limits[1].velocity)
-    speed = min(cap, reachable_speed(following, pieces[1].length, limits[1]))
-    return min(speed, reachable_speed(entry, first.length, limits[0]))
+    second = limits_of(pieces[1])
+    cap = 0.0 if pieces[0].stops else min(first.velocity, second.velocity)
+    speed = min(cap, reachable_speed(following, pieces[1].length, second))
+    return min(speed, reachable_speed(entry, pieces[0].length, first))

@@ -374,6 +374,10 @@ class Planner:
         owner = np.repeat(np.arange(len(lengths)), counts)
         starts = np.cumsum(counts) - counts
         fractions = (np.arange(int(counts.sum())) - starts[owner]) / (counts[owner] - 1)
+        # Each vertex once: a segment's start is the previous one's end.
+        once = fractions > 0.0
+        once[0] = True
+        owner, fractions = owner[once], fractions[once]
         dense = points[owner] + fractions[:, np.newaxis] * (points[owner + 1] - points[owner])
         verdict = check_positions(self._machine, self._guard, dense)
         if not verdict.ok:
@@ -947,16 +951,19 @@ class Planner:
         ``defer``: a piece that :meth:`_piece_move` would plan is planned as its first attempt
         and not verified; returns (move, whether its verification is deferred)."""
         self._fill_window()
-        pieces = list(self._ahead)
+        pieces = self._ahead
+        if self.speed_factor not in pieces[-1].limits:
+            self._batch_limits(list(pieces))    # a new speed factor: all at once
         speed, accel = self._exit
-        limits = [self._piece_limits(pieces[0], speed)] + [self._piece_limits(p) for p in pieces[1:]]
+        limits = [self._piece_limits(pieces[0], speed)]
         if speed > limits[0].velocity:
             # Faster than the speed factor now allows: slow down with the full-speed budget.
             limits[0] = self._piece_limits(pieces[0], speed, full_speed=True)
         piece = pieces[0]
         # A speed above what the look-ahead wants now (a lower speed factor) comes down as
         # quickly as the piece allows.
-        exit_speed = first_junction_speed(speed, pieces, limits, self.speed_factor)
+        exit_speed = first_junction_speed(speed, pieces, limits[0], self._piece_limits,
+                                          self.speed_factor)
         if len(pieces) > 1 and not piece.stops:
             exit_speed = max(exit_speed, lowest_speed(_peak_speed(speed, accel, limits[0]),
                                                       piece.length, limits[0]))

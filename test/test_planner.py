@@ -652,3 +652,35 @@ def test_exact_stop_rests_at_every_vertex_of_a_dense_curve() -> None:
         at_vertex = np.linalg.norm(p - vertex, axis=1) < 1e-12
         assert at_vertex.any() and np.all(np.linalg.norm(v[at_vertex], axis=1) < 1e-12)
     assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) < 1e-9
+
+
+def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_speed() -> None:
+    """lookahead.first_junction_speed (backward speeds kept on the pieces, recomputed from the
+    end only until they repeat) equals boundary_speeds(...)[0] over the whole window, as the
+    window grows at its end and is consumed at its front."""
+    from collections import deque
+
+    from orthoglide_ros.lookahead import Line, PathPiece, boundary_speeds, first_junction_speed
+    from orthoglide_ros.moves import CartesianLimits
+    rng = np.random.default_rng(5)
+
+    def piece() -> PathPiece:
+        made = PathPiece(Line(np.zeros(3), np.array([1.0, 0.0, 0.0]), float(rng.uniform(1e-4, 0.01))),
+                         np.zeros(3), bool(rng.random() < 0.05))
+        made.limits[1.0] = CartesianLimits(float(rng.uniform(0.05, 1.0)), float(rng.uniform(1.0, 20.0)),
+                                           float(rng.uniform(100.0, 2000.0)))
+        return made
+    window = deque(piece() for _ in range(3))
+    entry = 0.0
+    for _ in range(400):
+        for _ in range(int(rng.integers(0, 4))):
+            window.append(piece())
+        first = replace(window[0].limits[1.0], velocity=window[0].limits[1.0].velocity
+                        * float(rng.choice([1.0, 1.3])))
+        expected = boundary_speeds(entry, list(window), [first] + [p.limits[1.0] for p in list(window)[1:]])[0]
+        got = first_junction_speed(entry, window, first, lambda p: p.limits[1.0], 1.0)
+        assert got == expected
+        entry = got
+        window.popleft()
+        if len(window) < 2:
+            window.extend(piece() for _ in range(3))
