@@ -133,15 +133,25 @@ def batch_path_limits(machine: MachineDescription,
     """:func:`path_limits` of many pieces at once (one IK evaluation over all their points,
     the budget split vectorised over the pieces): the same values as one at a time."""
     sizes = [len(f[0]) for f in frames]
-    owner = np.repeat(np.arange(len(frames)), sizes)
-    points, tangents, bends, twists = (np.concatenate([f[i] for f in frames]) for i in range(4))
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+    points, tangents, bends, twists = (frames[0][i] if len(frames) == 1 else
+                                       np.concatenate([f[i] for f in frames]) for i in range(4))
+    return limits_from_frames(machine, (points, tangents, bends, twists), offsets,
+                               speed_factor, speed_floors)
+
+
+def limits_from_frames(machine: MachineDescription,
+                        frames: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+                        offsets: np.ndarray, speed_factor: float,
+                        speed_floors: Sequence[float]) -> list[CartesianLimits]:
+    """:func:`batch_path_limits` from the frames of all pieces in one array each (piece i's
+    rows from ``offsets[i]``)."""
+    points, tangents, bends, twists = frames
     _, g, h, k = actuator_derivatives(points, tangents, bends, twists, machine.leg_length)
-    count = len(frames)
+    count = len(offsets)
 
     def per_piece_max(values: FloatArray) -> FloatArray:
-        out = np.zeros((count,) + values.shape[1:])
-        np.maximum.at(out, owner, np.abs(values))
-        return out
+        return np.maximum.reduceat(np.abs(values), offsets, axis=0)
     big_g, big_h, big_k = per_piece_max(g), per_piece_max(h), per_piece_max(k)
     bend = per_piece_max(np.linalg.norm(bends, axis=1))
     twist = per_piece_max(np.linalg.norm(twists, axis=1))

@@ -41,8 +41,8 @@ from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
 from .lookahead import (Blend, Line, PathPiece, blend_half_length, first_junction_speed,
                         lowest_speed, reachable_speed, speed_change_distance)
-from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, batch_path_limits,
-                    distance_to_segment, line_limits, ruckig_trajectory)
+from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, distance_to_segment,
+                    limits_from_frames, line_limits, ruckig_trajectory)
 
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
@@ -911,19 +911,36 @@ class Planner:
 
     def _limits_of(self, pieces: list[PathPiece], factor: float, floors: list[float]
                    ) -> list[CartesianLimits]:
-        """Limits on sigma along what is left of each piece (see :meth:`_piece_limits`)."""
+        """Limits on sigma along what is left of each piece (see :meth:`_piece_limits`): the
+        frames of all pieces at LIMIT_POINTS each, built and evaluated in one go."""
         full = max(factor, 1.0)
-        frames = []
-        for piece in pieces:
-            geometry = piece.geometry
-            if piece.is_blend:
-                frames.append(geometry.frames(np.linspace(piece.begin, geometry.length, LIMIT_POINTS)))
-            else:
-                begin = piece.point(piece.begin)
-                points = begin + np.linspace(0.0, 1.0, LIMIT_POINTS)[:, np.newaxis] * (geometry.end - begin)
-                zeros = np.zeros_like(points)
-                frames.append((points, np.broadcast_to(geometry.direction, points.shape), zeros, zeros))
-        limits = batch_path_limits(self._machine, frames, full, floors)
+        count = len(pieces)
+        fraction = np.linspace(0.0, 1.0, LIMIT_POINTS)
+        blend = np.array([piece.is_blend for piece in pieces])
+        begin = np.array([piece.begin for piece in pieces])
+        span = np.array([piece.geometry.length for piece in pieces])
+        start = np.array([piece.geometry.start for piece in pieces])
+        direction = np.array([piece.geometry.direction for piece in pieces])
+        turn = np.array([piece.geometry.turn if piece.is_blend else np.zeros(3) for piece in pieces])
+        # sigma from begin to the end of each piece; x = sigma / span on a blend (lookahead.Blend).
+        sigma = begin[:, np.newaxis] + fraction[np.newaxis, :] * (span - begin)[:, np.newaxis]
+        x = np.where(blend[:, np.newaxis], np.clip(sigma / span[:, np.newaxis], 0.0, 1.0), 0.0)
+        first_half, rest = x < 0.5, 1.0 - x
+        integral = np.where(first_half, 2.0 * x ** 3 / 3.0, x - 0.5 + 2.0 * rest ** 3 / 3.0)
+        w = np.where(first_half, 2.0 * x ** 2, 1.0 - 2.0 * rest ** 2)
+        slope = np.where(first_half, 4.0 * x, 4.0 * rest) / span[:, np.newaxis]
+        bend = np.where(first_half, 4.0, -4.0) / span[:, np.newaxis] ** 2
+        along = np.where(blend[:, np.newaxis], x * span[:, np.newaxis], sigma)
+        on_blend = blend[:, np.newaxis, np.newaxis]
+        points = (start[:, np.newaxis, :] + along[:, :, np.newaxis] * direction[:, np.newaxis, :]
+                  + np.where(on_blend, (integral * span[:, np.newaxis])[:, :, np.newaxis]
+                             * turn[:, np.newaxis, :], 0.0))
+        tangents = direction[:, np.newaxis, :] + w[:, :, np.newaxis] * turn[:, np.newaxis, :]
+        bends = np.where(on_blend, slope[:, :, np.newaxis] * turn[:, np.newaxis, :], 0.0)
+        twists = np.where(on_blend, bend[:, :, np.newaxis] * turn[:, np.newaxis, :], 0.0)
+        frames = tuple(values.reshape(-1, 3) for values in (points, tangents, bends, twists))
+        offsets = np.arange(count, dtype=np.intp) * LIMIT_POINTS
+        limits = limits_from_frames(self._machine, frames, offsets, full, floors)
         if factor < 1.0:
             limits = [replace(limit, velocity=limit.velocity * factor) for limit in limits]
         return limits
