@@ -67,10 +67,6 @@ class States:
         return States(self.p + other.p, self.v + other.v, self.a + other.a, self.j + other.j)
 
 
-def _per_actuator_max(values: FloatArray) -> FloatArray:
-    return np.max(np.abs(values), axis=0)
-
-
 def _safe_ratio(numerator: FloatArray, denominator: FloatArray) -> FloatArray:
     """numerator / denominator with +inf where the denominator is 0 (no constraint)."""
     out = np.full(np.broadcast(numerator, denominator).shape, np.inf)

@@ -16,6 +16,10 @@ Method (docs/planning.md):
   look-ahead over the queue (:mod:`orthoglide_ros.lookahead`): the tool never goes faster than
   it can stop at the end of what is planned. ``exact_stop`` stops at every vertex instead.
   Holds, stops and speed changes on a path re-plan the speed along the same pieces.
+- The cost of a call is bounded (docs/planning.md, "Cost per call"): a call cuts at most a few
+  pieces ahead (the look-ahead then plans to stop sooner), the backward pass is kept on the
+  pieces and recomputed from the window's end only until it repeats, and the pieces a call
+  times, like the chords a cut batch merges, are checked together in one evaluation.
 - A re-plan (new target, hold, resume, stop, speed factor) starts from the reference state at an
   index on the sample grid: 1-DoF along the line when that state is collinear with the new
   direction (still exactly straight), otherwise 3-DoF Ruckig from (p, v, a) (continuous, but not
@@ -41,8 +45,8 @@ from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
 from .lookahead import (Blend, Line, PathPiece, blend_half_length, first_junction_speed,
                         lowest_speed, reachable_speed, speed_change_distance)
-from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, distance_to_segment,
-                    limits_from_frames, line_limits, ruckig_trajectory)
+from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, limits_from_frames,
+                    line_limits, ruckig_trajectory)
 
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
