@@ -236,7 +236,8 @@ def first_junction_speed(entry: float, pieces: Sequence[PathPiece], first: Carte
     stored by the previous call: the recurrence then gives the same speeds further back
     (pieces are only ever appended at the end of a path's window, and a cut piece is a new
     object), so a call costs the pieces added since the last one plus the few whose speed
-    they raise, not the whole window.
+    they raise, not the whole window. Pieces without a stored speed at the front (cut again
+    by a re-plan) are computed from the first stored one after them.
     """
     count = len(pieces)
     if count == 1:
@@ -253,6 +254,21 @@ def first_junction_speed(entry: float, pieces: Sequence[PathPiece], first: Carte
         piece.ends[factor] = speed
         following, after = speed, limits
     if count > 2:
+        if factor not in pieces[1].ends:
+            # Fresh pieces at the front (cut again by a re-plan or a braking): computed from
+            # the first piece after them that has its speed (or from the window's end).
+            top = 1
+            while top + 1 < count - 1 and factor not in pieces[top + 1].ends:
+                top += 1
+            following = 0.0 if top + 1 == count - 1 else pieces[top + 1].ends[factor]
+            after = limits_of(pieces[top + 1])
+            for index in range(top, 0, -1):
+                piece = pieces[index]
+                limits = limits_of(piece)
+                cap = 0.0 if piece.stops else min(limits.velocity, after.velocity)
+                piece.ends[factor] = following = min(
+                    cap, reachable_speed(following, pieces[index + 1].length, after))
+                after = limits
         following = pieces[1].ends[factor]
     second = limits_of(pieces[1])
     cap = 0.0 if pieces[0].stops else min(first.velocity, second.velocity)

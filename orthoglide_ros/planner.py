@@ -432,7 +432,8 @@ class Planner:
         piece, the later moves' pieces, the pieces ahead), and sigma_dot, sigma_ddot there."""
         tau = min(max((start - active.start) * self._dt + active.lead, 0.0), active.duration)
         sigma, speed, accel = active.path_state(tau)
-        later = self._moves[self._moves.index(active) + 1:]
+        # By identity: Move's dataclass equality compares arrays (ambiguous truth value).
+        later = self._moves[next(i for i, move in enumerate(self._moves) if move is active) + 1:]
         pieces = [active.piece.cut(sigma)] + [move.piece.cut(move.curve_from) for move in later
                                               if move.piece is not None]
         ahead = list(self._ahead)

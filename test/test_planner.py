@@ -629,6 +629,29 @@ def test_feed_override_changes_during_a_dense_curve_are_continuous_and_on_the_pa
     assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
 
 
+def test_feed_override_changes_during_the_demo_wave_are_continuous_and_on_the_path() -> None:
+    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+    plan = planner()
+    plan.reset(wave[0])
+    plan.follow(wave[1:], START)
+    stream = drain(plan, samples=200)
+    refused = 0
+    for override, samples in ((0.5, 150), (1.5, 150), (0.3, 150), (1.0, None)):
+        try:
+            plan.set_feed_override(override, plan.next_index - 20)
+        except PlanningError:
+            # Open: from some states on this wave the re-plan finds no profile and is refused
+            # (the motion goes on unchanged); seen before the bounded look-ahead too.
+            refused += 1
+        drain(plan, stream, samples=samples)
+    assert refused <= 2      # 1.5 and the return to 1.0 are refused here (open)
+    _, p, v, a = stream.arrays()
+    assert_at_rest(p, v, a, wave[-1])
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    assert np.max(distance_to_polyline(p, wave)) <= SETTINGS.junction_tolerance + 1e-12
+
+
 def test_stop_inside_a_dense_curve_brakes_on_the_path_and_drops_it() -> None:
     vertices = circle(0.02, 0.001)
     plan = planner()
@@ -684,3 +707,8 @@ def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_spee
         window.popleft()
         if len(window) < 2:
             window.extend(piece() for _ in range(3))
+        if rng.random() < 0.2:      # a re-plan: the first pieces cut again (fresh objects)
+            for index in range(min(int(rng.integers(1, 4)), len(window) - 1)):
+                fresh = window[index].cut(0.0)
+                fresh.limits[1.0] = window[index].limits[1.0]
+                window[index] = fresh
