@@ -397,7 +397,11 @@ class Planner:
     def _leave_hold(self, at: int) -> None:
         start = self._start_index(at)
         self._holding = False
-        self._replan_remaining(start)
+        try:
+            self._replan_remaining(start)
+        except PlanningError:
+            self._holding = True    # refused: still held, the braking as planned
+            raise
 
     def _set_factors(self, feed_override: float, speed_scale: float, at: int) -> None:
         """A new speed factor: hold at 0, resume from a 0 hold, else re-plan what is left."""

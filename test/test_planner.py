@@ -712,3 +712,22 @@ def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_spee
                 fresh = window[index].cut(0.0)
                 fresh.limits[1.0] = window[index].limits[1.0]
                 window[index] = fresh
+
+
+def test_a_refused_resume_keeps_holding_without_a_jump() -> None:
+    """A resume the planner cannot plan is refused and the tool stays held where it stopped
+    (before: the state became 'moving' and the stream jumped by centimetres). Open: on a dense
+    3000-segment circle the resume after a hold is refused ("no speed profile ...")."""
+    plan = planner()
+    plan.follow(circle(0.04, 0.04 * 2.0 * np.pi / 3000), START)
+    stream = drain(plan, samples=200)
+    plan.hold(plan.next_index - 1)
+    drain(plan, stream, samples=100)
+    try:
+        plan.resume(plan.next_index)
+    except PlanningError:
+        assert plan.state == 'holding'
+    drain(plan, stream)
+    _, p, v, a = stream.arrays()
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
