@@ -203,6 +203,36 @@ def lowest_speed(v0: float, length: float, limits: CartesianLimits) -> float:
     return high
 
 
+def exit_speed_range(speed: float, accel: float, length: float, limits: CartesianLimits
+                     ) -> tuple[float, float] | None:
+    """The lowest and highest speeds (m/s) at which a piece of ``length`` (m) entered at
+    (``speed``, ``accel``) (m/s, m/s^2) can be left with zero acceleration; None when the
+    acceleration cannot even come to zero within it.
+
+    With t = |accel| / J, the acceleration comes to zero at the full jerk after
+    speed t + accel t^2 / 3 of the piece, at the speed speed + accel t / 2: a change down from a
+    positive or up from a negative acceleration (:func:`speed_change_distance`) starts from
+    there. A change down from a negative or up from a positive acceleration continues one that
+    began t earlier with zero acceleration, at speed - accel t / 2, (speed - accel t / 2) t +
+    accel t^2 / 6 before the piece: exact from there while |accel| is within the acceleration
+    limit (beyond it, the bound from the settled speed, conservative).
+    """
+    duration = abs(accel) / limits.jerk
+    settled = speed + 0.5 * accel * duration
+    room = length - (speed * duration + accel * duration ** 2 / 3.0)
+    if room < 0.0 or (room == 0.0 and accel != 0.0):
+        return None
+    lowest, highest = lowest_speed(settled, room, limits), reachable_speed(settled, room, limits)
+    if 0.0 < abs(accel) <= limits.acceleration:
+        began = speed - 0.5 * accel * duration
+        history = length + began * duration + accel * duration ** 2 / 6.0
+        if accel < 0.0:
+            lowest = min(lowest, lowest_speed(began, history, limits))
+        else:
+            highest = max(highest, reachable_speed(began, history, limits))
+    return lowest, highest
+
+
 def boundary_speeds(entry: float, pieces: list[PathPiece], limits: list[CartesianLimits]
                     ) -> list[float]:
     """Speeds at the ends of ``pieces`` (m/s): the end of the last one is a stop.

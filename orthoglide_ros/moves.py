@@ -19,7 +19,8 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
+from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization,
+                    Trajectory)
 
 from .errors import PlanningError
 from .kinematics import FloatArray, actuator_derivatives
@@ -277,10 +278,24 @@ class Move:
     @cached_property
     def grid_states(self) -> States:
         """The states at samples start .. end (the last one: the final state, at rest)."""
+        return self._mapped(*self._grid_ruckig)
+
+    @cached_property
+    def travel(self) -> tuple[float, float]:
+        """The least and greatest Ruckig position of a 1-DoF move (m): over Ruckig's position
+        extrema and every sample (the extrema alone miss some profiles that pass the target
+        and come back)."""
+        extrema = self.trajectory.position_extrema[0]
+        samples = self._grid_ruckig[0][:, 0]
+        return min(extrema.min, float(samples.min())), max(extrema.max, float(samples.max()))
+
+    @cached_property
+    def _grid_ruckig(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The Ruckig state and jerk at samples start .. end (:meth:`_evaluate`)."""
         return self._evaluate(np.arange(self.start, self.end + 1))
 
-    def _evaluate(self, indices: np.ndarray) -> States:
-        """Ruckig evaluated at sample ``indices`` (before start: at origin)."""
+    def _evaluate(self, indices: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The Ruckig state and jerk at sample ``indices`` (before start: at 0), each (N, dof)."""
         count = len(indices)
         dof = self.basis.shape[1]
         x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
@@ -297,7 +312,7 @@ class Move:
             ahead = self.trajectory.at_time(tau + _JERK_STEP)[2]
             x[row], xd[row], xdd[row] = position, velocity, acceleration
             xddd[row] = (np.asarray(ahead) - acceleration) / _JERK_STEP
-        return self._mapped(x, xd, xdd, xddd)
+        return x, xd, xdd, xddd
 
     def _mapped(self, x: FloatArray, xd: FloatArray, xdd: FloatArray, xddd: FloatArray) -> States:
         """Ruckig states (N, dof) to absolute Cartesian states."""
@@ -335,7 +350,7 @@ def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: Cartesia
     trajectory = Trajectory(dofs)
     try:
         result = Ruckig(dofs).calculate(parameters, trajectory)
-    except RuntimeError as error:
+    except (RuntimeError, RuckigError) as error:
         raise PlanningError(f'Ruckig rejected the input: {str(error).splitlines()[0]}') from None
     if result not in (Result.Working, Result.Finished):
         raise PlanningError(f'Ruckig found no trajectory ({result.name})')

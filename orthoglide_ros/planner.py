@@ -43,8 +43,8 @@ from .errors import KinematicsError, PlanningError
 from .guard import GuardLimits, check_positions
 from .kinematics import FloatArray, actuator_derivatives
 from .machine import MachineDescription
-from .lookahead import (Blend, Line, PathPiece, blend_half_length, first_junction_speed,
-                        lowest_speed, reachable_speed, speed_change_distance)
+from .lookahead import (Blend, Line, PathPiece, blend_half_length, exit_speed_range,
+                        first_junction_speed, speed_change_distance)
 from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, limits_from_frames,
                     line_limits, ruckig_trajectory)
 
@@ -61,11 +61,7 @@ _CUT_BATCH = 4                # segments cut between two checks of the window (l
 _OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
 _AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
-
-
-def _peak_speed(speed: float, accel: float, limits: CartesianLimits) -> float:
-    """The speed reached before a deceleration can begin from (speed, accel), m/s."""
-    return speed + max(accel, 0.0) ** 2 / (2.0 * limits.jerk)
+_JUNCTION_TRIES = 3           # later junctions a path re-plan may take effect at instead
 
 
 @dataclass(frozen=True)
@@ -302,7 +298,9 @@ class Planner:
         if not self._moves:
             return max(at, self._next)
         window = int(round(self._settings.replan_window / self._dt))
-        start = max(min(at, self._next), self._next - window)
+        # Not before the first move kept: earlier samples belong to a motion no longer known
+        # (a hold that ended before a resume).
+        start = max(min(at, self._next), self._next - window, self._moves[0].start)
         # Prefer a single active move (collinear state, straight re-plan) over a blend.
         for previous, move in zip(self._moves, self._moves[1:]):
             if move.start <= start < previous.end and previous.end <= self._next:
@@ -406,16 +404,22 @@ class Planner:
     def _set_factors(self, feed_override: float, speed_scale: float, at: int) -> None:
         """A new speed factor: hold at 0, resume from a 0 hold, else re-plan what is left."""
         before = self.speed_factor
+        kept = (self._feed_override, self._speed_scale)
         self._feed_override, self._speed_scale = feed_override, speed_scale
         after = self.speed_factor
-        if after <= _MIN_SPEED_FACTOR:
-            if self._moves or self._holding:
-                self._enter_hold(at)
-        elif self._holding:
-            if not self._hold_by_user:
-                self._leave_hold(at)
-        elif self._moves and abs(after - before) > 1e-3 * before:
-            self._replan_remaining(self._start_index(at))
+        try:
+            if after <= _MIN_SPEED_FACTOR:
+                if self._moves or self._holding:
+                    self._enter_hold(at)
+            elif self._holding:
+                if not self._hold_by_user:
+                    self._leave_hold(at)
+            elif self._moves and abs(after - before) > 1e-3 * before:
+                self._replan_remaining(self._start_index(at))
+        except PlanningError:
+            # Refused: the motion goes on as planned, at the factors it was planned with.
+            self._feed_override, self._speed_scale = kept
+            raise
 
     def _replan_remaining(self, start: int) -> None:
         """Re-plan what is left from ``start``: along the same path pieces when on a path."""
@@ -425,7 +429,7 @@ class Planner:
         elif active is None and self._ahead:
             # Held at rest on a path, the braking long over: on along the pieces from rest.
             self._exit = (0.0, 0.0)
-            self._moves = [self._commit_piece(start, 0.0)]
+            self._moves = [self._commit_piece(start, 0.0)[0]]
             self._next = start
             self._ended = False
         else:
@@ -436,14 +440,17 @@ class Planner:
         piece, the later moves' pieces, the pieces ahead), and sigma_dot, sigma_ddot there."""
         tau = min(max((start - active.start) * self._dt + active.lead, 0.0), active.duration)
         sigma, speed, accel = active.path_state(tau)
+        return self._pieces_after(active, [active.piece.cut(sigma)]), speed, accel
+
+    def _pieces_after(self, move: Move, first: list[PathPiece]) -> list[PathPiece]:
+        """``first``, then the pieces of the moves after ``move`` and the pieces ahead."""
         # By identity: Move's dataclass equality compares arrays (ambiguous truth value).
-        later = self._moves[next(i for i, move in enumerate(self._moves) if move is active) + 1:]
-        pieces = [active.piece.cut(sigma)] + [move.piece.cut(move.curve_from) for move in later
-                                              if move.piece is not None]
+        later = self._moves[next(i for i, kept in enumerate(self._moves) if kept is move) + 1:]
+        pieces = first + [kept.piece.cut(kept.curve_from) for kept in later if kept.piece is not None]
         ahead = list(self._ahead)
-        if ahead and ahead[0].geometry is pieces[-1].geometry:
+        if ahead and pieces and ahead[0].geometry is pieces[-1].geometry:
             ahead = ahead[1:]       # the rest of a piece a braking stopped inside
-        return [piece for piece in pieces + ahead if piece.length >= _MIN_SEGMENT], speed, accel
+        return [piece for piece in pieces + ahead if piece.length >= _MIN_SEGMENT]
 
     def _replan(self, start: int, targets: list[FloatArray]) -> None:
         """From the reference state at ``start`` through ``targets`` (a new path).
@@ -458,7 +465,7 @@ class Planner:
         if not targets and at_rest:
             self._finish_at(start, state.p[0])
             return
-        kept = (list(self._queue), list(self._ahead), self._open, self._exit)
+        kept = self._path_snapshot()
         try:
             if not targets:
                 # Moving with nothing left to reach (a target equal to where it is): brake.
@@ -468,8 +475,7 @@ class Planner:
                 move = self._move_from_state(start, state, targets)
         except PlanningError:
             # Refused: the current motion and its path go on.
-            self._queue, self._ahead = deque(kept[0]), deque(kept[1])
-            self._open, self._exit = kept[2], kept[3]
+            self._restore_path(kept)
             raise
         self._moves = [move]
         self._next = start
@@ -477,22 +483,67 @@ class Planner:
 
     def _replan_path(self, start: int, active: Move) -> None:
         """Re-time the path pieces left from ``start`` (on ``active``, a path move) from the
-        state there: the geometry stays, only the speed along it changes."""
+        state there: the geometry stays, only the speed along it changes.
+
+        The speed and acceleration inside a piece are given; when no profile of the rest of
+        the piece fits them, the change takes effect at the next junction instead (zero
+        acceleration there), or the one after (at most _JUNCTION_TRIES); refused if none fits.
+        """
         pieces, speed, accel = self._pieces_from(start, active)
-        kept = (list(self._ahead), self._exit)
-        self._ahead = deque(pieces)
-        self._exit = (speed, accel)
-        if not self._path_pending:
+        if not pieces and not self._queue and self._open is None:
             self._finish_at(start, self._state_at(start).p[0])
             return
         try:
-            move = self._commit_piece(start, 0.0)
+            self._retime(start, 0.0, [], pieces, speed, accel)
+            return
+        except PlanningError as error:
+            refusal = error
+        first = next(i for i, move in enumerate(self._moves) if move is active)
+        for index in range(first, min(first + _JUNCTION_TRIES, len(self._moves))):
+            move = self._moves[index]
+            if move.piece is None:
+                break
+            pieces = self._pieces_after(move, [])
+            if not pieces:
+                break
+            exit_speed = move.path_state(move.duration)[1]
+            try:
+                self._retime(move.end, move.overrun if exit_speed > 0.0 else 0.0,
+                             self._moves[:index + 1], pieces, exit_speed, 0.0)
+                return
+            except PlanningError as error:
+                refusal = error
+        raise refusal
+
+    def _retime(self, start: int, lead: float, before: list[Move], pieces: list[PathPiece],
+                speed: float, accel: float) -> None:
+        """The moves become ``before`` and the first of ``pieces`` timed from (sigma_dot,
+        sigma_ddot) = (``speed``, ``accel``) at ``lead`` s before sample ``start``; the rest of
+        the pieces are ahead. Refused (PlanningError): the path and the moves as they were."""
+        kept = self._path_snapshot()
+        self._ahead = deque(pieces)
+        self._exit = (speed, accel)
+        try:
+            move, _ = self._commit_piece(start, lead)
         except PlanningError:
-            self._ahead, self._exit = deque(kept[0]), kept[1]
+            # Refused: the pieces ahead as they were (also the segments the look-ahead cut).
+            self._restore_path(kept)
             raise
-        self._moves = [move]
-        self._next = start
+        self._moves = before + [move]
+        self._next = min(self._next, start)
         self._ended = False
+
+    def _path_snapshot(self) -> tuple[list[FloatArray], list[PathPiece],
+                                      tuple[FloatArray, FloatArray, float] | None, tuple[float, float]]:
+        """What a refused re-plan puts back: the queue, the pieces ahead, the open segment and
+        the exit state."""
+        return list(self._queue), list(self._ahead), self._open, self._exit
+
+    def _restore_path(self, kept: tuple[list[FloatArray], list[PathPiece],
+                                        tuple[FloatArray, FloatArray, float] | None,
+                                        tuple[float, float]]) -> None:
+        queue, ahead, self._open, self._exit = kept
+        self._queue, self._ahead = deque(queue), deque(ahead)
 
     def _finish_at(self, start: int, position: FloatArray) -> None:
         """At rest at ``start`` with nothing to do: the stream ends with a sample there.
@@ -543,7 +594,7 @@ class Planner:
         self._open = (origin, first, 0.5 * float(np.linalg.norm(displacement)))
         self._exit = (speed, accel)
         try:
-            return self._commit_piece(start, 0.0)
+            return self._commit_piece(start, 0.0)[0]
         except PlanningError:
             if speed == 0.0 and accel == 0.0:
                 raise
@@ -795,8 +846,8 @@ class Planner:
                           for name in ('p', 'v', 'a', 'j')))
         bad = len(moves)
         for number, move in enumerate(moves):
-            extrema = move.trajectory.position_extrema[0]
-            if extrema.min < -_OVERSHOOT or extrema.max > move.piece.length + _OVERSHOOT:
+            low, high = move.travel
+            if low < -_OVERSHOOT or high > move.piece.length + _OVERSHOOT:
                 bad = number
                 break
         try:
@@ -970,12 +1021,12 @@ class Planner:
             piece.limits[factor] = limits
         return limits
 
-    def _commit_piece(self, start: int, lead: float, defer: bool = False) -> Move | tuple[Move, bool]:
+    def _commit_piece(self, start: int, lead: float, defer: bool = False) -> tuple[Move, bool]:
         """Time the first piece ahead from the last exit speed to the junction speed that the
         look-ahead allows; it begins ``lead`` s before sample ``start``.
 
         ``defer``: a piece that :meth:`_piece_move` would plan is planned as its first attempt
-        and not verified; returns (move, whether its verification is deferred)."""
+        and not verified. Returns (move, whether its verification is deferred)."""
         self._fill_window()
         pieces = self._ahead
         if self.speed_factor not in pieces[-1].limits:
@@ -990,13 +1041,18 @@ class Planner:
         # quickly as the piece allows.
         exit_speed = first_junction_speed(speed, pieces, limits[0], self._piece_limits,
                                           self.speed_factor)
-        if len(pieces) > 1 and not piece.stops:
-            exit_speed = max(exit_speed, lowest_speed(_peak_speed(speed, accel, limits[0]),
-                                                      piece.length, limits[0]))
+        # From inside a piece (a re-plan) the acceleration must first come to zero.
+        span = exit_speed_range(speed, accel, piece.length, limits[0])
+        if span is not None:
+            exit_speed = min(exit_speed, span[1])
+            if len(pieces) > 1 and not piece.stops:
+                exit_speed = max(exit_speed, span[0])
         deferred = False
         if exit_speed == 0.0 and not piece.is_blend:
             move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
                                    accel, lead, piece)
+        elif span is None:
+            raise PlanningError('the acceleration cannot come to zero within the path piece')
         elif defer:
             move = self._piece_profile(start, lead, piece, replace(
                 limits[0], velocity=max(limits[0].velocity, exit_speed)), speed, accel, exit_speed)
@@ -1006,7 +1062,7 @@ class Planner:
                                                    exit_speed)
         self._ahead.popleft()
         self._exit = (exit_speed, 0.0)
-        return (move, deferred) if defer else move
+        return move, deferred
 
     def _piece_profile(self, start: int, lead: float, piece: PathPiece, limits: CartesianLimits,
                        speed: float, accel: float, exit_speed: float) -> Move:
@@ -1042,7 +1098,11 @@ class Planner:
                 trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), capped, None)
                 stops = trajectory.at_time(trajectory.duration)[0][0] <= length
                 if not stops:
-                    exit_speed = lowest_speed(_peak_speed(speed, accel, capped), length, capped)
+                    span = exit_speed_range(speed, accel, length, capped)
+                    if span is None:
+                        break
+                    exit_speed = span[0]
+                    capped = replace(limits, velocity=max(limits.velocity, exit_speed))
                     trajectory = None
             if trajectory is None:
                 move = self._piece_profile(start, lead, piece, capped, speed, accel, exit_speed)
@@ -1051,22 +1111,27 @@ class Planner:
                 move = Move(start, origin, basis, trajectory, piece.target.copy(), capped,
                             self._dt, lead=lead, piece=piece,
                             curve=geometry if piece.is_blend else None, curve_from=piece.begin)
-            extrema = trajectory.position_extrema[0]
+            low, high = move.travel
             states = move.states(np.arange(move.start, move.end + 1))
             factor = self._time_scale_needed(states)
-            if factor <= 1.0 and extrema.min >= -_OVERSHOOT and extrema.max <= length + _OVERSHOOT:
+            if factor <= 1.0 and low >= -_OVERSHOOT and high <= length + _OVERSHOOT:
                 verdict = check_positions(self._machine, self._guard, states.p)
                 if not verdict.ok:
                     raise PlanningError(f'the path would leave the allowed region: {verdict.reason}')
                 return move, (0.0 if stops else exit_speed), stops
             if factor <= 1.0:
                 # The profile passes the piece's end and comes back: leave it faster.
-                exit_speed = min(1.2 * exit_speed + 1e-3, reachable_speed(speed, length, limits))
+                span = exit_speed_range(speed, accel, length, limits)
+                if span is None:
+                    break
+                exit_speed = min(1.2 * exit_speed + 1e-3, span[1])
                 overshot = True
                 continue
             limits = limits.time_scaled(factor * _SCALE_MARGIN)
-            exit_speed = max(min(exit_speed, limits.velocity, reachable_speed(speed, length, limits)),
-                             lowest_speed(_peak_speed(speed, accel, limits), length, limits))
+            span = exit_speed_range(speed, accel, length, limits)
+            if span is None:
+                break
+            exit_speed = max(min(exit_speed, limits.velocity, span[1]), span[0])
         raise PlanningError('no speed profile within the actuator limits along a path piece')
 
     def _path_brake(self, start: int, active: Move, keep_queue: bool) -> None:
