@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import partial
 from itertools import islice
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 
@@ -396,7 +397,7 @@ class Planner:
         start = self._start_index(at)
         self._holding = False
         try:
-            self._replan_remaining(start)
+            self._replan_remaining(start, patient=True)
         except PlanningError:
             self._holding = True    # refused: still held, the braking as planned
             raise
@@ -421,13 +422,15 @@ class Planner:
             self._feed_override, self._speed_scale = kept
             raise
 
-    def _replan_remaining(self, start: int) -> None:
-        """Re-plan what is left from ``start``: along the same path pieces when on a path."""
+    def _replan_remaining(self, start: int, patient: bool = False) -> None:
+        """Re-plan what is left from ``start``: along the same path pieces when on a path
+        (``patient``: see :meth:`_replan_path`)."""
         active = self._active_move(start)
         if active is not None and active.piece is not None:
-            self._replan_path(start, active)
-        elif active is None and self._ahead:
-            # Held at rest on a path, the braking long over: on along the pieces from rest.
+            self._replan_path(start, active, patient)
+        elif self._ahead:
+            # Held at rest on a path (the braking over, or a hold at rest): on along the pieces
+            # from rest.
             self._exit = (0.0, 0.0)
             self._moves = [self._commit_piece(start, 0.0)[0]]
             self._next = start
@@ -481,50 +484,69 @@ class Planner:
         self._next = start
         self._ended = False
 
-    def _replan_path(self, start: int, active: Move) -> None:
+    def _replan_path(self, start: int, active: Move, patient: bool = False) -> None:
         """Re-time the path pieces left from ``start`` (on ``active``, a path move) from the
         state there: the geometry stays, only the speed along it changes.
 
-        The speed and acceleration inside a piece are given; when no profile of the rest of
-        the piece fits them, the change takes effect at the next junction instead (zero
-        acceleration there), or the one after (at most _JUNCTION_TRIES); refused if none fits.
+        The speed and acceleration inside a piece are given. The change takes effect at the
+        first of ``start`` and the next junctions (:meth:`_attempts`; all of the planned moves
+        when ``patient``, e.g. a resume during the braking of a hold, else _JUNCTION_TRIES)
+        from which the look-ahead's junction speed can be honoured; failing that, at the first
+        where a profile fits at all (from the next junctions first: the planned profile
+        through the active piece is known to fit). Refused if none fits.
         """
-        pieces, speed, accel = self._pieces_from(start, active)
-        if not pieces and not self._queue and self._open is None:
+        if not self._pieces_from(start, active)[0] and not self._queue and self._open is None:
             self._finish_at(start, self._state_at(start).p[0])
             return
-        try:
-            self._retime(start, 0.0, [], pieces, speed, accel)
-            return
-        except PlanningError as error:
-            refusal = error
-        first = next(i for i, move in enumerate(self._moves) if move is active)
-        for index in range(first, min(first + _JUNCTION_TRIES, len(self._moves))):
-            move = self._moves[index]
-            if move.piece is None:
-                break
-            pieces = self._pieces_after(move, [])
-            if not pieces:
-                break
-            exit_speed = move.path_state(move.duration)[1]
+        attempts = self._attempts(start, active, len(self._moves) if patient else _JUNCTION_TRIES)
+        lenient = attempts[1:_JUNCTION_TRIES + 1] + attempts[:1]
+        self._first_that_fits([partial(self._retime, *attempt, strict=True) for attempt in attempts]
+                              + [partial(self._retime, *attempt) for attempt in lenient])
+
+    @staticmethod
+    def _first_that_fits(changes: list[Callable[[], None]]) -> None:
+        """Run ``changes`` in order until one does not raise PlanningError (each leaves the
+        plan as it was when it does); the last refusal if none fits."""
+        refusal = PlanningError('nothing left to re-plan')
+        for change in changes:
             try:
-                self._retime(move.end, move.overrun if exit_speed > 0.0 else 0.0,
-                             self._moves[:index + 1], pieces, exit_speed, 0.0)
+                change()
                 return
             except PlanningError as error:
                 refusal = error
         raise refusal
 
+    def _attempts(self, start: int, active: Move, junctions: int
+                  ) -> list[tuple[int, float, list[Move], list[PathPiece], float, float]]:
+        """Where a change of the path move ``active`` may take effect: at ``start`` inside it,
+        or at the ends of it and of the next path moves (at most ``junctions``), where the
+        acceleration is zero. Each: (sample, lead (see :class:`Move`), the moves kept before
+        it, the pieces from there, sigma_dot, sigma_ddot)."""
+        pieces, speed, accel = self._pieces_from(start, active)
+        attempts = [(start, 0.0, [], pieces, speed, accel)]
+        moves = list(self._moves)
+        first = next(i for i, move in enumerate(moves) if move is active)
+        for index in range(first, min(first + junctions, len(moves))):
+            move = moves[index]
+            pieces = self._pieces_after(move, []) if move.piece is not None else []
+            if not pieces:
+                break
+            speed = move.path_state(move.duration)[1]
+            attempts.append((move.end, move.overrun if speed > 0.0 else 0.0, moves[:index + 1],
+                             pieces, speed, 0.0))
+        return attempts
+
     def _retime(self, start: int, lead: float, before: list[Move], pieces: list[PathPiece],
-                speed: float, accel: float) -> None:
+                speed: float, accel: float, strict: bool = False) -> None:
         """The moves become ``before`` and the first of ``pieces`` timed from (sigma_dot,
         sigma_ddot) = (``speed``, ``accel``) at ``lead`` s before sample ``start``; the rest of
-        the pieces are ahead. Refused (PlanningError): the path and the moves as they were."""
+        the pieces are ahead. Refused (PlanningError): the path and the moves as they were
+        (``strict``: also when the piece cannot slow down to the look-ahead's speed)."""
         kept = self._path_snapshot()
         self._ahead = deque(pieces)
         self._exit = (speed, accel)
         try:
-            move, _ = self._commit_piece(start, lead)
+            move, _ = self._commit_piece(start, lead, strict=strict)
         except PlanningError:
             # Refused: the pieces ahead as they were (also the segments the look-ahead cut).
             self._restore_path(kept)
@@ -732,12 +754,17 @@ class Planner:
         targets = self._pending_targets(start)
         velocity, acceleration = state.v[0], state.a[0]
         speed = float(np.linalg.norm(velocity))
-        if speed <= _AT_REST and np.linalg.norm(acceleration) <= _AT_REST:
-            self._finish_at(start, state.p[0])
-            self._queue = deque(targets if keep_queue else [])
-            return
         active = self._active_move(start)
-        if active is not None and active.piece is not None:
+        on_path = active is not None and active.piece is not None
+        if speed <= _AT_REST and np.linalg.norm(acceleration) <= _AT_REST:
+            # At rest: on a path, the rest of it stays as pieces (the blend the tool is on).
+            pieces = self._pieces_from(start, active)[0] if on_path and keep_queue else []
+            queue, opened = (list(self._queue), self._open) if pieces else (targets, None)
+            self._finish_at(start, state.p[0])
+            self._ahead = deque(pieces)
+            self._queue, self._open = deque(queue if keep_queue else []), opened
+            return
+        if on_path:
             try:
                 self._path_brake(start, active, keep_queue)
                 return
@@ -1021,12 +1048,15 @@ class Planner:
             piece.limits[factor] = limits
         return limits
 
-    def _commit_piece(self, start: int, lead: float, defer: bool = False) -> tuple[Move, bool]:
+    def _commit_piece(self, start: int, lead: float, defer: bool = False, strict: bool = False
+                      ) -> tuple[Move, bool]:
         """Time the first piece ahead from the last exit speed to the junction speed that the
         look-ahead allows; it begins ``lead`` s before sample ``start``.
 
         ``defer``: a piece that :meth:`_piece_move` would plan is planned as its first attempt
-        and not verified. Returns (move, whether its verification is deferred)."""
+        and not verified. ``strict``: refused (PlanningError) when the piece cannot slow down
+        to the look-ahead's speed (its lowest exit speed is taken otherwise). Returns (move,
+        whether its verification is deferred)."""
         self._fill_window()
         pieces = self._ahead
         if self.speed_factor not in pieces[-1].limits:
@@ -1039,14 +1069,17 @@ class Planner:
         piece = pieces[0]
         # A speed above what the look-ahead wants now (a lower speed factor) comes down as
         # quickly as the piece allows.
-        exit_speed = first_junction_speed(speed, pieces, limits[0], self._piece_limits,
-                                          self.speed_factor)
+        wanted = first_junction_speed(speed, pieces, limits[0], self._piece_limits,
+                                      self.speed_factor)
         # From inside a piece (a re-plan) the acceleration must first come to zero.
         span = exit_speed_range(speed, accel, piece.length, limits[0])
+        exit_speed = wanted
         if span is not None:
             exit_speed = min(exit_speed, span[1])
             if len(pieces) > 1 and not piece.stops:
                 exit_speed = max(exit_speed, span[0])
+        if strict and exit_speed > wanted:
+            raise PlanningError('the path piece cannot slow down to the look-ahead speed')
         deferred = False
         if exit_speed == 0.0 and not piece.is_blend:
             move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
@@ -1137,10 +1170,18 @@ class Planner:
     def _path_brake(self, start: int, active: Move, keep_queue: bool) -> None:
         """Stop as soon as the limits allow along the path pieces from ``start`` (on
         ``active``): exactly on the path. The pieces after the stop are kept for a resume
-        (the rest of the piece it stops in first)."""
-        pieces, speed, accel = self._pieces_from(start, active)
+        (the rest of the piece it stops in first). When the rest of the active piece leaves
+        no braking (its acceleration cannot come to zero in it), the braking begins at one of
+        the next junctions (:meth:`_attempts`)."""
+        self._first_that_fits([partial(self._brake_along, *attempt, keep_queue=keep_queue)
+                               for attempt in self._attempts(start, active, _JUNCTION_TRIES)])
+
+    def _brake_along(self, start: int, lead: float, before: list[Move], pieces: list[PathPiece],
+                     speed: float, accel: float, keep_queue: bool) -> None:
+        """The moves become ``before`` and a braking along ``pieces`` from (sigma_dot,
+        sigma_ddot) = (``speed``, ``accel``) at ``lead`` s before sample ``start``."""
         moves: list[Move] = []
-        index, lead = start, 0.0
+        index = start
         for count, piece in enumerate(pieces):
             limits = self._piece_limits(piece, speed, full_speed=True)
             move, speed, stops = self._piece_move(index, lead, piece, limits, speed, accel, 0.0,
@@ -1152,14 +1193,14 @@ class Planner:
             index, lead = move.end, move.overrun
         else:
             raise PlanningError('the path ends before the motion can stop')
-        self._moves = moves
+        self._moves = before + moves
         stopped = pieces[count]
         rest = [stopped.cut(moves[-1].path_state(moves[-1].duration)[0])] + pieces[count + 1:]
         self._ahead = deque(piece for piece in rest if piece.length >= _MIN_SEGMENT)
         if not keep_queue:
             self._drop_path()
         self._exit = (0.0, 0.0)
-        self._next = start
+        self._next = min(self._next, start)
         self._ended = False
 
     def _mergeable(self, origin: FloatArray, end: FloatArray) -> int:
