@@ -731,3 +731,53 @@ def test_a_refused_resume_keeps_holding_without_a_jump() -> None:
     _, p, v, a = stream.arrays()
     assert_continuous(p, v, a)
     assert_limits(p, v, a)
+
+
+def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous() -> None:
+    """Random sequences of hold, resume, speed scale and feed override changes, each taking
+    effect up to the re-plan window back, on the demo's 3D wave, a 20 mm circle of 1 mm
+    segments and the 3000-segment circle. Before: centimetre jumps after refused commands, an
+    uncaught RuckigError, refused resumes and speed changes ("no speed profile ..."). Now: no
+    exception but PlanningError, only 'not holding' / 'not moving' refusals, and the whole
+    stream continuous, within the limits, on the path, ending at rest at its end."""
+    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+    cases = ((wave[0], wave[1:]), (np.zeros(3), circle(0.02, 0.001)),
+             (np.zeros(3), circle(0.04, 0.04 * 2.0 * np.pi / 3000)))
+    window = int(round(SETTINGS.replan_window / DT))
+    rng = np.random.default_rng(17)
+    refusals: set[str] = set()
+    for trial in range(24):
+        start, vertices = cases[trial % len(cases)]
+        plan = planner()
+        plan.reset(start)
+        plan.follow(vertices, START)
+        stream = drain(plan, samples=int(rng.integers(20, 300)))
+        for _ in range(6):
+            at = plan.next_index - int(rng.integers(0, window))
+            command = int(rng.integers(4))
+            try:
+                if command == 0:
+                    plan.hold(at)
+                elif command == 1:
+                    plan.resume(at)
+                elif command == 2:
+                    plan.set_speed_scale(float(rng.choice([0.0, 0.3, 0.7, 1.0])), at)
+                else:
+                    plan.set_feed_override(float(rng.uniform(0.2, 2.0)), at)
+            except PlanningError as error:
+                refusals.add(str(error))
+            drain(plan, stream, samples=int(rng.integers(20, 300)))
+            if plan.state == 'idle':
+                break
+        plan.set_feed_override(1.0, plan.next_index)
+        plan.set_speed_scale(1.0, plan.next_index)
+        if plan.state == 'holding':
+            plan.resume(plan.next_index)
+        _, p, v, a = drain(plan, stream).arrays()
+        assert plan.fault is None, plan.fault
+        assert_at_rest(p, v, a, vertices[-1])
+        assert_continuous(p, v, a)
+        assert_limits(p, v, a)
+        assert np.max(distance_to_polyline(p, np.vstack([start, vertices]))) \
+            <= SETTINGS.junction_tolerance + 1e-12
+    assert refusals <= {'not holding', 'not moving'}, refusals
