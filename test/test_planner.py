@@ -635,16 +635,10 @@ def test_feed_override_changes_during_the_demo_wave_are_continuous_and_on_the_pa
     plan.reset(wave[0])
     plan.follow(wave[1:], START)
     stream = drain(plan, samples=200)
-    refused = 0
+    # Before: 1.5 and the return to 1.0 were refused here ("no speed profile ...").
     for override, samples in ((0.5, 150), (1.5, 150), (0.3, 150), (1.0, None)):
-        try:
-            plan.set_feed_override(override, plan.next_index - 20)
-        except PlanningError:
-            # Open: from some states on this wave the re-plan finds no profile and is refused
-            # (the motion goes on unchanged); seen before the bounded look-ahead too.
-            refused += 1
+        plan.set_feed_override(override, plan.next_index - 20)
         drain(plan, stream, samples=samples)
-    assert refused <= 2      # 1.5 and the return to 1.0 are refused here (open)
     _, p, v, a = stream.arrays()
     assert_at_rest(p, v, a, wave[-1])
     assert_continuous(p, v, a)
@@ -714,23 +708,50 @@ def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_spee
                 window[index] = fresh
 
 
-def test_a_refused_resume_keeps_holding_without_a_jump() -> None:
-    """A resume the planner cannot plan is refused and the tool stays held where it stopped
-    (before: the state became 'moving' and the stream jumped by centimetres). Open: on a dense
-    3000-segment circle the resume after a hold is refused ("no speed profile ...")."""
+def test_a_refused_resume_keeps_holding_without_a_jump(monkeypatch) -> None:
+    """A resume the planner cannot plan (here: every piece refused) is refused and the tool
+    stays held where it stopped (before: the state became 'moving' and the stream jumped by
+    centimetres)."""
     plan = planner()
     plan.follow(circle(0.04, 0.04 * 2.0 * np.pi / 3000), START)
     stream = drain(plan, samples=200)
     plan.hold(plan.next_index - 1)
     drain(plan, stream, samples=100)
-    try:
-        plan.resume(plan.next_index)
-    except PlanningError:
-        assert plan.state == 'holding'
+
+    def refuse(*args, **kwargs):
+        raise PlanningError('no speed profile within the actuator limits along a path piece')
+    with monkeypatch.context() as patch:
+        patch.setattr(Planner, '_commit_piece', refuse)
+        with pytest.raises(PlanningError):
+            plan.resume(plan.next_index)
+    assert plan.state == 'holding'
     drain(plan, stream)
     _, p, v, a = stream.arrays()
+    assert not np.any(v[-1]) and not np.any(a[-1])
     assert_continuous(p, v, a)
     assert_limits(p, v, a)
+
+
+def test_resume_during_the_braking_of_a_hold_on_a_dense_curve() -> None:
+    """Hold, then resume 100 ms later while still braking, at many moments of the
+    3000-segment circle. Before: refused in most holds ("no speed profile ...": the rest of
+    the piece was re-timed as if the braking's deceleration were zero)."""
+    vertices = circle(0.04, 0.04 * 2.0 * np.pi / 3000)
+    polyline = np.vstack([np.zeros(3), vertices])
+    for delay in range(150, 900, 150):
+        plan = planner()
+        plan.follow(vertices, START)
+        stream = drain(plan, samples=delay)
+        plan.hold(plan.next_index - 1)
+        drain(plan, stream, samples=100)
+        plan.resume(plan.next_index)
+        assert plan.state == 'moving'
+        _, p, v, a = drain(plan, stream).arrays()
+        assert plan.fault is None
+        assert_at_rest(p, v, a, vertices[-1])
+        assert_continuous(p, v, a)
+        assert_limits(p, v, a)
+        assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
 
 
 def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous() -> None:
