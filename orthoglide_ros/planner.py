@@ -1078,8 +1078,6 @@ class Planner:
             exit_speed = min(exit_speed, span[1])
             if len(pieces) > 1 and not piece.stops:
                 exit_speed = max(exit_speed, span[0])
-        if strict and exit_speed > wanted:
-            raise PlanningError('the path piece cannot slow down to the look-ahead speed')
         deferred = False
         if exit_speed == 0.0 and not piece.is_blend:
             move = self._line_move(start, piece.point(piece.begin), piece.geometry.end, speed,
@@ -1093,6 +1091,8 @@ class Planner:
         else:
             move, exit_speed, _ = self._piece_move(start, lead, piece, limits[0], speed, accel,
                                                    exit_speed)
+        if strict and exit_speed > wanted:
+            raise PlanningError('the path piece cannot slow down to the look-ahead speed')
         self._ahead.popleft()
         self._exit = (exit_speed, 0.0)
         return move, deferred
