@@ -35,7 +35,7 @@ from collections import deque
 from functools import partial
 from itertools import islice
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable, Iterator, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -52,6 +52,10 @@ from .moves import (LIMIT_POINTS, CartesianLimits, Move, States, limits_from_fra
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan
 _SPEED_UP_MIN = 1.01          # a move is sped up only when that gains at least 1 %
+# Most time scaling of a path piece's limits: its entry state is fixed, so beyond this the
+# profiles only grow longer (a braking from a high acceleration: tens of seconds, each
+# evaluated on every sample) without fitting better.
+_MAX_PIECE_SLOWING = 4.0
 _MERGE_LOOKAHEAD = 1000       # most queued vertices merged into one chord
 _MIN_SEGMENT = 1e-9           # m, shorter segments are dropped
 _MIN_SPEED_FACTOR = 1e-3      # at or below this the motion holds (speed scale 0)
@@ -1116,13 +1120,15 @@ class Planner:
         ``brake``: stop as soon as possible instead, inside the piece if it is long enough,
         else leave it at the lowest speed it allows. A profile beyond the limits is re-planned
         with the limits time-scaled by its excess (the exit speed lowered into what they
-        allow). Returns the move, its exit speed and whether it stops inside the piece.
+        allow; at most _MAX_PIECE_SLOWING in all). Returns the move, its exit speed and whether
+        it stops inside the piece.
         """
         length = piece.length
         geometry = piece.geometry
         origin = piece.point(piece.begin)
         basis = geometry.direction[:, np.newaxis]
         overshot = False        # a braking that passed the end: leave faster from now on
+        slowed = 1.0            # time scaling of the limits so far
         for _ in range(2 * _SCALE_ATTEMPTS):
             capped = replace(limits, velocity=max(limits.velocity, exit_speed))
             trajectory = None
@@ -1160,6 +1166,9 @@ class Planner:
                 exit_speed = min(1.2 * exit_speed + 1e-3, span[1])
                 overshot = True
                 continue
+            slowed *= factor * _SCALE_MARGIN
+            if slowed > _MAX_PIECE_SLOWING:
+                break
             limits = limits.time_scaled(factor * _SCALE_MARGIN)
             span = exit_speed_range(speed, accel, length, limits)
             if span is None:

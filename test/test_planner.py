@@ -759,14 +759,16 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
     effect up to the re-plan window back, on the demo's 3D wave, a 20 mm circle of 1 mm
     segments and the 3000-segment circle. Before: centimetre jumps after refused commands, an
     uncaught RuckigError, refused resumes and speed changes ("no speed profile ..."). Now: no
-    exception but PlanningError, only 'not holding' / 'not moving' refusals, and the whole
-    stream continuous, within the limits, on the path, ending at rest at its end."""
+    exception but PlanningError, only 'not holding' / 'not moving' refusals, no command costly,
+    and the whole stream continuous, within the limits, on the path, ending at rest at its
+    end."""
     wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
     cases = ((wave[0], wave[1:]), (np.zeros(3), circle(0.02, 0.001)),
              (np.zeros(3), circle(0.04, 0.04 * 2.0 * np.pi / 3000)))
     window = int(round(SETTINGS.replan_window / DT))
     rng = np.random.default_rng(17)
     refusals: set[str] = set()
+    slowest = 0.0       # s of CPU of the costliest command
     for trial in range(24):
         start, vertices = cases[trial % len(cases)]
         plan = planner()
@@ -776,6 +778,7 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
         for _ in range(6):
             at = plan.next_index - int(rng.integers(0, window))
             command = int(rng.integers(4))
+            began = time.thread_time()
             try:
                 if command == 0:
                     plan.hold(at)
@@ -787,6 +790,7 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
                     plan.set_feed_override(float(rng.uniform(0.2, 2.0)), at)
             except PlanningError as error:
                 refusals.add(str(error))
+            slowest = max(slowest, time.thread_time() - began)
             drain(plan, stream, samples=int(rng.integers(20, 300)))
             if plan.state == 'idle':
                 break
@@ -802,3 +806,5 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
         assert np.max(distance_to_polyline(p, np.vstack([start, vertices]))) \
             <= SETTINGS.junction_tolerance + 1e-12
     assert refusals <= {'not holding', 'not moving'}, refusals
+    # A hold once took 41 s (a braking's limits time-scaled without bound); ~0.05 s at most now.
+    assert slowest < 0.25, f'a command took {slowest:.2f} s of CPU'
