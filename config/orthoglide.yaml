@@ -104,7 +104,7 @@
       chunk_duration: 0.02         # s per published chunk (20 samples)
       lead_time: 0.25              # s published ahead of the clock (5 Python nodes on 2 cores)
       stall_margin: 0.05           # s filled beyond the lead (timer stalls of ~50 ms measured)
-      replan_delay: 0.15           # s from a command to the first re-planned sample (covers 4 Python hops and CPU bursts at a motion start)
+      replan_delay: 0.2            # s from a command to the first re-planned sample (covers 4 Python hops and CPU bursts at a motion start)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners

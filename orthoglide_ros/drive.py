@@ -395,6 +395,7 @@ class Drive:
         self._saturated_for = np.zeros(3)
         self._following_error = np.zeros(3)
         self.peak_following_error = np.zeros(3)
+        self.min_buffered_ns: int | None = None    # low-water mark of the command buffer
 
     @classmethod
     def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]) -> 'Drive':
@@ -514,6 +515,9 @@ class Drive:
                 ', not homed: call ~/home)' if self.state is DriveState.ENABLED and not self.homed
                 else ')')
         else:
+            buffered = max(0, self._buffer.end_ns - self._time_ns)
+            self.min_buffered_ns = (buffered if self.min_buffered_ns is None
+                                    else min(self.min_buffered_ns, buffered))
             late = self._buffer.submit(chunk, self._time_ns)
             self.late_samples += late
             return late
@@ -544,8 +548,11 @@ class Drive:
         values.update(late_samples=self.late_samples, missing_steps=self.missing_steps,
                       refused_commands=self.refused_commands, time_jumps=self.time_jumps,
                       buffered=max(0, self._buffer.end_ns - self._time_ns) * 1e-9,
-                      time=self._time_ns * 1e-9)
+                      min_buffered=(float('nan') if self.min_buffered_ns is None
+                                    else self.min_buffered_ns * 1e-9),
+                      time=f'{self._time_ns * 1e-9:.6f}')   # epoch seconds: more digits than floats get
         self.peak_following_error = np.zeros(3)
+        self.min_buffered_ns = None
         return values
 
     # --- the servo step ----------------------------------------------------------------------

@@ -96,7 +96,11 @@ class Suite:
 
 
 class Inbox:
-    """The messages of one subscription (the newest ``keep``), thread-safe, with waits."""
+    """The messages of one subscription, thread-safe, with waits.
+
+    With ``keep``, at least the newest ``keep`` messages are kept: the oldest are dropped in
+    batches once there are twice as many, so that appending stays cheap at 500 Hz.
+    """
 
     def __init__(self, keep: int | None = None) -> None:
         self._condition = threading.Condition()
@@ -106,7 +110,7 @@ class Inbox:
     def append(self, message: Any) -> None:
         with self._condition:
             self._messages.append(message)
-            if self._keep is not None:
+            if self._keep is not None and len(self._messages) > 2 * self._keep:
                 del self._messages[:-self._keep]
             self._condition.notify_all()
 
@@ -140,6 +144,10 @@ class Inbox:
         """The newest message, or None (no waiting)."""
         with self._condition:
             return self._messages[-1] if self._messages else None
+
+
+def _point(message: PointStamped) -> np.ndarray:
+    return np.array([message.point.x, message.point.y, message.point.z])
 
 
 def status_value(status: DiagnosticStatus, key: str) -> str | None:
@@ -260,27 +268,27 @@ class SuiteClient(RosSession):
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in point)
             pose.pose.orientation.w = 1.0
             message.poses.append(pose)
+        statuses = self.status['trajectory']
+        statuses.clear()            # only statuses sent after this path count
         start = time.monotonic()
         self._path.publish(message)
         target = np.asarray(points[-1], dtype=float)
-
-        def arrived(msg: PointStamped) -> bool:
-            position = np.array([msg.point.x, msg.point.y, msg.point.z])
-            return bool(np.linalg.norm(position - target) < arrival_tolerance)
-
-        def refused_or_faulted(status: DiagnosticStatus) -> bool:
-            return status_value(status, 'state') in ('refused', 'fault')
-
-        deadline = time.monotonic() + timeout
+        started = False             # a status 'moving' (or 'holding') seen since the path went out
+        deadline = start + timeout
         while True:
-            latest = self.status['trajectory'].newest()
-            if latest is not None and refused_or_faulted(latest) and time.monotonic() - start > 0.0:
-                raise SuiteError(f'trajectory {status_value(latest, "state")}: {latest.message}')
+            for status in statuses.messages:
+                state = status_value(status, 'state')
+                if state in ('refused', 'fault'):
+                    raise SuiteError(f'trajectory {state}: {status.message}')
+                started = started or state in ('moving', 'holding')
+            latest = statuses.newest()
             tool = self.tool.newest()
-            if (tool is not None and arrived(tool) and latest is not None
-                    and status_value(latest, 'state') == 'idle'):
+            if (started and tool is not None and latest is not None
+                    and status_value(latest, 'state') == 'idle'
+                    and np.linalg.norm(_point(tool) - target) < arrival_tolerance):
                 return time.monotonic() - start
             if time.monotonic() > deadline:
                 raise SuiteError(f'timed out after {timeout:g} s waiting for the tool to reach '
-                                 f'{np.round(target * 1e3, 3)} mm')
+                                 f'{np.round(target * 1e3, 3)} mm'
+                                 + ('' if started else ' (the path never started moving)'))
             time.sleep(0.01)

@@ -19,6 +19,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -44,6 +45,25 @@ INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPo
                        depth=10)
 DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST, depth=10)
+
+class SuiteNode(Node):
+    """A Node whose publishers and subscriptions have no default QoS-event handlers.
+
+    rclpy adds an incompatible-QoS / incompatible-type handler to every publisher and
+    subscription; each is a waitable that the single-threaded executor puts into its wait set on
+    every wake-up. Our nodes wake up to 600 times a second and the wait set is rebuilt in Python
+    each time, so those handlers cost CPU on a 2-core machine (docs/performance.md). Peers still
+    log QoS mismatches on their side; a handler passed explicitly is kept.
+    """
+
+    def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
+
+    def create_subscription(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kwargs)
+
 
 _PARAMETER_TYPES = {
     params.Kind.BOOL: ParameterType.PARAMETER_BOOL,

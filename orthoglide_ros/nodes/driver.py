@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -19,7 +18,7 @@ from ..actuator import InjectedFaults
 from ..drive import Drive, DriveState, JointSample
 from ..errors import OrthoglideError
 from ..machine import JOINT_NAMES
-from .common import COMMAND_QOS, STATE_QOS, Level, StatusReporter, declare_machine, run
+from .common import COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run
 from .messages import joint_chunk_from_msg, ns_to_time
 
 COMMAND_TOPIC = 'joint_command'
@@ -27,7 +26,7 @@ STATUS_PERIOD_S = 0.1
 _LEVELS = {DriveState.OPERATION: Level.OK, DriveState.FAULT: Level.ERROR}
 
 
-class DriverNode(Node):
+class DriverNode(SuiteNode):
     """Subscribes joint_command; publishes joint_states and driver_status; four services."""
 
     def __init__(self) -> None:
@@ -84,8 +83,9 @@ class DriverNode(Node):
                 self._drive.submit(chunk, self.count_publishers(COMMAND_TOPIC))
             except OrthoglideError:
                 pass          # recorded by the drive, logged and reported below
-        self._log_events()
-        self._publish_status()
+        if self._drive.events:
+            self._log_events()
+            self._publish_status()
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         return self._respond(lambda: self._drive.enable(request.data), response)

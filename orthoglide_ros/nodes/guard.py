@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.timer import Timer
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -19,13 +18,13 @@ from .. import params
 from ..errors import ConfigError, MessageError
 from ..guard import ActuatorLimits, GuardLimits
 from ..guard_monitor import Decision, GuardMonitor, GuardState, MonitorSettings
-from .common import COMMAND_QOS, INPUT_QOS, Level, StatusReporter, declare_machine, run
+from .common import COMMAND_QOS, INPUT_QOS, Level, StatusReporter, SuiteNode, declare_machine, run
 from .messages import joint_chunk_from_msg, joint_chunk_to_msg
 
 _LEVELS = {GuardState.OK: Level.OK, GuardState.SLOWING: Level.WARN, GuardState.HALTED: Level.ERROR}
 
 
-class GuardNode(Node):
+class GuardNode(SuiteNode):
     """Checks every joint_reference sample before the driver sees it."""
 
     def __init__(self) -> None:

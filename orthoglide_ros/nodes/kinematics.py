@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
@@ -20,7 +19,7 @@ from .. import params
 from ..errors import KinematicsError, MessageError
 from ..joint_space import joint_chunk, tool_state
 from ..machine_geometry import MachineGeometry, machine_geometry
-from .common import COMMAND_QOS, STATE_QOS, Level, StatusReporter, declare_machine, run
+from .common import COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run
 from .messages import cartesian_chunk_from_msg, joint_chunk_to_msg, joint_state_from_msg, ns_to_time
 
 _GREY = ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
@@ -29,7 +28,7 @@ _BLUE = ColorRGBA(r=0.2, g=0.45, b=0.9, a=1.0)
 _GREEN = ColorRGBA(r=0.2, g=0.8, b=0.3, a=0.6)
 
 
-class KinematicsNode(Node):
+class KinematicsNode(SuiteNode):
     """IK of the reference stream and FK of the measured state, with markers."""
 
     def __init__(self) -> None:

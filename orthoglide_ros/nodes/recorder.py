@@ -14,7 +14,6 @@ import time
 from datetime import datetime
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
@@ -25,7 +24,7 @@ from ..bag.definitions import full_definition, split_type_name
 from ..bag.qos import QosProfile, subscription_request
 from ..machine import load_parameters
 from ..recording import bag_path, parameter_files, run_metadata, run_parameters, METADATA_NAME
-from .common import declare_machine, run
+from .common import SuiteNode, declare_machine, run
 
 _DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
 _DRAIN_LIMIT = 3.0    # s at most
@@ -51,7 +50,7 @@ def message_class(type_name: str) -> type:
         raise DefinitionNotFoundError(f'message type {type_name} is not installed') from None
 
 
-class RecorderNode(Node):
+class RecorderNode(SuiteNode):
     """Subscribes to the configured topics as they appear and writes every message to a bag."""
 
     def __init__(self) -> None:

@@ -13,7 +13,6 @@ import time
 
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -23,7 +22,7 @@ from ..bag import BagReader
 from ..bag.qos import INFINITE_NS, QosProfile, replay_offer
 from ..errors import ConfigError
 from ..playback import PlaybackClock, parse_remaps, parse_topics, remapped
-from .common import declare_machine, run
+from .common import SuiteNode, declare_machine, run
 from .recorder import message_class
 
 _ACK_TIMEOUT = Duration(seconds=5.0)
@@ -44,7 +43,7 @@ def ros_qos(profile: QosProfile) -> QoSProfile:
         liveliness_lease_duration=_duration(profile.liveliness_lease_duration_ns))
 
 
-class ReplayNode(Node):
+class ReplayNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('replay')
         self.machine, values = declare_machine(self, params.REPLAY)

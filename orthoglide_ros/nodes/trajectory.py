@@ -18,7 +18,6 @@ from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
-from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from .. import params
@@ -28,8 +27,8 @@ from ..guard import GuardLimits
 from ..kinematics import FloatArray, forward_kinematics
 from ..machine import JOINT_NAMES, MachineDescription
 from ..planner import Planner, PlannerSettings
-from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, declare_machine,
-                     run)
+from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, SuiteNode,
+                     declare_machine, run)
 from .messages import cartesian_chunk_to_msg, time_to_ns
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
@@ -41,7 +40,7 @@ def _point_text(point: FloatArray | None) -> str:
     return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(SuiteNode):
     """Wires the planner to topics, services and a fill timer."""
 
     def __init__(self) -> None:
@@ -229,19 +228,21 @@ class TrajectoryNode(Node):
         self._report()
 
     def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
-        """Shift a motion from rest whose first sample is already (nearly) due.
+        """Shift a motion from rest whose first sample would reach downstream too late.
 
-        Downstream refuses samples in the past (the guard halts on a stale chunk); a motion that
-        starts at rest can start later as a whole, so it is delayed until half a replan delay
-        ahead of the clock.
+        Downstream refuses samples in the past (the guard halts on a stale chunk). A motion that
+        starts at rest can start later as a whole, so when planning took part of the replan
+        delay, the motion is delayed until its first sample is a whole replan delay ahead of
+        the clock at publication: the three hops to the driver always get that time.
         """
         self._check_start = False
-        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 0.5e9)
-        late = earliest - chunk.stamp_ns
+        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
         if late > 0:
             self._delay_ns = late
-            self.get_logger().warning(f'planning outlasted the replan delay: motion delayed by '
-                                      f'{late * 1e-6:.1f} ms')
+            if late > self._values['trajectory.chunk_duration'] * 1e9:    # more than a chunk: log it
+                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the replan delay: '
+                                       'motion start delayed by as much')
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
