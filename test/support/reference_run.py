@@ -12,15 +12,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import PointStamped
 from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.bag import BagReader
-from orthoglide_ros.checker import check_run
+from orthoglide_ros.checker import check_run, motion_segments
 from orthoglide_ros.kinematics import forward_kinematics
 from orthoglide_ros.machine import load_machine
-from orthoglide_ros.nodes.common import STATUS_QOS
+from orthoglide_ros.nodes.common import STATE_QOS, STATUS_QOS
 from orthoglide_ros.run_data import load_run
 from orthoglide_ros.suite import status_value
 from support.ros import Inbox, wait_until
@@ -29,11 +31,12 @@ PIPELINE = ('driver_node', 'guard_node', 'ik_node', 'trajectory_node')
 TARGETS = ((0.02, 0.01, -0.01), (-0.015, 0.02, 0.01), (0.0, 0.0, 0.0))   # m, a short run
 
 
-def start_pipeline(launcher, ros_client, output: Path) -> object:
+def start_pipeline(launcher, ros_client, output: Path, trajectory_args: tuple[str, ...] = ()) -> object:
     """The four nodes and the recorder; returns the recorder process once the driver is ready."""
     recorder = launcher.start('recorder_node', ros_args=['-p', f'recorder.output:={output}'])
     for executable in PIPELINE:
-        launcher.start(executable)
+        launcher.start(executable, ros_args=list(trajectory_args) if executable == 'trajectory_node'
+                       and trajectory_args else None)
     assert ros_client.call(SetBool, '/driver/enable', SetBool.Request(data=True), timeout=60.0).success
     assert ros_client.call(Trigger, '/driver/home', Trigger.Request(), timeout=60.0).success
     driver = ros_client.subscribe(DiagnosticStatus, 'driver_status', STATUS_QOS)
@@ -42,21 +45,31 @@ def start_pipeline(launcher, ros_client, output: Path) -> object:
     return recorder
 
 
+def watch_joint_states(ros_client) -> Inbox:
+    """joint_states as raw CDR (decoded on demand): decoding 500 messages a second in the test
+    process loads the 2-core machine enough to delay the pipeline's command stream."""
+    return ros_client.subscribe(JointState, 'joint_states', STATE_QOS, raw=True, keep=100)
+
+
 def _at_rest_at(joint_states: Inbox, target: tuple[float, float, float], leg_length: float) -> bool:
-    messages = joint_states.messages
-    if not messages:
+    last = joint_states.newest()
+    if last is None:
         return False
-    last = messages[-1]
-    position = forward_kinematics(np.array(last.position[:3]), leg_length)
+    state = deserialize_message(last, JointState)
+    position = forward_kinematics(np.array(state.position[:3]), leg_length)
     # At rest within a few encoder counts (1 um): the servo may dither by one count.
-    return bool(np.linalg.norm(position - target) < 1e-5 and np.all(np.abs(last.velocity[:3]) < 1e-3))
+    return bool(np.linalg.norm(position - target) < 1e-5 and np.all(np.abs(state.velocity[:3]) < 1e-3))
+
+
+def _wait_at_rest(joint_states: Inbox, target: tuple[float, float, float], what: str) -> None:
+    leg_length = load_machine().leg_length
+    wait_until(lambda: _at_rest_at(joint_states, target, leg_length), 60.0, what, period=0.05)
 
 
 def record_reference_run(launcher, ros_client, output: Path) -> Path:
-    """Run TARGETS through the live pipeline while recording; returns the finished bag."""
-    from sensor_msgs.msg import JointState
+    """Run TARGETS through the live pipeline while recording; returns the finished, checked bag."""
     machine = load_machine()
-    joint_states = ros_client.subscribe(JointState, 'joint_states', 50)
+    joint_states = watch_joint_states(ros_client)
     recorder = start_pipeline(launcher, ros_client, output)
     setpoints = ros_client.publisher(PointStamped, 'setpoint', 10)
     ros_client.wait_for_subscribers(setpoints, 2)          # trajectory node and recorder
@@ -66,9 +79,51 @@ def record_reference_run(launcher, ros_client, output: Path) -> Path:
         message.header.stamp = ros_client.node.get_clock().now().to_msg()
         message.point.x, message.point.y, message.point.z = target
         setpoints.publish(message)
-        wait_until(lambda: _at_rest_at(joint_states, target, machine.leg_length), 60.0, f'rest at {target}')
+        _wait_at_rest(joint_states, target, f'rest at {target}')
     assert recorder.stop() == 0
     with BagReader(output) as reader:
         report = check_run(load_run(reader))
     assert report.passed, report.table()
     return output
+
+
+def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) -> Path:
+    """Replay bag A's setpoints with replay_node into a new pipeline while recording run B.
+
+    The replayed setpoints keep their recorded stamps (as ``ros2 bag play`` does), which the
+    trajectory node refuses as stale by default (trajectory.stamp_tolerance): run B accepts them.
+    """
+    joint_states = watch_joint_states(ros_client)
+    recorder = start_pipeline(launcher, ros_client, output,
+                              ('-p', 'trajectory.stamp_tolerance:=3600.0'))
+    replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
+                                                     '-p', 'replay.topics:=setpoint'])
+    wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
+    assert replay.process.returncode == 0, replay.output()
+    _wait_at_rest(joint_states, TARGETS[-1], 'rest at the end of run B')
+    assert recorder.stop() == 0
+    return output
+
+
+def motions(bag: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The rest-to-rest motions of a bag's joint_command stream: (times from the motion's first
+    sample (s), actuator positions (N, 3) m) each."""
+    with BagReader(bag) as reader:
+        run = load_run(reader)
+    stream = run.streams['joint_command']
+    return [((stream.times[a:b + 1] - stream.times[a]) * 1e-9, stream.positions[a:b + 1])
+            for a, b in motion_segments(stream, run.parameters['check.rest_speed'])]
+
+
+def compare_actuator_trajectories(bag_a: Path, bag_b: Path) -> float:
+    """Largest |rho_A - rho_B| (m) over the motions of two runs, motion by motion, each timed
+    from its own first sample (the pauses between motions differ by the replay's jitter)."""
+    runs_a, runs_b = motions(bag_a), motions(bag_b)
+    assert len(runs_a) == len(runs_b) == len(TARGETS), (len(runs_a), len(runs_b))
+    worst = 0.0
+    for (t_a, rho_a), (t_b, rho_b) in zip(runs_a, runs_b):
+        assert abs(t_a[-1] - t_b[-1]) < 2e-3, (t_a[-1], t_b[-1])     # same duration, +-2 samples
+        common = t_a[t_a <= t_b[-1]]
+        rho_b_at_a = np.stack([np.interp(common, t_b, rho_b[:, i]) for i in range(3)], axis=1)
+        worst = max(worst, float(np.max(np.abs(rho_a[:len(common)] - rho_b_at_a))))
+    return worst
