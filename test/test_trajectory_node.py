@@ -202,11 +202,16 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     p, v, a = assert_motion_ok(stream)
     assert np.allclose(p[0], 0.0) and not np.any(v[0])
     assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
-    # Chunks are contiguous and stamped on the sample grid, all of the configured size but the last.
+    # Chunks are contiguous and stamped on the sample grid. The first covers everything due at
+    # the start (up to the lead and the stall margin) in one message; the others hold the
+    # configured size (a stall of the node can make one longer), the last what is left.
     for before, after in zip(stream.chunks, stream.chunks[1:]):
         assert after.stamp_ns == before.end_ns + PERIOD_NS
     size = int(round(VALUES['trajectory.chunk_duration'] / PERIOD))
-    assert {len(chunk) for chunk in stream.chunks[:-1]} == {size}
+    horizon = int(round((VALUES['trajectory.lead_time'] + VALUES['trajectory.stall_margin']) / PERIOD)) + 1
+    assert size < len(stream.chunks[0]) <= horizon
+    middle = [len(chunk) for chunk in stream.chunks[1:-1]]
+    assert all(size <= n <= horizon for n in middle) and middle.count(size) >= 0.8 * len(middle)
     rig.wait_status('idle again', since=rig.matched, state='idle')
     # The stream stops after the sample at rest: a full status period later, nothing new came.
     count = len(rig.reference.messages)
@@ -244,7 +249,8 @@ def test_hold_resume_and_stop(rig: Rig) -> None:
     response = rig.trigger('hold')
     assert not response.success and 'not moving' in response.message
     rig.send_setpoint(target)
-    rig.reference.wait_for(lambda ms: len(ms) >= 10, TIMEOUT, 'the motion under way')
+    rig.reference.wait_for(lambda ms: sum(len(m.points) for m in ms) >= 200, TIMEOUT,
+                           'the motion under way (0.2 s of samples published)')
     assert rig.trigger('hold').success
     rig.wait_status('holding', state='holding')
     held = rig.wait_at_rest()
@@ -259,7 +265,8 @@ def test_hold_resume_and_stop(rig: Rig) -> None:
     rig.wait_measured(target)
     rig.reference.clear()
     rig.send_setpoint(np.zeros(3))
-    rig.reference.wait_for(lambda ms: len(ms) >= 10, TIMEOUT, 'the motion back under way')
+    rig.reference.wait_for(lambda ms: sum(len(m.points) for m in ms) >= 200, TIMEOUT,
+                           'the motion back under way')
     before_stop = rig.mark()
     assert rig.trigger('stop').success
     stopped = rig.wait_at_rest()
@@ -272,7 +279,8 @@ def test_hold_resume_and_stop(rig: Rig) -> None:
 def test_speed_scale_zero_holds_and_one_resumes(rig: Rig) -> None:
     target = np.array([0.09, -0.14, 0.09])
     rig.send_setpoint(target)
-    rig.reference.wait_for(lambda ms: len(ms) >= 10, TIMEOUT, 'the motion under way')
+    rig.reference.wait_for(lambda ms: sum(len(m.points) for m in ms) >= 200, TIMEOUT,
+                           'the motion under way (0.2 s of samples published)')
     rig.speed_scale.publish(Float64(data=0.0))
     rig.wait_status('holding on speed scale 0', state='holding')
     rig.wait_at_rest()

@@ -210,14 +210,21 @@ class TrajectoryNode(SuiteNode):
 
     # --- output -------------------------------------------------------------------------------
     def _fill(self) -> None:
-        """Publish chunks until the reference reaches now + lead_time + stall_margin."""
+        """Publish chunks until the reference reaches now + lead_time + stall_margin.
+
+        A chunk holds at least chunk_duration of samples; when more is due at once (a motion's
+        start, a re-plan, after a stall) one chunk covers all of it: every receiver then takes
+        one message instead of a burst, which a busy single-threaded executor (the driver's)
+        would drain one per wake-up, hundreds of milliseconds late.
+        """
         samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
         now = self._now_ns()
         self._planner.advance(now // self._period_ns)
         horizon = now + int((self._values['trajectory.lead_time']
                              + self._values['trajectory.stall_margin']) * 1e9)
         while self._planner.next_index * self._period_ns <= horizon:
-            chunk = self._planner.sample(samples)
+            due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
+            chunk = self._planner.sample(max(samples, int(due)))
             if chunk is None:
                 break
             if self._check_start:
