@@ -207,15 +207,26 @@ class GuardMonitor:
         return self._halt('malformed', None, reason, now_ns)
 
     def on_tick(self, now_ns: int) -> Decision:
-        """Watchdog: mid-motion and no reference for longer than the timeout -> the stop."""
+        """Watchdog: mid-motion, silent for longer than the timeout and the forwarded samples
+        end within it -> the stop.
+
+        Both conditions, because the stop starts after the last forwarded sample whenever it
+        is sent: sending it while samples are still buffered ahead does not stop the machine
+        sooner, it only turns a stall of the producer (or of this process: after a stall the
+        executor runs this timer before the chunks that arrived meanwhile) into a halt. The
+        timeout left before the end is the time the stop has to reach the driver.
+        """
         if self.halted or self._horizon.end_at_rest() or self._last_arrival_ns is None:
             return Decision()
+        timeout_ns = self._settings.watchdog_timeout_ns
         silence = now_ns - self._last_arrival_ns
-        if silence <= self._settings.watchdog_timeout_ns:
+        ahead = self._horizon.end_ns() - now_ns
+        if silence <= timeout_ns or ahead >= timeout_ns:
             return Decision()
         return self._halt('watchdog', None,
-                          f'no joint_reference for {silence * 1e-9:.3f} s while moving '
-                          f'(timeout {self._settings.watchdog_timeout_ns * 1e-9:.3f} s)', now_ns,
+                          f'no joint_reference for {silence * 1e-9:.3f} s while moving, the '
+                          f'forwarded samples end in {ahead * 1e-9:.3f} s '
+                          f'(timeout {timeout_ns * 1e-9:.3f} s)', now_ns,
                           refused_chunk=False)
 
     def reset(self, now_ns: int) -> tuple[bool, str]:

@@ -206,8 +206,9 @@ GUARD: tuple[ParameterSpec, ...] = (
                   'publishes, so that a slowed motion creeps on into the halt band instead of '
                   'stalling', minimum=0.0, above=True, maximum=1.0),
     ParameterSpec('guard.watchdog_timeout', Kind.DOUBLE, 'Controlled stop when no reference '
-                  'arrived for this long while the last forwarded sample is not at rest; keep it '
-                  'well below the trajectory node\'s lead', 's', minimum=0.001, maximum=1.0),
+                  'arrived for this long while the last forwarded sample is not at rest and that '
+                  'sample is due within this time (the time the stop has to reach the driver); '
+                  'keep it well below the trajectory node\'s lead', 's', minimum=0.001, maximum=1.0),
     ParameterSpec('guard.stale_tolerance', Kind.DOUBLE, 'A chunk whose first sample is due more '
                   'than this long ago is refused as stale', 's', minimum=0.0, maximum=1.0),
     ParameterSpec('guard.stop_sample_period', Kind.DOUBLE, 'Sample period of the jerk-limited '

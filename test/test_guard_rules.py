@@ -308,6 +308,19 @@ def test_watchdog_stops_mid_motion_only_after_the_timeout() -> None:
     assert mon.status.refused == 0          # no chunk was refused
 
 
+def test_watchdog_waits_while_forwarded_samples_last_longer_than_the_timeout() -> None:
+    """A stalled producer (or guard) with samples still buffered far ahead is not a halt: the
+    stop would start after them anyway. It fires once they end within the timeout."""
+    mon = monitor()
+    timeout_ns = SETTINGS.watchdog_timeout_ns
+    far_ahead = joint_walk(np.zeros(3), 0.2 * DIAGONAL, 3 * timeout_ns, 10, L)
+    mon.on_chunk(far_ahead, 0)
+    assert mon.on_tick(2 * timeout_ns).stop is None and not mon.halted
+    decision = mon.on_tick(far_ahead.end_ns - timeout_ns + 1)
+    assert mon.halted and mon.status.rule == 'watchdog'
+    assert decision.stop.stamp_ns == far_ahead.end_ns + PERIOD_NS
+
+
 def test_watchdog_stays_quiet_when_the_stream_ended_at_rest() -> None:
     mon = monitor()
     mon.on_chunk(rest_chunk(np.zeros(3), 100 * PERIOD_NS, 5, L), 0)
