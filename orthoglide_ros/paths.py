@@ -47,6 +47,14 @@ def default_config_path() -> Path:
     return share_directory() / 'config' / 'orthoglide.yaml'
 
 
+def default_dds_profile_path() -> Path:
+    """The Fast DDS participant profile of the node processes, config/fastdds.xml."""
+    return share_directory() / 'config' / 'fastdds.xml'
+
+
+DDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
 def ensure_ament_prefix_path() -> None:
     """Add this interpreter's prefix to AMENT_PREFIX_PATH, for ament_index_python users.
 

@@ -126,15 +126,21 @@ class Planner:
         self._settings = replace(settings, feed_override=self._feed_override)
 
     def reset(self, position: FloatArray) -> None:
-        """Re-initialise the reference at rest at a measured ``position`` (m); only while idle."""
-        if self._moves:
+        """Re-initialise the reference at rest at a measured ``position`` (m).
+
+        Only once the stream has ended at rest (idle, or held at rest): a held motion and the
+        queue are dropped, since they continue from a reference the machine is not at.
+        """
+        if self._moves and not self._ended:
             raise PlanningError('cannot re-synchronise while moving')
         position = np.asarray(position, dtype=np.float64)
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise PlanningError(f're-synchronisation position must be 3 finite values, got {position}')
         self._position = position.copy()
+        self._moves = []
+        self._ended = False
         self._queue.clear()
-        self._holding = False
+        self._holding = self._hold_by_user = False
 
     # --- what the node reports ----------------------------------------------------------------
     @property
@@ -155,6 +161,28 @@ class Planner:
     def position(self) -> FloatArray | None:
         """Reference position at rest when idle (m); None before the first reset."""
         return None if self._position is None else self._position.copy()
+
+    def abandon(self) -> None:
+        """Drop the motion and the queue at once, without a stop of its own.
+
+        For when the machine is being stopped by someone else and nothing sent from here will
+        be executed (the guard has halted: it sends its own stop and refuses every chunk until
+        reset). The reference keeps its last rest position until :meth:`reset` gives the
+        measured one.
+        """
+        if self._moves and self._position is not None:
+            self._position = self._moves[-1].final.copy()
+        self._moves = []
+        self._ended = False
+        self._queue.clear()
+        self._holding = self._hold_by_user = False
+
+    @property
+    def rest_position(self) -> FloatArray | None:
+        """Where the stream produced so far rests (m): idle, or held or done at rest; else None."""
+        if not self._moves:
+            return self.position
+        return self._moves[-1].final.copy() if self._ended else None
 
     @property
     def target(self) -> FloatArray | None:
@@ -268,7 +296,10 @@ class Planner:
     # --- internals ----------------------------------------------------------------------------
     def _start_index(self, at: int) -> int:
         """Where a change takes effect: ``at``, but within the samples not too long produced."""
-        if not self._moves:
+        if not self._moves or (self._ended and at >= self._moves[-1].end):
+            # The stream has ended at rest (held or done) by ``at``: the change starts at ``at``,
+            # never sooner, so that it gets the whole replan delay downstream (the sample after
+            # the rest one could be due within milliseconds).
             return max(at, self._next)
         window = int(round(self._settings.replan_window / self._dt))
         start = max(min(at, self._next), self._next - window)

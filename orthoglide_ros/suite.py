@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as PathMsg
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -27,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
 from .errors import OrthoglideError
+from .paths import DDS_PROFILE_VARIABLE, default_dds_profile_path
 from .nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
 from .process import ChildProcess
 
@@ -41,6 +43,14 @@ SUITE: tuple[tuple[str, str], ...] = (
     ('trajectory_node', 'trajectory'),
 )
 SHUTDOWN_ORDER = ('trajectory', 'kinematics', 'guard', 'driver', 'recorder')
+# The subscriptions a node has once it is ready (docs/interfaces.md; the recorder subscribes to
+# whatever it discovers): a node is in the graph before its constructor has created them.
+INPUTS: dict[str, tuple[str, ...]] = {
+    'driver': ('joint_command',),
+    'guard': ('joint_reference',),
+    'kinematics': ('cartesian_reference', 'joint_states'),
+    'trajectory': ('setpoint', 'path', 'speed_scale', 'joint_states'),
+}
 
 
 class SuiteError(OrthoglideError):
@@ -68,15 +78,17 @@ class Suite:
             arguments += ['-p', f'recorder.output:={self.bag}']
         return arguments + list(self.ros_args)
 
-    def start(self) -> None:
-        """Start every node of the suite that is not running (again, after one was killed)."""
+    def start(self, only: Sequence[str] | None = None) -> None:
+        """Start every node of the suite (or those named in ``only``) that is not running."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        env = dict(self.env)
+        env.setdefault(DDS_PROFILE_VARIABLE, str(default_dds_profile_path()))
         for executable, name in SUITE:
-            if name == 'recorder' and not self.record:
+            if (name == 'recorder' and not self.record) or (only is not None and name not in only):
                 continue
             if name in self.processes and self.processes[name].alive():
                 continue
-            self.processes[name] = ChildProcess(executable, self.arguments(name), self.env,
+            self.processes[name] = ChildProcess(executable, self.arguments(name), env,
                                                 self.log_dir / f'{name}.log', name)
 
     def names(self) -> list[str]:
@@ -171,6 +183,7 @@ class RosSession:
         self.node = Node(name, namespace=namespace or '/', context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
+        self._clients: dict[tuple[type, str], Client] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -189,20 +202,26 @@ class RosSession:
         return inbox
 
     def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
-        """Call a service once it is available; the response (SuiteError on a time-out)."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise SuiteError(f'service {name} is not available after {timeout:g} s')
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise SuiteError(f'no answer from {name} within {timeout:g} s')
-                time.sleep(0.005)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        """Call a service once it is available; the response (SuiteError on a time-out).
+
+        One client per service, kept until :meth:`close`: destroying a client from this thread
+        while the spin thread waits on it could kill the spin thread (and with it every
+        subscription of the session), as seen once in an integration run.
+        """
+        key = (srv_type, name)
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise SuiteError(f'service {name} is not available after {timeout:g} s')
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                client.remove_pending_request(future)
+                raise SuiteError(f'no answer from {name} within {timeout:g} s')
+            time.sleep(0.005)
+        return future.result()
 
     def close(self) -> None:
         self.context.try_shutdown()
@@ -223,12 +242,20 @@ class SuiteClient(RosSession):
 
     def wait_for_nodes(self, names: Sequence[str], timeout: float,
                        alive: Callable[[], list[str]] = lambda: []) -> None:
-        """Wait until every node in ``names`` is in the graph; fail early if a process died."""
+        """Wait until every node in ``names`` is in the graph with its :data:`INPUTS`
+        subscribed; fail early if a process died."""
         deadline = time.monotonic() + timeout
         namespace = self.node.get_namespace().rstrip('/')
-        while True:
+
+        def ready(name: str) -> bool:
             present = {f'{ns.rstrip("/")}/{n}' for n, ns in self.node.get_node_names_and_namespaces()}
-            missing = [n for n in names if f'{namespace}/{n}' not in present]
+            if f'{namespace}/{name}' not in present:
+                return False
+            topics = {topic for topic, _ in self.node.get_subscriber_names_and_types_by_node(
+                name, namespace or '/')}
+            return all(f'{namespace}/{topic}' in topics for topic in INPUTS.get(name, ()))
+        while True:
+            missing = [n for n in names if not ready(n)]
             if not missing:
                 return
             if alive():

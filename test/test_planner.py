@@ -236,6 +236,54 @@ def test_hold_stops_on_the_line_and_resume_arrives() -> None:
     assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
 
 
+@pytest.mark.parametrize('command', ['resume', 'setpoint'])
+def test_a_motion_after_the_stream_ended_at_rest_starts_at_the_command_index(command: str) -> None:
+    """The sample after the last one at rest may be due within milliseconds: a resume (or a new
+    setpoint before the clock reached the end) must start at ``at``, the whole replan delay
+    ahead, not right after the rest sample (the guard refused such a chunk as stale)."""
+    plan = planner()
+    target = np.array([-0.1, 0.06, 0.05])
+    plan.move_to(target, START)
+    stream = drain(plan, samples=80)
+    if command == 'resume':
+        plan.hold(plan.next_index - 30)
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    ended_at = plan.next_index
+    at = ended_at + 150
+    if command == 'resume':
+        plan.resume(at)
+    else:
+        plan.move_to(np.zeros(3), at)
+    first = plan.sample(CHUNK)
+    assert first.stamp_ns == at * SETTINGS.period_ns
+    stream.add(first)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    assert_at_rest(p, v, a, target if command == 'resume' else np.zeros(3))
+
+
+def test_a_reset_while_held_at_rest_drops_the_held_motion() -> None:
+    """After a guard halt the planner holds (speed scale 0) while the machine stopped elsewhere:
+    a re-synchronisation then starts from the measured point, and nothing of the hold resumes."""
+    plan = planner()
+    target = np.array([-0.1, 0.06, 0.05])
+    plan.move_to(target, START)
+    stream = drain(plan, samples=80)
+    plan.set_speed_scale(0.0, plan.next_index - 30)
+    with pytest.raises(PlanningError, match='while moving'):
+        plan.reset(np.zeros(3))            # still braking: the stream has not ended at rest
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    assert plan.state == 'holding' and plan.rest_position is not None
+    measured = stream.last[0] + np.array([0.004, 0.0, 0.0])
+    plan.reset(measured)
+    assert plan.state == 'idle' and np.allclose(plan.rest_position, measured)
+    plan.set_speed_scale(1.0, plan.next_index + 200)
+    assert plan.state == 'idle' and plan.sample(CHUNK) is None
+
+
 def test_hold_during_a_path_keeps_the_rest_of_the_path() -> None:
     plan = planner()
     vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])

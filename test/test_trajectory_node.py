@@ -276,16 +276,29 @@ def test_hold_resume_and_stop(rig: Rig) -> None:
     assert not response.success and 'not holding' in response.message
 
 
-def test_speed_scale_zero_holds_and_one_resumes(rig: Rig) -> None:
+def test_speed_scale_zero_drops_the_motion_and_the_guard_reset_resynchronises(rig: Rig) -> None:
+    """speed_scale 0 is the guard's halt (it stops the machine itself and refuses every chunk
+    until reset): the node stops publishing at once. The positive scale after the guard's reset
+    re-initialises the reference from joint_states, and the next move starts there."""
     target = np.array([0.09, -0.14, 0.09])
     rig.send_setpoint(target)
     rig.reference.wait_for(lambda ms: sum(len(m.points) for m in ms) >= 200, TIMEOUT,
                            'the motion under way (0.2 s of samples published)')
+    halt = rig.mark()
     rig.speed_scale.publish(Float64(data=0.0))
-    rig.wait_status('holding on speed scale 0', state='holding')
-    rig.wait_at_rest()
+    rig.wait_status('idle after the guard halt', since=halt, state='idle')
+    rig.reference.clear()
+    stopped_at = np.array([0.02, -0.03, 0.02])       # where the guard's stop left the machine
+    rig.publish_joints(stopped_at)
+    rig.wait_measured(stopped_at)
+    assert rig.reference.messages == [], 'chunks published after the guard halt'
+    before = rig.mark()
     rig.speed_scale.publish(Float64(data=1.0))
-    assert_motion_ok(rig.wait_at_rest_at(target))
+    rig.wait_status('re-synchronised after the guard reset', since=before, resyncs='1')
+    rig.send_setpoint(np.zeros(3))
+    stream = rig.wait_at_rest_at(np.zeros(3))
+    assert np.allclose(stream.chunks[0].positions[0], stopped_at, atol=1e-9)
+    assert_motion_ok(stream)
 
 
 REFUSALS = [

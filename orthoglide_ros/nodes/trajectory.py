@@ -58,6 +58,7 @@ class TrajectoryNode(SuiteNode):
         # published that much later as a whole: the planner's clock runs this far behind.
         self._delay_ns = 0
         self._check_start = False
+        self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
         self._status = StatusReporter(self, 'trajectory_status')
@@ -108,8 +109,36 @@ class TrajectoryNode(SuiteNode):
         self._command('path', msg.header, follow)
 
     def _on_speed_scale(self, msg: Float64) -> None:
-        self._act('speed_scale', lambda: self._planner.set_speed_scale(float(msg.data),
-                                                                       self._command_index()))
+        value = float(msg.data)
+        if value == 0.0:
+            self._act('speed_scale', self._on_guard_halt)
+        elif self._guard_halted and 0.0 < value <= 1.0:
+            self._act('speed_scale', lambda: self._on_guard_reset(value))
+        else:
+            self._act('speed_scale', lambda: self._planner.set_speed_scale(value,
+                                                                           self._command_index()))
+
+    def _on_guard_halt(self) -> None:
+        """speed_scale 0: the guard has halted (its slow-down band never sends 0).
+
+        The guard sends its own stop and refuses every chunk until it is reset, so the motion
+        is dropped at once: braking along a path the machine no longer follows would only
+        leave chunks in flight that a just-reset guard could forward from the wrong place.
+        """
+        self._planner.set_speed_scale(0.0, self._command_index())
+        if not self._guard_halted:
+            self._guard_halted = True
+            if self._planner.state != 'idle':
+                self._planner.abandon()
+                self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
+                                          're-synchronising from joint_states after its reset')
+
+    def _on_guard_reset(self, value: float) -> None:
+        """The first positive speed_scale after 0: the guard was reset, which it allows only
+        with the machine at rest where its stop left it; start from there."""
+        self._guard_halted = False
+        self._resync_if_settled(settled=True)
+        self._planner.set_speed_scale(value, self._command_index())
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
@@ -144,6 +173,7 @@ class TrajectoryNode(SuiteNode):
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            self._resync_if_settled()
             try:
                 action(self._command_index())
                 response.success, response.message = True, done
@@ -166,7 +196,6 @@ class TrajectoryNode(SuiteNode):
             if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
                 raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
                                    f'clock (tolerance {tolerance:g} s)')
-            self._resync_if_idle()
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
@@ -175,6 +204,7 @@ class TrajectoryNode(SuiteNode):
         self._act(what, checked)
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
+        self._resync_if_settled()
         try:
             action()
         except (PlanningError, MessageError) as error:
@@ -183,24 +213,29 @@ class TrajectoryNode(SuiteNode):
         self._fill()
         self._report()
 
-    def _resync_if_idle(self) -> None:
+    def _resync_if_settled(self, settled: bool = False) -> None:
         """After a stop by the guard or the driver, start from where the machine really is.
 
-        Only once the last sample sent has been due for a lead time: until then the machine may
-        still be on its way to it, and the next motion continues from the reference instead.
+        Before any command, once the stream sent has ended at rest (idle, or held at rest) and
+        its last sample has been due for a lead time (``settled``: known to be at rest anyway,
+        as after the guard's reset): until then the machine may still be on its way to it. A
+        held motion is dropped then.
         """
-        if self._measured is None or self._planner.state != 'idle':
+        rest = self._planner.rest_position
+        if self._measured is None or rest is None:
             return
         settled_ns = (self._planner.next_index * self._period_ns
                       + int(self._values['trajectory.lead_time'] * 1e9))
-        if self._now_ns() < settled_ns:
+        if not settled and self._now_ns() < settled_ns:
             return
-        offset = float(np.linalg.norm(self._measured - self._planner.position))
+        offset = float(np.linalg.norm(self._measured - rest))
         if offset > self._values['trajectory.resync_tolerance']:
+            dropped = ', the held motion dropped' if self._planner.state == 'holding' else ''
             self._planner.reset(self._measured)
             self._resyncs += 1
             self.get_logger().warning(f're-synchronised to the measured position '
-                                      f'{_point_text(self._measured)} m ({offset * 1e3:.3f} mm off)')
+                                      f'{_point_text(self._measured)} m ({offset * 1e3:.3f} mm off'
+                                      f'{dropped})')
 
     def _refuse(self, reason: str) -> None:
         self._refusal = reason

@@ -1,0 +1,20 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- Fast DDS participant profile of the suite's node processes (FASTRTPS_DEFAULT_PROFILES_FILE,
+     set by `orthoglide bringup` / `orthoglide demo` unless already set).
+     A process killed with SIGKILL cannot say goodbye: its participant, with its publishers, stays
+     in every peer's graph until its lease runs out (20 s by default, measured here). Meanwhile the
+     driver counts the dead guard's joint_command publisher next to the restarted one and refuses
+     both as two commanders. A 3 s lease, announced every second by Fast DDS's own threads (not
+     the Python executor), makes a restarted node usable ~3 s after the crash. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="orthoglide_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseDuration><sec>3</sec></leaseDuration>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>

@@ -1,0 +1,263 @@
+"""The whole node suite as real processes for the integration tests, driven as a user does.
+
+Built from :class:`orthoglide_ros.suite.Suite` (the five node processes, one parameter file)
+and :class:`orthoglide_ros.suite.SuiteClient` (readiness, enable and home, paths), on a domain of
+the test's own with localhost discovery. Adds what tests need on top: the joint_states and
+joint_command streams, setpoints, service calls and the measured-motion checks.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from orthoglide_ros.kinematics import forward_kinematics
+from orthoglide_ros.machine import JOINT_NAMES, load_machine, load_parameters
+from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
+from orthoglide_ros.paths import default_config_path
+from orthoglide_ros.suite import Suite, SuiteClient, SuiteError
+from support.ros import DomainLease, wait_until
+
+MACHINE = load_machine()
+VALUES = load_parameters()
+L = MACHINE.leg_length
+FRAME = MACHINE.frame_id
+V_MAX = MACHINE.max_actuator_velocity
+A_MAX = MACHINE.max_actuator_acceleration
+# The driver's soft limits (docs/driver.md): the workspace's actuator range widened by the margin.
+SOFT_MIN = MACHINE.workspace.actuator_min - VALUES['driver.soft_limit_margin']
+SOFT_MAX = MACHINE.workspace.actuator_max + VALUES['driver.soft_limit_margin']
+# Slack on the planner's limits for commanded samples: the guard's own rate tolerance.
+RATE_TOLERANCE = VALUES['guard.rate_tolerance']
+STARTUP_TIMEOUT = 90.0
+TIMEOUT = 60.0
+NODES = ('recorder', 'driver', 'guard', 'kinematics', 'trajectory')
+# Polls of the measured state: often enough for the tests, rare enough not to load the machine
+# the suite runs on (each poll decodes joint_states in Python).
+POLL_PERIOD = 0.05
+
+
+def values(status: Any) -> dict[str, str]:
+    return {pair.key: pair.value for pair in status.values}
+
+
+class RunningSuite:
+    """The suite up, enabled and homed; ``close()`` stops it and returns every exit code."""
+
+    def __init__(self, directory: Path) -> None:
+        self.lease = DomainLease()
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # this process's client
+        self.directory = directory
+        self.bag = directory / 'run.mcap'
+        self.suite = Suite(log_dir=directory / 'logs', config=default_config_path(), bag=self.bag,
+                           env=self.lease.environment())
+        self.client: SuiteClient | None = None
+        self.exit_codes: dict[str, int] | None = None
+        try:
+            self.suite.start()
+            self.client = SuiteClient(self.lease.domain_id)
+            # Raw: decoding 500 messages a second in Python would load the 2-core machine enough
+            # to delay the suite's own command stream (docs/performance.md); decoded on demand.
+            self.joint_states = self.client.subscribe(JointState, 'joint_states', STATE_QOS,
+                                                      raw=True, keep=30000)
+            self.joint_command = self.client.subscribe(JointTrajectory, 'joint_command', COMMAND_QOS,
+                                                       keep=20000)
+            self._setpoint = self.client.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
+            self.client.wait_for_nodes(self.suite.names(), STARTUP_TIMEOUT, self.suite.dead)
+            self._enable_and_home()
+        except BaseException:
+            self.close()
+            raise
+
+    def _enable_and_home(self) -> None:
+        """Enable and home; once more if a stall of the loaded machine faulted the homing.
+
+        The driver faults on a clock jump during a motion (docs/driver.md); on a 2-core machine
+        shared with other jobs a stall of over a second happens during the 11 s of homing.
+        """
+        try:
+            self.client.enable_and_home(STARTUP_TIMEOUT)
+        except SuiteError:
+            driver = self.status('driver')
+            if driver['state'] != 'fault' or 'clock jumped' not in driver['reason']:
+                raise
+            assert self.trigger('driver/reset').success
+            self.wait_status('driver', lambda v: v['state'] == 'disabled', 'the driver disabled')
+            self.client.enable_and_home(STARTUP_TIMEOUT)
+
+    # --- observing ----------------------------------------------------------------------------
+    def status(self, node: str, timeout: float = TIMEOUT) -> dict[str, str]:
+        """The newest status of ``node`` as a dict."""
+        return values(self.client.status[node].latest(timeout, f'{node}_status'))
+
+    def wait_status(self, node: str, predicate: Callable[[dict[str, str]], bool], what: str,
+                    timeout: float = TIMEOUT) -> dict[str, str]:
+        """The first status of ``node`` (newest first among those kept) that satisfies ``predicate``."""
+        def check(messages: list[Any]) -> dict[str, str] | None:
+            for message in reversed(messages):
+                if predicate(values(message)):
+                    return values(message)
+            return None
+        try:
+            return self.client.status[node].wait_for(check, timeout, what)
+        except SuiteError as error:
+            newest = self.client.status[node].newest()
+            raise AssertionError(f'{error}; newest {node}_status: '
+                                 f'{values(newest) if newest else None}') from None
+
+    def measured(self, newest: int | None = None, step: int = 1) -> list[JointState]:
+        """The joint_states received (the ``newest`` ones only, if given; every ``step``-th
+        counted back from the newest), decoded."""
+        raw = self.joint_states.messages[-newest if newest else 0:]
+        return [deserialize_message(data, JointState) for data in raw[::-1][::step][::-1]]
+
+    def actuators(self) -> np.ndarray:
+        """The newest measured actuator positions rho (m), in JOINT_NAMES order."""
+        self.joint_states.latest(TIMEOUT, 'joint_states')
+        return driver_positions(self.measured(1)[-1])
+
+    def tool(self) -> np.ndarray:
+        """FK of the newest joint_states (m)."""
+        return forward_kinematics(self.actuators(), L)
+
+    def wait_at_rest(self, timeout: float = TIMEOUT, window: int = 50, speed: float = 2e-3) -> np.ndarray:
+        """Wait until the last ``window`` joint_states show |velocity| < ``speed``; rho (m).
+
+        Every 5th of them is decoded: a poll decoding all 50 every 50 ms cost this process a
+        third of a core next to the suite.
+        """
+        def resting() -> list[np.ndarray] | None:
+            recent = [m for m in self.measured(window, step=5) if is_driver_state(m)]
+            if len(recent) < window // 5:
+                return None
+            speeds = np.abs([driver_velocities(m) for m in recent])
+            return [driver_positions(recent[-1])] if np.all(speeds < speed) else None
+        return wait_until(resting, timeout, 'the axes to come to rest',
+                          period=POLL_PERIOD)[0]
+
+    # --- commanding ---------------------------------------------------------------------------
+    def publish_setpoint(self, point: Sequence[float], frame_id: str = FRAME) -> None:
+        message = PointStamped()
+        message.header.frame_id = frame_id
+        message.header.stamp = self.client.node.get_clock().now().to_msg()
+        message.point.x, message.point.y, message.point.z = (float(v) for v in point)
+        self._setpoint.publish(message)
+
+    def move_to(self, point: Sequence[float], timeout: float = TIMEOUT, tolerance: float = 5e-4) -> None:
+        """Send a setpoint and wait until the trajectory is idle with the tool at it."""
+        self.client.status['trajectory'].clear()
+        self.publish_setpoint(point)
+        self.wait_arrived(point, timeout, tolerance)
+
+    def wait_arrived(self, point: Sequence[float], timeout: float = TIMEOUT,
+                     tolerance: float = 5e-4) -> None:
+        target = np.asarray(point, dtype=float)
+        wait_until(lambda: (np.linalg.norm(self.tool() - target) < tolerance
+                            and self.status('trajectory')['state'] == 'idle'),
+                   timeout, f'the tool at {np.round(target * 1e3, 3)} mm, trajectory idle '
+                            f'(tool at {np.round(self.tool() * 1e3, 3)} mm, '
+                            f'{self.status("trajectory")})', period=POLL_PERIOD)
+
+    def trigger(self, service: str) -> Any:
+        return self.client.call(Trigger, service, Trigger.Request(), TIMEOUT)
+
+    def set_feed_override(self, value: float) -> None:
+        """Set the trajectory node's dynamic ``trajectory.feed_override`` parameter."""
+        request = SetParameters.Request(parameters=[Parameter(
+            name='trajectory.feed_override',
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+        result = self.client.call(SetParameters, 'trajectory/set_parameters', request, TIMEOUT).results[0]
+        assert result.successful, result.reason
+
+    def dead(self) -> list[str]:
+        return self.suite.dead()
+
+    def close(self) -> dict[str, int]:
+        """Stop the suite (SIGINT in pipeline order) and the client; every node's exit code."""
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self.exit_codes is None:
+            self.exit_codes = self.suite.stop()
+            for process in self.suite.processes.values():
+                process.kill()
+            self.lease.release()
+        return self.exit_codes
+
+    def logs(self) -> dict[str, str]:
+        """Every node log (a restarted node starts its log afresh)."""
+        return {path.name: path.read_text(errors='replace')
+                for path in sorted((self.directory / 'logs').glob('*.log'))}
+
+
+# --- message helpers --------------------------------------------------------------------------
+def is_driver_state(message: JointState) -> bool:
+    """A well-formed joint_states message (the driver's; garbage a test publishes never is)."""
+    return (sorted(message.name) == sorted(JOINT_NAMES) and len(message.position) == 3
+            and len(message.velocity) == 3 and bool(np.all(np.isfinite(message.position))))
+
+
+def driver_positions(message: JointState) -> np.ndarray:
+    names = list(message.name)
+    return np.array([message.position[names.index(n)] for n in JOINT_NAMES])
+
+
+def driver_velocities(message: JointState) -> np.ndarray:
+    names = list(message.name)
+    return np.array([message.velocity[names.index(n)] for n in JOINT_NAMES])
+
+
+def stamp_s(stamp: Any) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def measured_motion(messages: Sequence[JointState], window: float = 0.01
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Times, positions, velocities and accelerations of the driver's joint_states.
+
+    Velocity and acceleration are central differences of the encoder positions over ``window``
+    seconds (the encoder has 1 um steps, so a 1 ms difference quantises velocity to 1 mm/s);
+    shapes (N,), (N, 3), (M, 3), (K, 3).
+    """
+    states = [m for m in messages if is_driver_state(m)]
+    times = np.array([stamp_s(m.header.stamp) for m in states])
+    order = np.argsort(times, kind='stable')
+    times = times[order]
+    keep = np.concatenate([[True], np.diff(times) > 0])
+    times = times[keep]
+    positions = np.array([driver_positions(states[i]) for i in order])[keep]
+    step = max(1, int(round(window / np.median(np.diff(times))))) if times.size > 2 else 1
+    velocities = (positions[step:] - positions[:-step]) / (times[step:] - times[:-step])[:, None]
+    mid = 0.5 * (times[step:] + times[:-step])
+    accelerations = (velocities[step:] - velocities[:-step]) / (mid[step:] - mid[:-step])[:, None]
+    return times, positions, velocities, accelerations
+
+
+def command_violations(messages: Sequence[JointTrajectory]) -> list[str]:
+    """Every joint_command sample beyond the actuator velocity / acceleration limits (with the
+    guard's rate tolerance), or positions outside the soft limits, described; [] when all hold."""
+    problems = []
+    for message in messages:
+        names = list(message.joint_names)
+        order = [names.index(n) for n in JOINT_NAMES]
+        for index, point in enumerate(message.points):
+            position = np.array(point.positions)[order]
+            velocity = np.array(point.velocities)[order]
+            acceleration = np.array(point.accelerations)[order]
+            if np.any(np.abs(velocity) > V_MAX * (1 + RATE_TOLERANCE)):
+                problems.append(f'{stamp_s(message.header.stamp):.3f} s sample {index}: v {velocity}')
+            if np.any(np.abs(acceleration) > A_MAX * (1 + RATE_TOLERANCE)):
+                problems.append(f'{stamp_s(message.header.stamp):.3f} s sample {index}: a {acceleration}')
+            if np.any(position < SOFT_MIN) or np.any(position > SOFT_MAX):
+                problems.append(f'{stamp_s(message.header.stamp):.3f} s sample {index}: rho {position}')
+    return problems
