@@ -152,15 +152,18 @@ class Planner:
         self._settings = replace(settings, feed_override=self._feed_override)
 
     def reset(self, position: FloatArray) -> None:
-        """Re-initialise the reference at rest at a measured ``position`` (m); only while idle."""
-        if self._moves:
+        """Re-initialise the reference at rest at a measured ``position`` (m).
+
+        Only once the stream has ended at rest (idle, or held at rest): a held motion and the
+        rest of its path are dropped, since they continue from a reference the machine is not at.
+        """
+        if self._moves and not self._ended:
             raise PlanningError('cannot re-synchronise while moving')
         position = np.asarray(position, dtype=np.float64)
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise PlanningError(f're-synchronisation position must be 3 finite values, got {position}')
         self._position = position.copy()
-        self._drop_path()
-        self._holding = False
+        self._drop_motion()
 
     # --- what the node reports ----------------------------------------------------------------
     @property
@@ -181,6 +184,25 @@ class Planner:
     def position(self) -> FloatArray | None:
         """Reference position at rest when idle (m); None before the first reset."""
         return None if self._position is None else self._position.copy()
+
+    def abandon(self) -> None:
+        """Drop the motion and the rest of its path at once, without a stop of its own.
+
+        For when the machine is being stopped by someone else and nothing sent from here will
+        be executed (the guard has halted: it sends its own stop and refuses every chunk until
+        reset). The reference keeps its last rest position until :meth:`reset` gives the
+        measured one.
+        """
+        if self._moves and self._position is not None:
+            self._position = self._moves[-1].final.copy()
+        self._drop_motion()
+
+    @property
+    def rest_position(self) -> FloatArray | None:
+        """Where the stream produced so far rests (m): idle, or held or done at rest; else None."""
+        if not self._moves:
+            return self.position
+        return self._moves[-1].final.copy() if self._ended else None
 
     @property
     def target(self) -> FloatArray | None:
@@ -300,7 +322,10 @@ class Planner:
     # --- internals ----------------------------------------------------------------------------
     def _start_index(self, at: int) -> int:
         """Where a change takes effect: ``at``, but within the samples not too long produced."""
-        if not self._moves:
+        if not self._moves or (self._ended and at >= self._moves[-1].end):
+            # The stream has ended at rest (held or done) by ``at``: the change starts at ``at``,
+            # never sooner, so that it gets the whole replan delay downstream (the sample after
+            # the rest one could be due within milliseconds).
             return max(at, self._next)
         window = int(round(self._settings.replan_window / self._dt))
         # Not before the first move kept: earlier samples belong to a motion no longer known
@@ -364,6 +389,13 @@ class Planner:
         self._ahead.clear()
         self._open = None
         self._exit = (0.0, 0.0)
+
+    def _drop_motion(self) -> None:
+        """No moves, no path, not held: idle at ``self._position``."""
+        self._moves = []
+        self._ended = False
+        self._drop_path()
+        self._holding = self._hold_by_user = False
 
     def _prune(self) -> None:
         """Drop moves over long enough ago that no re-plan can reach back to them."""
@@ -556,7 +588,9 @@ class Planner:
             self._restore_path(kept)
             raise
         self._moves = before + [move]
-        self._next = min(self._next, start)
+        # With no move kept before it, the stream starts again at ``start``: later than the
+        # next sample when the stream had ended at rest (see :meth:`_start_index`).
+        self._next = min(self._next, start) if before else start
         self._ended = False
 
     def _path_snapshot(self) -> tuple[list[FloatArray], list[PathPiece],

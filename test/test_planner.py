@@ -237,6 +237,54 @@ def test_hold_stops_on_the_line_and_resume_arrives() -> None:
     assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
 
 
+@pytest.mark.parametrize('command', ['resume', 'setpoint'])
+def test_a_motion_after_the_stream_ended_at_rest_starts_at_the_command_index(command: str) -> None:
+    """The sample after the last one at rest may be due within milliseconds: a resume (or a new
+    setpoint before the clock reached the end) must start at ``at``, the whole replan delay
+    ahead, not right after the rest sample (the guard refused such a chunk as stale)."""
+    plan = planner()
+    target = np.array([-0.1, 0.06, 0.05])
+    plan.move_to(target, START)
+    stream = drain(plan, samples=80)
+    if command == 'resume':
+        plan.hold(plan.next_index - 30)
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    ended_at = plan.next_index
+    at = ended_at + 150
+    if command == 'resume':
+        plan.resume(at)
+    else:
+        plan.move_to(np.zeros(3), at)
+    first = plan.sample(CHUNK)
+    assert first.stamp_ns == at * SETTINGS.period_ns
+    stream.add(first)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    assert_at_rest(p, v, a, target if command == 'resume' else np.zeros(3))
+
+
+def test_a_reset_while_held_at_rest_drops_the_held_motion() -> None:
+    """After a guard halt the planner holds (speed scale 0) while the machine stopped elsewhere:
+    a re-synchronisation then starts from the measured point, and nothing of the hold resumes."""
+    plan = planner()
+    target = np.array([-0.1, 0.06, 0.05])
+    plan.move_to(target, START)
+    stream = drain(plan, samples=80)
+    plan.set_speed_scale(0.0, plan.next_index - 30)
+    with pytest.raises(PlanningError, match='while moving'):
+        plan.reset(np.zeros(3))            # still braking: the stream has not ended at rest
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    assert plan.state == 'holding' and plan.rest_position is not None
+    measured = stream.last[0] + np.array([0.004, 0.0, 0.0])
+    plan.reset(measured)
+    assert plan.state == 'idle' and np.allclose(plan.rest_position, measured)
+    plan.set_speed_scale(1.0, plan.next_index + 200)
+    assert plan.state == 'idle' and plan.sample(CHUNK) is None
+
+
 def test_hold_during_a_path_keeps_the_rest_of_the_path() -> None:
     plan = planner()
     vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
@@ -251,6 +299,65 @@ def test_hold_during_a_path_keeps_the_rest_of_the_path() -> None:
     assert_limits(p, v, a)
     assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
         <= SETTINGS.junction_tolerance + 1e-12
+
+
+@pytest.mark.parametrize('due', [False, True])
+def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) -> None:
+    """As above with path pieces left ahead of the held point; ``due``: the clock has passed
+    the hold's rest sample (the moves are over, only the pieces ahead are kept). A reset
+    there drops them."""
+    vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
+    plan = planner()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=150)
+    plan.hold(plan.next_index - 20)
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    if due:
+        plan.advance(plan.next_index + 10)
+    assert plan.state == 'holding' and plan.rest_position is not None
+    at = plan.next_index + 150
+    plan.resume(at)
+    first = plan.sample(CHUNK)
+    assert first.stamp_ns == at * SETTINGS.period_ns
+    stream.add(first)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    assert_at_rest(p, v, a, vertices[-1])
+    assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
+        <= SETTINGS.junction_tolerance + 1e-12
+
+
+def test_a_reset_while_held_on_a_path_drops_the_pieces_ahead() -> None:
+    vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
+    plan = planner()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=150)
+    plan.hold(plan.next_index - 20)
+    while (chunk := plan.sample(CHUNK)) is not None:
+        stream.add(chunk)
+    plan.reset(stream.last[0])
+    assert plan.state == 'idle' and plan.target is None
+    with pytest.raises(PlanningError, match='not holding'):
+        plan.resume(plan.next_index + 200)
+
+
+def test_abandon_drops_the_motion_and_the_path_at_once() -> None:
+    """The guard's halt: nothing more is sent, and the next command starts from rest."""
+    vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
+    plan = planner()
+    plan.follow(vertices, START)
+    drain(plan, samples=150)
+    plan.abandon()
+    assert plan.state == 'idle' and plan.target is None and plan.sample(CHUNK) is None
+    measured = plan.rest_position + np.array([0.001, 0.0, 0.0])
+    plan.reset(measured)
+    plan.move_to(np.zeros(3), plan.next_index + 200)
+    _, p, v, a = drain(plan).arrays()
+    assert np.allclose(p[0], measured) and np.allclose(v[0], 0.0)
+    assert_continuous(p, v, a)
+    assert_at_rest(p, v, a, np.zeros(3))
 
 
 def test_stop_drops_the_queue() -> None:
