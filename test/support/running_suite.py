@@ -1,9 +1,10 @@
-"""The whole node suite as real processes for the integration tests, driven as a user does.
+"""The whole node suite as real processes for integration and fault tests, driven as a user does.
 
 Built from :class:`orthoglide_ros.suite.Suite` (the five node processes, one parameter file)
 and :class:`orthoglide_ros.suite.SuiteClient` (readiness, enable and home, paths), on a domain of
 the test's own with localhost discovery. Adds what tests need on top: the joint_states and
-joint_command streams, setpoints, service calls and the measured-motion checks.
+joint_command streams, setpoints, service calls, kill / restart of one node, the reset that
+brings a halted or faulted suite back to operation, and the measured-motion checks.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from orthoglide_ros.kinematics import forward_kinematics
@@ -37,6 +38,7 @@ A_MAX = MACHINE.max_actuator_acceleration
 # The driver's soft limits (docs/driver.md): the workspace's actuator range widened by the margin.
 SOFT_MIN = MACHINE.workspace.actuator_min - VALUES['driver.soft_limit_margin']
 SOFT_MAX = MACHINE.workspace.actuator_max + VALUES['driver.soft_limit_margin']
+QUICK_STOP_DECELERATION = VALUES['driver.quick_stop_deceleration']
 # Slack on the planner's limits for commanded samples: the guard's own rate tolerance.
 RATE_TOLERANCE = VALUES['guard.rate_tolerance']
 STARTUP_TIMEOUT = 90.0
@@ -178,6 +180,60 @@ class RunningSuite:
             value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
         result = self.client.call(SetParameters, 'trajectory/set_parameters', request, TIMEOUT).results[0]
         assert result.successful, result.reason
+
+    def enable(self) -> Any:
+        return self.client.call(SetBool, 'driver/enable', SetBool.Request(data=True), TIMEOUT)
+
+    # --- faults and recovery ------------------------------------------------------------------
+    def kill(self, node: str) -> None:
+        """SIGKILL one node process (its whole process group)."""
+        self.suite.processes[node].kill()
+
+    def restart(self, node: str) -> None:
+        """Start a killed node again and wait until it is up.
+
+        The graph alone does not tell: a node killed with SIGKILL stays in it (with its
+        subscriptions) until its DDS lease runs out, so the new process counts as up only once
+        its first status arrives (the recorder's: once its new bag exists).
+        """
+        status = self.client.status.get(node)
+        if status is not None:
+            status.clear()
+        # The killed participant leaves the graph when its lease (config/fastdds.xml) runs out.
+        wait_until(lambda: node not in {name for name, _ in
+                                        self.client.node.get_node_names_and_namespaces()},
+                   STARTUP_TIMEOUT, f'the killed {node} to leave the graph')
+        self.suite.start(only=[node])
+        self.client.wait_for_nodes([node], STARTUP_TIMEOUT, self.suite.dead)
+        if status is not None:
+            status.latest(STARTUP_TIMEOUT, f'the first {node}_status after the restart')
+        else:
+            wait_until(self.bag.exists, STARTUP_TIMEOUT, f'the new bag {self.bag}')
+
+    def reset(self) -> None:
+        """Bring the suite back to operation: guard reset, driver reset / enable / home."""
+        # Each status inbox is cleared before its service call: a status from before the fault
+        # must not count as the answer.
+        self.client.status['guard'].clear()
+        guard = self.trigger('guard/reset')
+        assert guard.success, f'guard reset refused: {guard.message}'
+        self.wait_status('guard', lambda v: v['state'] == 'ok', 'the guard to be ok after reset')
+        driver = self.status('driver')
+        if driver['state'] == 'fault':
+            self.client.status['driver'].clear()
+            response = self.trigger('driver/reset')
+            assert response.success, f'driver reset refused: {response.message}'
+            self.wait_status('driver', lambda v: v['state'] == 'disabled', 'the driver disabled after reset')
+        if self.status('driver')['state'] != 'operation':
+            self.client.status['driver'].clear()
+            response = self.enable()
+            assert response.success, f'driver enable refused: {response.message}'
+            if self.status('driver')['homed'] != 'True':
+                assert self.trigger('driver/home').success
+        self.wait_status('driver', lambda v: v['state'] == 'operation', 'the driver in operation',
+                         timeout=STARTUP_TIMEOUT)
+        self.wait_status('trajectory', lambda v: v['state'] == 'idle' and v['measured'] not in ('', 'none'),
+                         'the trajectory idle and measuring')
 
     def dead(self) -> list[str]:
         return self.suite.dead()

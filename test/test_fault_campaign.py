@@ -1,0 +1,139 @@
+"""Fault campaign on the whole suite as real processes: kill -9 of each node mid-move and a
+second commander on joint_command.
+
+One suite per module (homing takes ~11 s); every test leaves it in operation (reset) for the
+next. Bags that are truncated, empty or not MCAP are covered by
+test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 2). The setpoint
+flood, the hypothesis garbage on every input and the two-host run are not here yet (branch
+integration2: they do not pass).
+"""
+from __future__ import annotations
+
+import subprocess
+from typing import Iterator
+
+import numpy as np
+import pytest
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from orthoglide_ros.machine import JOINT_NAMES
+from orthoglide_ros.nodes.common import COMMAND_QOS
+from orthoglide_ros.process import BIN_DIR
+from support.running_suite import (A_MAX, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX, SOFT_MIN,
+                                   TIMEOUT, V_MAX, RunningSuite, command_violations,
+                                   measured_motion)
+from support.ros import wait_until
+
+WORKSPACE = MACHINE.workspace
+FAR = np.array([WORKSPACE.cube_min * 0.8, WORKSPACE.cube_min * 0.8, WORKSPACE.cube_max * 0.8])
+# Measured motion is the servo following the command (plus 1 um encoder steps differentiated
+# over 10 ms): velocity within 5 % of the limit, acceleration within 30 % of what the stop
+# commands (the planner's limit, or the driver's quick stop when it is the driver that stops).
+VELOCITY_SLACK, ACCELERATION_SLACK = 1.05, 1.3
+
+
+@pytest.fixture(scope='module')
+def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
+    suite = RunningSuite(tmp_path_factory.mktemp('faults'))
+    yield suite
+    suite.close()
+
+
+# A full-speed move across the cube lasts about the trajectory node's lead (0.25 s): by the time
+# the tool is under way all of it has been sent, ending at rest, and a kill changes nothing.
+# At this feed override it lasts over a second.
+FAULT_FEED_OVERRIDE = 0.2
+
+
+def start_far_move(running: RunningSuite) -> None:
+    """Home, then a long, slow move; returns once the axes are well under way."""
+    running.move_to(np.zeros(3))
+    running.set_feed_override(FAULT_FEED_OVERRIDE)
+    running.joint_states.clear()
+    running.client.status['trajectory'].clear()
+    running.publish_setpoint(FAR)
+    wait_until(lambda: np.linalg.norm(running.tool()) > 0.01, TIMEOUT, 'the tool under way')
+
+
+def assert_controlled_stop(running: RunningSuite, max_acceleration: np.ndarray) -> np.ndarray:
+    """The axes come to rest short of the target, within the limits and the soft limits."""
+    rest = running.wait_at_rest()
+    _, positions, velocities, accelerations = measured_motion(running.measured())
+    assert np.all(positions >= SOFT_MIN) and np.all(positions <= SOFT_MAX)
+    assert np.abs(velocities).max() > 0.05, 'the move was not under way'
+    assert np.all(np.abs(velocities) <= V_MAX * VELOCITY_SLACK), np.abs(velocities).max(axis=0)
+    assert np.all(np.abs(accelerations) <= max_acceleration * ACCELERATION_SLACK), \
+        f'peak measured acceleration {np.abs(accelerations).max(axis=0)} m/s^2'
+    return rest
+
+
+def recover(running: RunningSuite, node: str) -> None:
+    running.restart(node)
+    running.reset()
+    running.set_feed_override(1.0)
+    running.move_to(np.array([0.02, 0.02, -0.02]))
+    assert running.dead() == []
+
+
+@pytest.mark.parametrize('node', ['trajectory', 'kinematics'])
+def test_kill_upstream_of_the_guard_stops_by_the_guard(running: RunningSuite, node: str) -> None:
+    start_far_move(running)
+    running.kill(node)
+    halted = running.wait_status('guard', lambda v: v['state'] == 'halted', 'the guard halted')
+    assert halted['rule'] == 'watchdog' and 'no joint_reference' in halted['reason']
+    assert_controlled_stop(running, A_MAX)
+    assert running.status('driver')['state'] == 'operation'    # the guard's stop ends at rest
+    assert command_violations(running.joint_command.messages) == []
+    recover(running, node)
+
+
+def test_kill_guard_quick_stops_the_driver(running: RunningSuite) -> None:
+    start_far_move(running)
+    running.kill('guard')
+    fault = running.wait_status('driver', lambda v: v['state'] == 'fault', 'the driver fault')
+    assert fault['reason'], fault
+    assert_controlled_stop(running, np.full(3, QUICK_STOP_DECELERATION))
+    recover(running, 'guard')
+
+
+def test_kill_recorder_does_not_disturb_the_motion(running: RunningSuite) -> None:
+    start_far_move(running)
+    running.kill('recorder')
+    running.wait_arrived(FAR)                          # the move completes
+    assert running.status('guard')['state'] in ('ok', 'slowing')
+    assert running.status('driver')['state'] == 'operation'
+    killed_bag = running.bag
+    running.suite.bag = running.bag = killed_bag.with_name('after_kill.mcap')
+    recover(running, 'recorder')
+    checked = subprocess.run([str(BIN_DIR / 'orthoglide'), 'check', '--json', str(killed_bag)],
+                             capture_output=True, text=True, timeout=300)
+    assert checked.returncode in (0, 1), checked.stderr     # readable up to its last chunk
+
+
+def refusal_counts(running: RunningSuite) -> tuple[int, ...]:
+    """Counters that grow with refusals: kinematics, guard, driver."""
+    return (int(running.status('kinematics')['refused']), int(running.status('guard')['refused']),
+            int(running.status('driver')['refused_commands']))
+
+
+def test_second_commander_is_refused(running: RunningSuite) -> None:
+    running.move_to(np.zeros(3))
+    before = running.wait_at_rest()
+    intruder = running.client.node.create_publisher(JointTrajectory, 'joint_command', COMMAND_QOS)
+    wait_until(lambda: running.status('driver')['publishers'] == '2', TIMEOUT, 'the second commander seen')
+    counts = refusal_counts(running)
+    now = running.client.node.get_clock().now().nanoseconds + 200_000_000
+    message = JointTrajectory(joint_names=list(JOINT_NAMES))
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(now, 1_000_000_000)
+    target = before + 0.001
+    message.points = [JointTrajectoryPoint(positions=list(target), velocities=[0.0] * 3,
+                                           accelerations=[0.0] * 3)]
+    intruder.publish(message)
+    wait_until(lambda: refusal_counts(running)[2] > counts[2], TIMEOUT, 'the driver to refuse')
+    status = running.status('driver')
+    assert 'publisher' in status['reason'], status
+    assert np.allclose(running.wait_at_rest(), before, atol=2e-6)
+    running.client.node.destroy_publisher(intruder)
+    wait_until(lambda: running.status('driver')['publishers'] == '1', TIMEOUT, 'the commander gone')
+    running.reset()
+    running.move_to(np.array([0.01, 0.0, 0.0]))
