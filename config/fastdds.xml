@@ -5,10 +5,22 @@
      in every peer's graph until its lease runs out (20 s by default, measured here). Meanwhile the
      driver counts the dead guard's joint_command publisher next to the restarted one and refuses
      both as two commanders. A 3 s lease, announced every second by Fast DDS's own threads (not
-     the Python executor), makes a restarted node usable ~3 s after the crash. -->
+     the Python executor), makes a restarted node usable ~3 s after the crash.
+     UDP only, no shared memory: with it, the guard stopped for 1.0 s right after the kinematics
+     node was killed (its watchdog tick ran 0.7 s after its last forwarded sample and the driver
+     lost the stream) in some fault-campaign runs; suspected: taking a sample whose
+     shared-memory buffer belonged to the killed writer. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>udp_only</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
   <participant profile_name="orthoglide_participant" is_default_profile="true">
     <rtps>
+      <userTransports><transport_id>udp_only</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
         <discovery_config>
           <leaseDuration><sec>3</sec></leaseDuration>

@@ -199,6 +199,7 @@ class RunningSuite:
         status = self.client.status.get(node)
         if status is not None:
             status.clear()
+        self.client.tool.clear()
         # The killed participant leaves the graph when its lease (config/fastdds.xml) runs out.
         wait_until(lambda: node not in {name for name, _ in
                                         self.client.node.get_node_names_and_namespaces()},
@@ -207,6 +208,8 @@ class RunningSuite:
         self.client.wait_for_nodes([node], STARTUP_TIMEOUT, self.suite.dead)
         if status is not None:
             status.latest(STARTUP_TIMEOUT, f'the first {node}_status after the restart')
+            if node == 'kinematics':     # and spinning with its publishers matched: tool_state
+                self.client.tool.latest(STARTUP_TIMEOUT, 'tool_state from the new kinematics')
         else:
             wait_until(self.bag.exists, STARTUP_TIMEOUT, f'the new bag {self.bag}')
 
