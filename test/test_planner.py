@@ -29,6 +29,11 @@ def planner(machine: MachineDescription = MACHINE, **changes) -> Planner:
     return result
 
 
+def demo_wave() -> np.ndarray:
+    """The demo job's 3D wave contour, a polyline of short segments."""
+    return next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+
+
 def drain(plan: Planner, stream: ReferenceStream | None = None,
           samples: int | None = None) -> ReferenceStream:
     """Sample chunks until the motion ends (or ``samples`` more have been produced)."""
@@ -581,7 +586,7 @@ def test_a_sharp_right_angle_is_passed_moving_within_the_tolerance() -> None:
 
 def test_dense_circle_and_demo_wave_run_much_faster_than_stopping_at_every_vertex() -> None:
     """A 20 mm circle of 1 mm segments and the demo's 3D wave contour (pocket_job)."""
-    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+    wave = demo_wave()
     for start, vertices, least in ((np.zeros(3), circle(0.02, 0.001), 0.17),
                                    (wave[0], wave[1:], 0.2)):
         speeds = {}
@@ -720,37 +725,27 @@ def test_hold_and_resume_inside_blends_stay_on_the_path() -> None:
         assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
 
 
-def test_feed_override_changes_during_a_dense_curve_are_continuous_and_on_the_path() -> None:
-    vertices = circle(0.02, 0.001)
-    polyline = np.vstack([np.zeros(3), vertices])
+# Before the re-plans from inside a piece, 1.5 and the return to 1.0 were refused on the wave
+# ("no speed profile ...").
+@pytest.mark.parametrize('path, overrides', [
+    ('circle', ((0.3, 100), (1.5, 120), (0.0, 200), (1.0, None))),
+    ('wave', ((0.5, 150), (1.5, 150), (0.3, 150), (1.0, None))),
+])
+def test_feed_override_changes_on_a_dense_path_are_continuous_and_on_it(
+        path: str, overrides: tuple[tuple[float, int | None], ...]) -> None:
+    polyline = np.vstack([np.zeros(3), circle(0.02, 0.001)]) if path == 'circle' else demo_wave()
     plan = planner()
-    plan.follow(vertices, START)
-    stream = drain(plan, samples=150)
-    for override, samples in ((0.3, 100), (1.5, 120), (0.0, 200), (1.0, None)):
+    plan.reset(polyline[0])
+    plan.follow(polyline[1:], START)
+    stream = drain(plan, samples=150 if path == 'circle' else 200)
+    for override, samples in overrides:
         plan.set_feed_override(override, plan.next_index - 20)
         drain(plan, stream, samples=samples)
     _, p, v, a = stream.arrays()
-    assert_at_rest(p, v, a, vertices[-1])
+    assert_at_rest(p, v, a, polyline[-1])
     assert_continuous(p, v, a)
     assert_limits(p, v, a)
     assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
-
-
-def test_feed_override_changes_during_the_demo_wave_are_continuous_and_on_the_path() -> None:
-    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
-    plan = planner()
-    plan.reset(wave[0])
-    plan.follow(wave[1:], START)
-    stream = drain(plan, samples=200)
-    # Before: 1.5 and the return to 1.0 were refused here ("no speed profile ...").
-    for override, samples in ((0.5, 150), (1.5, 150), (0.3, 150), (1.0, None)):
-        plan.set_feed_override(override, plan.next_index - 20)
-        drain(plan, stream, samples=samples)
-    _, p, v, a = stream.arrays()
-    assert_at_rest(p, v, a, wave[-1])
-    assert_continuous(p, v, a)
-    assert_limits(p, v, a)
-    assert np.max(distance_to_polyline(p, wave)) <= SETTINGS.junction_tolerance + 1e-12
 
 
 def test_stop_inside_a_dense_curve_brakes_on_the_path_and_drops_it() -> None:
@@ -869,7 +864,7 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
     exception but PlanningError, only 'not holding' / 'not moving' refusals, no command costly,
     and the whole stream continuous, within the limits, on the path, ending at rest at its
     end."""
-    wave = next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
+    wave = demo_wave()
     cases = ((wave[0], wave[1:]), (np.zeros(3), circle(0.02, 0.001)),
              (np.zeros(3), circle(0.04, 0.04 * 2.0 * np.pi / 3000)))
     window = int(round(SETTINGS.replan_window / DT))
