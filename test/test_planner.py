@@ -29,6 +29,21 @@ def planner(machine: MachineDescription = MACHINE, **changes) -> Planner:
     return result
 
 
+def follow_checked(plan: Planner, start: np.ndarray, vertices: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Follow ``vertices`` from rest at ``start`` to the end and check the samples: limits,
+    continuity, at rest at the last vertex, within the junction tolerance of the polyline."""
+    plan.reset(start)
+    plan.follow(vertices, plan.next_index + 5)
+    _, p, v, a = drain(plan).arrays()
+    assert_limits(p, v, a)
+    assert_continuous(p, v, a)
+    assert_at_rest(p, v, a, vertices[-1])
+    polyline = np.vstack([start, vertices])
+    assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+    return p, v, a
+
+
 def demo_wave() -> np.ndarray:
     """The demo job's 3D wave contour, a polyline of short segments."""
     return next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
@@ -132,14 +147,7 @@ def test_random_paths_blend_within_tolerance_and_keep_limits() -> None:
     for _ in range(40):
         start = random_points(rng, 1)[0]
         vertices = random_points(rng, int(rng.integers(2, 7)))
-        plan.reset(start)
-        plan.follow(vertices, plan.next_index + 5)
-        _, p, v, a = drain(plan).arrays()
-        assert_limits(p, v, a)
-        assert_continuous(p, v, a)
-        assert_at_rest(p, v, a, vertices[-1])
-        polyline = np.vstack([start, vertices])
-        assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+        p, v, a = follow_checked(plan, start, vertices)
         # Corners are blended: the tool does not stop at most vertices.
         speeds_at_vertices = [np.linalg.norm(v[np.argmin(np.linalg.norm(p - vertex, axis=1))])
                               for vertex in vertices[:-1]]
@@ -556,14 +564,7 @@ def test_hundreds_of_random_paths_keep_limits_tolerance_and_continuity() -> None
             steps = rng.normal(size=(int(rng.integers(3, 12)), 3))
             steps *= rng.uniform(5e-4, 5e-3, (len(steps), 1)) / np.linalg.norm(steps, axis=1)[:, None]
             vertices = start + np.cumsum(steps, axis=0)
-        plan.reset(start)
-        plan.follow(vertices, plan.next_index + 5)
-        _, p, v, a = drain(plan).arrays()
-        assert_limits(p, v, a)
-        assert_continuous(p, v, a)
-        assert_at_rest(p, v, a, vertices[-1])
-        polyline = np.vstack([start, vertices])
-        assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
+        p, v, a = follow_checked(plan, start, vertices)
         if kind == 0:
             for vertex in vertices[:-1]:
                 corners += 1
