@@ -314,11 +314,8 @@ def test_hold_during_a_path_keeps_the_rest_of_the_path() -> None:
         <= SETTINGS.junction_tolerance + 1e-12
 
 
-@pytest.mark.parametrize('due', [False, True])
-def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) -> None:
-    """As above with path pieces left ahead of the held point; ``due``: the clock has passed
-    the hold's rest sample (the moves are over, only the pieces ahead are kept). A reset
-    there drops them."""
+def held_on_a_path() -> tuple[Planner, ReferenceStream, np.ndarray]:
+    """A 3-vertex path held part-way, its braking produced up to the sample at rest."""
     vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
     plan = planner()
     plan.follow(vertices, START)
@@ -326,6 +323,15 @@ def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) 
     plan.hold(plan.next_index - 20)
     while (chunk := plan.sample(CHUNK)) is not None:
         stream.add(chunk)
+    return plan, stream, vertices
+
+
+@pytest.mark.parametrize('due', [False, True])
+def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) -> None:
+    """As above with path pieces left ahead of the held point; ``due``: the clock has passed
+    the hold's rest sample (the moves are over, only the pieces ahead are kept). A reset
+    there drops them."""
+    plan, stream, vertices = held_on_a_path()
     if due:
         plan.advance(plan.next_index + 10)
     assert plan.state == 'holding' and plan.rest_position is not None
@@ -343,13 +349,7 @@ def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) 
 
 
 def test_a_reset_while_held_on_a_path_drops_the_pieces_ahead() -> None:
-    vertices = np.array([[0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.05]])
-    plan = planner()
-    plan.follow(vertices, START)
-    stream = drain(plan, samples=150)
-    plan.hold(plan.next_index - 20)
-    while (chunk := plan.sample(CHUNK)) is not None:
-        stream.add(chunk)
+    plan, stream, vertices = held_on_a_path()
     plan.reset(stream.last[0])
     assert plan.state == 'idle' and plan.target is None
     with pytest.raises(PlanningError, match='not holding'):
