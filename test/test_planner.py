@@ -328,7 +328,8 @@ def held_on_a_path() -> tuple[Planner, ReferenceStream, np.ndarray]:
 
 @pytest.mark.parametrize('due', [False, True])
 def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) -> None:
-    """As above with path pieces left ahead of the held point; ``due``: the clock has passed
+    """As test_a_motion_after_the_stream_ended_at_rest_starts_at_the_command_index, with path
+    pieces left ahead of the held point; ``due``: the clock has passed
     the hold's rest sample (the moves are over, only the pieces ahead are kept). A reset
     there drops them."""
     plan, stream, vertices = held_on_a_path()
