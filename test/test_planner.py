@@ -44,6 +44,19 @@ def follow_checked(plan: Planner, start: np.ndarray, vertices: np.ndarray
     return p, v, a
 
 
+def drain_starting_at(plan: Planner, stream: ReferenceStream, at: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The next chunk starts exactly at sample ``at``; the motion drained from there is checked
+    continuous and within the limits. The samples of the whole stream."""
+    first = plan.sample(CHUNK)
+    assert first.stamp_ns == at * SETTINGS.period_ns
+    stream.add(first)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_continuous(p, v, a)
+    assert_limits(p, v, a)
+    return p, v, a
+
+
 def demo_wave() -> np.ndarray:
     """The demo job's 3D wave contour, a polyline of short segments."""
     return next(job.points for job in pocket_job(MACHINE.workspace) if job.name == '3D contour')
@@ -269,12 +282,7 @@ def test_a_motion_after_the_stream_ended_at_rest_starts_at_the_command_index(com
         plan.resume(at)
     else:
         plan.move_to(np.zeros(3), at)
-    first = plan.sample(CHUNK)
-    assert first.stamp_ns == at * SETTINGS.period_ns
-    stream.add(first)
-    _, p, v, a = drain(plan, stream).arrays()
-    assert_continuous(p, v, a)
-    assert_limits(p, v, a)
+    p, v, a = drain_starting_at(plan, stream, at)
     assert_at_rest(p, v, a, target if command == 'resume' else np.zeros(3))
 
 
@@ -338,12 +346,7 @@ def test_a_resume_after_a_hold_on_a_path_starts_at_the_command_index(due: bool) 
     assert plan.state == 'holding' and plan.rest_position is not None
     at = plan.next_index + 150
     plan.resume(at)
-    first = plan.sample(CHUNK)
-    assert first.stamp_ns == at * SETTINGS.period_ns
-    stream.add(first)
-    _, p, v, a = drain(plan, stream).arrays()
-    assert_continuous(p, v, a)
-    assert_limits(p, v, a)
+    p, v, a = drain_starting_at(plan, stream, at)
     assert_at_rest(p, v, a, vertices[-1])
     assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) \
         <= SETTINGS.junction_tolerance + 1e-12
