@@ -111,12 +111,12 @@ class TrajectoryNode(SuiteNode):
     def _on_speed_scale(self, msg: Float64) -> None:
         value = float(msg.data)
         if value == 0.0:
-            self._act('speed_scale', self._on_guard_halt)
+            action = self._on_guard_halt
         elif self._guard_halted and 0.0 < value <= 1.0:
-            self._act('speed_scale', lambda: self._on_guard_reset(value))
+            action = lambda: self._on_guard_reset(value)  # noqa: E731
         else:
-            self._act('speed_scale', lambda: self._planner.set_speed_scale(value,
-                                                                           self._command_index()))
+            action = lambda: self._planner.set_speed_scale(value, self._command_index())  # noqa: E731
+        self._act('speed_scale', action)
 
     def _on_guard_halt(self) -> None:
         """speed_scale 0: the guard has halted (its slow-down band never sends 0).
