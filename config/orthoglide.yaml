@@ -16,9 +16,11 @@
       max_feed_acceleration: 30.0   # m/s^2
       max_feed_jerk: 2000.0         # m/s^3
     kinematics:
+      realtime_priority: 20           # SCHED_FIFO (0: normal); then IK
       marker_rate: 10.0            # Hz, machine_markers
       tool_state_decimation: 5     # tool_state / tool_twist at 500 / 5 = 100 Hz
     guard:
+      realtime_priority: 30           # SCHED_FIFO (0: normal); then the safety layer
       slow_psi_min: 0.5            # slow-down band (MoveIt Servo style lower threshold)
       slow_psi_max: 2.0
       slow_kappa: 5.0
@@ -35,6 +37,7 @@
       stop_sample_period: 0.001    # s
       status_period: 0.2           # s
     driver:
+      realtime_priority: 40           # SCHED_FIFO (0: normal); servo first
       servo_period: 0.001          # s, the servo loop and simulation step
       publish_rate: 500.0          # Hz of joint_states (simulated time)
       slider_mass: [4.0, 4.0, 4.0]                # kg, slider + motor + half the legs
@@ -77,6 +80,7 @@
       compression_level: 1         # zstd
       queue_size: 100000           # messages
       subscription_depth: 1000     # messages, per topic
+      niceness: 5                  # below the motion nodes (a setpoint flood saturated the machine)
       discovery_period: 0.2        # s
     replay:
       bag: ''                      # required
@@ -100,11 +104,13 @@
       late_chunk_tolerance: 0.0    # s
       max_latency: 0.5             # s
     trajectory:
+      realtime_priority: 10           # SCHED_FIFO (0: normal); lowest of the chain, above user tools
       sample_period: 0.001         # s, 1 kHz reference
       chunk_duration: 0.02         # s per published chunk (20 samples)
       lead_time: 0.25              # s published ahead of the clock (5 Python nodes on 2 cores)
       stall_margin: 0.05           # s filled beyond the lead (timer stalls of ~50 ms measured)
       replan_delay: 0.2            # s from a command to the first re-planned sample (covers 4 Python hops and CPU bursts at a motion start)
+      setpoint_interval: 0.1       # s between re-plans by setpoints (latest wins in between)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners

@@ -113,6 +113,14 @@ def _feed_limit(name: str, what: str, unit: str) -> ParameterSpec:
 
 
 # --- the machine description: read by every node and tool -------------------------------------
+def _realtime_priority(node: str) -> ParameterSpec:
+    return ParameterSpec(f'{node}.realtime_priority', Kind.INTEGER, 'SCHED_FIFO priority of every '
+                         'thread of the node process (0: normal scheduling). The motion chain '
+                         'runs above user tools and the recorder, as a CNC servo thread does; '
+                         'without the privilege (root, CAP_SYS_NICE or an rtprio limit) the node '
+                         'warns and runs normally', minimum=0, maximum=99, read_only=True)
+
+
 MACHINE: tuple[ParameterSpec, ...] = (
     ParameterSpec('machine.leg_length', Kind.DOUBLE, 'Length L of the parallelogram legs B_iC_i',
                   'm', minimum=0.0, above=True, read_only=True),
@@ -133,6 +141,7 @@ MACHINE: tuple[ParameterSpec, ...] = (
 
 # --- node groups: each node declares MACHINE plus its own group --------------------------------
 TRAJECTORY: tuple[ParameterSpec, ...] = (
+    _realtime_priority('trajectory'),
     ParameterSpec('trajectory.sample_period', Kind.DOUBLE, 'Time between two samples of '
                   'cartesian_reference', 's', minimum=0.0001, maximum=0.1, read_only=True),
     ParameterSpec('trajectory.chunk_duration', Kind.DOUBLE, 'Time covered by one published '
@@ -145,6 +154,10 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
                   minimum=0.0, maximum=1.0),
     ParameterSpec('trajectory.replan_delay', Kind.DOUBLE, 'Delay from a command (setpoint, hold, '
                   'speed change) to the first re-planned sample', 's', minimum=0.0, maximum=1.0),
+    ParameterSpec('trajectory.setpoint_interval', Kind.DOUBLE, 'Shortest time between two '
+                  're-plans by setpoints: setpoints arriving faster wait, and only the latest '
+                  'is planned (each re-plan re-sends the samples from now + replan_delay on)',
+                  's', minimum=0.0, maximum=1.0),
     ParameterSpec('trajectory.exact_stop', Kind.BOOL, 'Stop at every corner of a path instead of '
                   'blending it within junction_tolerance'),
     ParameterSpec('trajectory.feed_override', Kind.DOUBLE, 'Feed override: scales the speed '
@@ -167,6 +180,7 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
 )
 
 KINEMATICS: tuple[ParameterSpec, ...] = (
+    _realtime_priority('kinematics'),
     ParameterSpec('kinematics.marker_rate', Kind.DOUBLE, 'Rate of the machine_markers MarkerArray '
                   '(rails, sliders, legs, platform, workspace cube at the measured state)', 'Hz',
                   minimum=0.0, above=True, maximum=60.0),
@@ -176,6 +190,7 @@ KINEMATICS: tuple[ParameterSpec, ...] = (
 )
 
 GUARD: tuple[ParameterSpec, ...] = (
+    _realtime_priority('guard'),
     ParameterSpec('guard.slow_psi_min', Kind.DOUBLE, 'Slow-down band: speed is scaled down where '
                   'psi_min falls below this', minimum=0.0, above=True, maximum=1.0),
     ParameterSpec('guard.slow_psi_max', Kind.DOUBLE, 'Slow-down band: speed is scaled down where '
@@ -237,6 +252,7 @@ _AXIS_CHOICES = ('', 'actuator_x', 'actuator_y', 'actuator_z')
 # The simulated servo axes (docs/driver.md). Physical and timing values are fixed for a run
 # (read-only); the fault-injection values may be changed while it runs.
 DRIVER: tuple[ParameterSpec, ...] = (
+    _realtime_priority('driver'),
     _driver('driver.servo_period', 'Fixed step of the servo loop and of the simulation', 's',
             minimum=1e-4, maximum=0.01, above=False),
     _driver('driver.publish_rate', 'Rate of joint_states in simulated time (rounded to a whole '
@@ -317,6 +333,9 @@ RECORDER: tuple[ParameterSpec, ...] = (
                   'subscription callback waits for the writer thread', 'messages', minimum=100),
     ParameterSpec('recorder.subscription_depth', Kind.INTEGER, 'History depth of every recording '
                   'subscription (absorbs executor stalls at 1.5 kHz)', 'messages', minimum=1),
+    ParameterSpec('recorder.niceness', Kind.INTEGER, 'Added to the recorder process\'s nice value '
+                  'at start: on a saturated machine it yields the CPU to the motion nodes, its '
+                  'subscription history and writer queue absorb the wait', minimum=0, maximum=19),
     ParameterSpec('recorder.discovery_period', Kind.DOUBLE, 'How often the graph is searched for '
                   'the configured topics', 's', minimum=0.0, above=True, maximum=10.0),
 )

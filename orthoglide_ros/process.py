@@ -1,4 +1,5 @@
-"""Child processes of node executables: started in their own session, stopped like ``ros2 launch``.
+"""Child processes of node executables: started in their own session, stopped like ``ros2 launch``;
+and the CPU priority of this process.
 
 Used by ``orthoglide bringup`` / ``orthoglide demo`` and by the test fixture: SIGINT asks a node
 to shut down cleanly (its ``main`` returns 0), SIGKILL of the process group is the last resort.
@@ -76,3 +77,34 @@ class ChildProcess:
         if self._log is not None:
             self._log.close()
             self._log = None
+
+
+def lower_priority(increment: int) -> None:
+    """Add ``increment`` to the nice value of every thread of this process (Linux).
+
+    Linux keeps a nice value per thread, and threads inherit it only when they are created:
+    ``os.nice`` after rclpy has started its DDS threads would leave those at the old priority.
+    """
+    if increment <= 0:
+        return
+    for thread in os.listdir('/proc/self/task'):
+        tid = int(thread)
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + increment)
+        except ProcessLookupError:
+            pass    # a thread that has just ended
+
+
+def set_realtime_priority(priority: int) -> None:
+    """Run every thread of this process under SCHED_FIFO at ``priority`` (1-99; Linux).
+
+    Raises PermissionError without the privilege (root, CAP_SYS_NICE or an rtprio limit).
+    The kernel's real-time throttling (95 % of each second by default) still leaves the CPU to
+    the rest of the machine should a node ever spin.
+    """
+    parameters = os.sched_param(priority)
+    for thread in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(thread), os.SCHED_FIFO, parameters)
+        except ProcessLookupError:
+            pass    # a thread that has just ended

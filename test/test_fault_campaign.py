@@ -1,15 +1,16 @@
-"""Fault campaign on the whole suite as real processes: kill -9 of each node mid-move and a
-second commander on joint_command.
+"""Fault campaign on the whole suite as real processes: kill -9 of each node mid-move, a
+setpoint flood, and a second commander on joint_command.
 
 One suite per module (homing takes ~11 s); every test leaves it in operation (reset) for the
 next. Bags that are truncated, empty or not MCAP are covered by
-test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 2). The setpoint
-flood, the hypothesis garbage on every input and the two-host run are not here yet (branch
-integration2: they do not pass).
+test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 2).
 """
 from __future__ import annotations
 
 import subprocess
+import sys
+import time
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
@@ -20,8 +21,8 @@ from orthoglide_ros.machine import JOINT_NAMES
 from orthoglide_ros.nodes.common import COMMAND_QOS
 from orthoglide_ros.process import BIN_DIR
 from support.running_suite import (A_MAX, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX, SOFT_MIN,
-                                   TIMEOUT, V_MAX, RunningSuite, command_violations,
-                                   measured_motion)
+                                   TIMEOUT, V_MAX, VALUES, RunningSuite, command_violations,
+                                   measured_motion, stamp_s)
 from support.ros import wait_until
 
 WORKSPACE = MACHINE.workspace
@@ -30,6 +31,8 @@ FAR = np.array([WORKSPACE.cube_min * 0.8, WORKSPACE.cube_min * 0.8, WORKSPACE.cu
 # over 10 ms): velocity within 5 % of the limit, acceleration within 30 % of what the stop
 # commands (the planner's limit, or the driver's quick stop when it is the driver that stops).
 VELOCITY_SLACK, ACCELERATION_SLACK = 1.05, 1.3
+FLOOD_RATE, FLOOD_SECONDS = 10_000.0, 3.0
+MAX_RSS_GROWTH = 50 * 2 ** 20    # bytes
 
 
 @pytest.fixture(scope='module')
@@ -108,6 +111,68 @@ def test_kill_recorder_does_not_disturb_the_motion(running: RunningSuite) -> Non
     checked = subprocess.run([str(BIN_DIR / 'orthoglide'), 'check', '--json', str(killed_bag)],
                              capture_output=True, text=True, timeout=300)
     assert checked.returncode in (0, 1), checked.stderr     # readable up to its last chunk
+
+
+def rss_bytes(pid: int) -> int:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) * 1024
+    raise AssertionError(f'no VmRSS for {pid}')
+
+
+FLOOD = Path(__file__).resolve().parent / 'support' / 'flood.py'
+
+
+def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> None:
+    """10 kHz setpoints for 3 s from another process: the suite keeps running within its
+    limits, the trajectory node's memory stays bounded, and the last setpoint wins."""
+    running.move_to(np.zeros(3))
+    pid = running.suite.processes['trajectory'].pid
+    before = rss_bytes(pid)
+    last = np.array([0.03, -0.02, 0.025])
+    running.joint_command.clear()
+    flood = subprocess.Popen([sys.executable, str(FLOOD), str(FLOOD_RATE),
+                              str(FLOOD_SECONDS), '7', *(str(value) for value in last)],
+                             env=running.lease.environment(), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    peak = before
+    try:
+        while flood.poll() is None:
+            peak = max(peak, rss_bytes(pid))
+            time.sleep(0.1)
+        out, err = flood.communicate()
+    finally:
+        if flood.poll() is None:
+            flood.kill()
+            flood.wait()
+    assert flood.returncode == 0, err
+    count, elapsed = (float(word) for word in out.split()[1:4:2])
+    running.wait_arrived(last, timeout=2 * TIMEOUT)
+    peak = max(peak, rss_bytes(pid))
+    assert count / elapsed > 0.5 * FLOOD_RATE, out
+    assert peak - before < MAX_RSS_GROWTH, (before, peak)
+    assert running.dead() == []
+    assert running.status('guard')['state'] in ('ok', 'slowing')
+    assert command_violations(running.joint_command.messages) == []
+    # Latest wins: about one re-plan (a chunk replacing buffered samples) per interval, not one
+    # per setpoint; the guard's speed-scale changes in its slow-down band re-plan too.
+    allowed = elapsed / VALUES['trajectory.setpoint_interval'] * 1.5 + 10
+    replanned = replacements(running.joint_command.messages)
+    print(f'flood: {out.strip()} ({count / elapsed:.0f} Hz), {replanned} re-plans')
+    assert 0 < replanned <= allowed, (replanned, allowed)
+
+
+def replacements(messages: list[JointTrajectory]) -> int:
+    """How many chunks start before the end of the samples sent before them (re-plans)."""
+    count, end = 0, None
+    for message in messages:
+        start = stamp_s(message.header.stamp)
+        last = start + (message.points[-1].time_from_start.sec
+                        + message.points[-1].time_from_start.nanosec * 1e-9)
+        if end is not None and start <= end:
+            count += 1
+        end = last if end is None else max(end, last)
+    return count
 
 
 def refusal_counts(running: RunningSuite) -> tuple[int, ...]:

@@ -17,6 +17,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
+from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -28,6 +29,7 @@ from .. import params
 from ..errors import ConfigError, OrthoglideError
 from ..machine import MachineDescription, load_parameters
 from ..paths import ensure_ament_prefix_path
+from ..process import set_realtime_priority
 
 RCLError = rclpy_implementation.RCLError
 
@@ -56,6 +58,19 @@ class SuiteNode(Node):
     log QoS mismatches on their side; a handler passed explicitly is kept.
     """
 
+    def use_realtime_priority(self, priority: int) -> None:
+        """SCHED_FIFO at ``priority`` for this process (0: keep normal scheduling); a warning
+        when not permitted. Called once the node exists, so its DDS threads are included."""
+        if priority <= 0:
+            return
+        try:
+            set_realtime_priority(priority)
+        except PermissionError as error:
+            self.get_logger().warning(f'running without real-time priority {priority}: {error} '
+                                      '(needs root, CAP_SYS_NICE or an rtprio limit)')
+            return
+        self.get_logger().info(f'SCHED_FIFO priority {priority}')
+
     def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
         kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
         return super().create_publisher(*args, **kwargs)
@@ -63,6 +78,43 @@ class SuiteNode(Node):
     def create_subscription(self, *args: Any, **kwargs: Any) -> Any:
         kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
         return super().create_subscription(*args, **kwargs)
+
+
+class _NeverServed(CallbackGroup):
+    """A callback group the executor never waits on nor runs: its entities are polled."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+class PolledSubscription:
+    """A subscription the node drains itself, a whole queue per call, instead of the executor.
+
+    The single-threaded executor serves one message per wake-up and rebuilds its wait set in
+    Python each time (~150 us of a core here): a 10 kHz flood of setpoints would cost a core.
+    Polled from a timer, a flood costs at most ``depth`` takes per poll; DDS drops the older
+    ones (keep last). The subscription is an ordinary one in the graph.
+    """
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        self._subscription = node.create_subscription(msg_type, topic, lambda _: None, qos,
+                                                      callback_group=_NeverServed())
+
+    def take(self) -> list[Any]:
+        """Every message queued since the last call, oldest first."""
+        subscription = self._subscription
+        taken = []
+        with subscription.handle:
+            while (info := subscription.handle.take_message(subscription.msg_type,
+                                                            subscription.raw)) is not None:
+                taken.append(info[0])
+        return taken
 
 
 _PARAMETER_TYPES = {

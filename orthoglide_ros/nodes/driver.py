@@ -32,6 +32,7 @@ class DriverNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('driver')
         machine, self._values = declare_machine(self, params.DRIVER, self._on_parameter)
+        self.use_realtime_priority(self._values['driver.realtime_priority'])
         self._drive = Drive.from_parameters(machine, self._values)
         config = self._drive.config
         self._states = self.create_publisher(JointState, 'joint_states', STATE_QOS)

@@ -30,6 +30,7 @@ class GuardNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('guard')
         self._machine, self._values = declare_machine(self, params.GUARD, self._on_parameter)
+        self.use_realtime_priority(self._values['guard.realtime_priority'])
         limits, actuator_limits, settings = self._configuration(self._values)
         self._monitor = GuardMonitor(self._machine, limits, actuator_limits, settings)
         self.get_logger().info(

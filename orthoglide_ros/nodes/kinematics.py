@@ -34,6 +34,7 @@ class KinematicsNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('kinematics')
         self._machine, values = declare_machine(self, params.KINEMATICS, self._on_parameter)
+        self.use_realtime_priority(values['kinematics.realtime_priority'])
         self._status = StatusReporter(self, 'kinematics_status')
         self._joint_reference = self.create_publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)

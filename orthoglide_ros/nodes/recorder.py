@@ -24,6 +24,7 @@ from ..bag.definitions import full_definition, split_type_name
 from ..bag.qos import QosProfile, subscription_request
 from ..machine import load_parameters
 from ..recording import bag_path, parameter_files, run_metadata, run_parameters, METADATA_NAME
+from ..process import lower_priority
 from .common import SuiteNode, declare_machine, run
 
 _DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
@@ -56,6 +57,7 @@ class RecorderNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('recorder')
         self.machine, self._values = declare_machine(self, params.RECORDER)
+        lower_priority(self._values['recorder.niceness'])
         parameters = run_parameters(load_parameters(node_name=self.get_name()),
                                     parameter_files(sys.argv), self._values, self.get_name())
         self._metadata = run_metadata(parameters, self.get_fully_qualified_name())

@@ -27,8 +27,8 @@ from ..guard import GuardLimits
 from ..kinematics import FloatArray, forward_kinematics
 from ..machine import JOINT_NAMES, MachineDescription
 from ..planner import Planner, PlannerSettings
-from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, StatusReporter, SuiteNode,
-                     declare_machine, run)
+from .common import (COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription,
+                     StatusReporter, SuiteNode, declare_machine, run)
 from .messages import cartesian_chunk_to_msg, time_to_ns
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
@@ -47,6 +47,7 @@ class TrajectoryNode(SuiteNode):
         super().__init__('trajectory')
         self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
                                                       on_change=self._on_parameter)
+        self.use_realtime_priority(self._values['trajectory.realtime_priority'])
         settings = PlannerSettings.from_parameters(self._values)
         self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
                                 settings)
@@ -61,17 +62,19 @@ class TrajectoryNode(SuiteNode):
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
+        self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
+        self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
         self._status = StatusReporter(self, 'trajectory_status')
         self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
                                                 COMMAND_QOS)
-        self.create_subscription(PointStamped, 'setpoint', self._on_setpoint, INPUT_QOS)
+        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
         self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
         self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
         self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
-        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._fill)
+        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
             f'sampling every {settings.sample_period * 1e3:g} ms, '
@@ -92,10 +95,43 @@ class TrajectoryNode(SuiteNode):
         return -(-at_ns // self._period_ns)
 
     # --- inputs -------------------------------------------------------------------------------
-    def _on_setpoint(self, msg: PointStamped) -> None:
-        self._command('setpoint', msg.header,
-                      lambda at: self._planner.move_to(np.array([msg.point.x, msg.point.y,
-                                                                 msg.point.z]), at))
+    def _take_setpoints(self) -> None:
+        """Drain the setpoint queue (polled each tick and before every other command).
+
+        The newest valid one waits to be planned, at once or when setpoint_interval has passed
+        since the last (latest wins). Every re-plan re-sends the samples from now +
+        replan_delay to the horizon (~100) through kinematics, guard, driver and recorder, so a
+        flood costs one re-plan per interval, not one per message. Each setpoint's header and
+        numbers are checked as it is taken: a bad one is refused by itself and never replaces
+        a good one that is waiting.
+        """
+        for msg in self._setpoints.take():
+            self._check_setpoint(msg)
+
+    def _check_setpoint(self, msg: PointStamped) -> None:
+        try:
+            self._check_header(msg.header)
+            point = np.array([msg.point.x, msg.point.y, msg.point.z])
+            if not np.all(np.isfinite(point)):
+                raise MessageError('the point is NaN or Inf')
+        except MessageError as error:
+            self._refuse(f'setpoint: {error}')
+            return
+        self._pending_setpoint = msg
+
+    def _plan_pending_setpoint(self, when_due: bool = False) -> None:
+        """Take queued setpoints, then plan the one waiting (``when_due``: only once
+        setpoint_interval has passed since the last)."""
+        self._take_setpoints()
+        now = self._clock_ns()
+        interval_ns = int(self._values['trajectory.setpoint_interval'] * 1e9)
+        if when_due and now - self._setpoint_planned_ns < interval_ns:
+            return
+        msg, self._pending_setpoint = self._pending_setpoint, None
+        if msg is not None:
+            self._setpoint_planned_ns = now
+            target = np.array([msg.point.x, msg.point.y, msg.point.z])
+            self._command('setpoint', None, lambda at: self._planner.move_to(target, at))
 
     def _on_path(self, msg: Path) -> None:
         def follow(at: int) -> None:
@@ -173,6 +209,7 @@ class TrajectoryNode(SuiteNode):
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            self._plan_pending_setpoint()
             self._resync_if_settled()
             try:
                 action(self._command_index())
@@ -185,17 +222,26 @@ class TrajectoryNode(SuiteNode):
         return serve
 
     # --- acting on commands -------------------------------------------------------------------
-    def _command(self, what: str, header: Header, action: Callable[[int], None]) -> None:
-        """Check the header, re-synchronise if idle and off, then run the planner command."""
+    def _check_header(self, header: Header) -> None:
+        """A command's frame must be the machine frame and its stamp (if set) near the clock."""
+        if header.frame_id != self._machine.frame_id:
+            raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
+                               f'got {header.frame_id!r}')
+        stamp = time_to_ns(header.stamp)
+        tolerance = self._values['trajectory.stamp_tolerance']
+        if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
+            raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
+                               f'clock (tolerance {tolerance:g} s)')
+
+    def _command(self, what: str, header: Header | None, action: Callable[[int], None]) -> None:
+        """Check the header (unless checked on arrival), re-synchronise if idle and off, then
+        run the planner command. A waiting setpoint is planned first: motion commands keep
+        their order (speed changes apply to whatever moves, so they do not wait for it)."""
+        self._plan_pending_setpoint()
+
         def checked() -> None:
-            if header.frame_id != self._machine.frame_id:
-                raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
-                                   f'got {header.frame_id!r}')
-            stamp = time_to_ns(header.stamp)
-            tolerance = self._values['trajectory.stamp_tolerance']
-            if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
-                raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
-                                   f'clock (tolerance {tolerance:g} s)')
+            if header is not None:
+                self._check_header(header)
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
@@ -244,6 +290,10 @@ class TrajectoryNode(SuiteNode):
         self._report(force=True)
 
     # --- output -------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        self._plan_pending_setpoint(when_due=True)
+        self._fill()
+
     def _fill(self) -> None:
         """Publish chunks until the reference reaches now + lead_time + stall_margin.
 
@@ -288,8 +338,11 @@ class TrajectoryNode(SuiteNode):
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
-        state = 'refused' if self._refused_now else 'fault' if planner.fault else planner.state
-        key = (state, self._refusal)
+        planner_state = 'fault' if planner.fault else planner.state
+        state = 'refused' if self._refused_now else planner_state
+        # A refusal changes nothing: the planner's state after it is no news, so the refused
+        # status stays the latest (status is keep-last 1) until a real change or the period.
+        key = (planner_state, self._refusal)
         if not force and key == self._reported:
             return
         self._reported = key
