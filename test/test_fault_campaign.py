@@ -1,5 +1,6 @@
 """Fault campaign on the whole suite as real processes: kill -9 of each node mid-move, a
-setpoint flood, and a second commander on joint_command.
+setpoint flood, garbage on every input topic (hypothesis) and a second commander on
+joint_command.
 
 One suite per module (homing takes ~11 s); every test leaves it in operation (reset) for the
 next. Bags that are truncated, empty or not MCAP are covered by
@@ -7,22 +8,29 @@ test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 
 """
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from geometry_msgs.msg import PointStamped, PoseStamped
+from hypothesis import HealthCheck, given, settings, strategies as st
+from nav_msgs.msg import Path as PathMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
+                                 MultiDOFJointTrajectoryPoint)
 
 from orthoglide_ros.machine import JOINT_NAMES
-from orthoglide_ros.nodes.common import COMMAND_QOS
+from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.process import BIN_DIR
-from support.running_suite import (A_MAX, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX, SOFT_MIN,
-                                   TIMEOUT, V_MAX, VALUES, RunningSuite, command_violations,
-                                   measured_motion, stamp_s)
+from support.running_suite import (A_MAX, FRAME, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX,
+                                   SOFT_MIN, TIMEOUT, V_MAX, VALUES, RunningSuite,
+                                   command_violations, measured_motion, stamp_s)
 from support.ros import wait_until
 
 WORKSPACE = MACHINE.workspace
@@ -175,10 +183,113 @@ def replacements(messages: list[JointTrajectory]) -> int:
     return count
 
 
+# --- garbage on every input topic -------------------------------------------------------------
+BAD_FLOATS = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308])
+ANY_FLOATS = st.one_of(BAD_FLOATS, st.floats(-1.0, 1.0))
+BAD_NAMES = st.lists(st.sampled_from(['', 'actuator_x', 'joint_1', 'actuator_w', 'tool']), max_size=4
+                     ).filter(lambda names: sorted(names) != sorted(JOINT_NAMES))
+
+
+@st.composite
+def garbage(draw: Any) -> tuple[str, Any]:
+    """(topic, message): a message every consumer must refuse."""
+    topic = draw(st.sampled_from(['setpoint', 'path', 'speed_scale', 'cartesian_reference',
+                                  'joint_reference', 'joint_command', 'joint_states']))
+    frame = draw(st.sampled_from([FRAME, 'world', '']))
+    if topic == 'setpoint':
+        message = PointStamped()
+        message.header.frame_id = frame
+        bad = draw(st.integers(0, 2))
+        values = [draw(ANY_FLOATS) for _ in range(3)]
+        if frame == FRAME and all(math.isfinite(v) and abs(v) <= 1 for v in values):
+            values[bad] = draw(BAD_FLOATS)
+        message.point.x, message.point.y, message.point.z = values
+    elif topic == 'path':
+        message = PathMsg()
+        message.header.frame_id = frame
+        kind = draw(st.sampled_from(['empty', 'nan', 'huge', 'pose_frame']))
+        size = {'empty': 0, 'nan': 3, 'huge': VALUES['trajectory.max_path_segments'] + 2,
+                'pose_frame': 2}[kind]
+        for index in range(size):
+            pose = PoseStamped()
+            pose.header.frame_id = 'world' if kind == 'pose_frame' else ''
+            pose.pose.position.x = draw(BAD_FLOATS) if kind == 'nan' and index == 1 else 0.001 * (index % 2)
+            message.poses.append(pose)
+    elif topic == 'speed_scale':
+        message = Float64(data=draw(st.one_of(BAD_FLOATS, st.floats(1.001, 1e6), st.floats(-1e6, -0.001))))
+    elif topic == 'cartesian_reference':
+        message = MultiDOFJointTrajectory()
+        message.header.frame_id = frame
+        message.joint_names = draw(st.sampled_from([[], ['tool', 'tool'], ['actuator_x']]))
+        for _ in range(draw(st.integers(0, 3))):
+            message.points.append(MultiDOFJointTrajectoryPoint())
+    else:
+        if topic == 'joint_states':
+            message = JointState()
+            message.name = draw(BAD_NAMES)
+            message.position = [draw(ANY_FLOATS) for _ in range(draw(st.integers(0, 4)))]
+        else:
+            message = JointTrajectory()
+            message.joint_names = draw(st.one_of(BAD_NAMES, st.just(list(JOINT_NAMES))))
+            count = draw(st.integers(0, 3))
+            message.points = [JointTrajectoryPoint(positions=[draw(BAD_FLOATS)] * 3,
+                                                   velocities=[0.0] * 3, accelerations=[0.0] * 3)
+                              for _ in range(count)]
+    return topic, message
+
+
+TYPES = {'setpoint': PointStamped, 'path': PathMsg, 'speed_scale': Float64,
+         'cartesian_reference': MultiDOFJointTrajectory, 'joint_reference': JointTrajectory,
+         'joint_command': JointTrajectory, 'joint_states': JointState}
+
+
+@pytest.fixture(scope='module')
+def garbage_publishers(running: RunningSuite) -> dict[str, Any]:
+    qos = {'setpoint': INPUT_QOS, 'path': INPUT_QOS, 'speed_scale': INPUT_QOS,
+           'joint_states': STATE_QOS}
+    return {topic: running.client.node.create_publisher(msg_type, topic, qos.get(topic, COMMAND_QOS))
+            for topic, msg_type in TYPES.items() if topic != 'joint_command'}
+
+
 def refusal_counts(running: RunningSuite) -> tuple[int, ...]:
     """Counters that grow with refusals: kinematics, guard, driver."""
     return (int(running.status('kinematics')['refused']), int(running.status('guard')['refused']),
             int(running.status('driver')['refused_commands']))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(case=garbage())
+def test_garbage_is_refused_and_nothing_moves(running: RunningSuite, garbage_publishers: dict[str, Any],
+                                              case: tuple[str, Any]) -> None:
+    topic, message = case
+    before = running.wait_at_rest()
+    if topic == 'joint_command':     # a publisher of its own, so that the driver counts it
+        publisher = running.client.node.create_publisher(JointTrajectory, topic, COMMAND_QOS)
+        wait_until(lambda: running.status('driver')['publishers'] == '2', TIMEOUT, 'two publishers')
+    else:
+        publisher = garbage_publishers[topic]
+    counts = refusal_counts(running)
+    running.client.status['trajectory'].clear()
+    publisher.publish(message)
+    if topic in ('setpoint', 'path', 'speed_scale'):
+        running.wait_status('trajectory', lambda v: v['state'] == 'refused' and v['reason'].startswith(topic),
+                            f'the {topic} refused')
+    elif topic == 'cartesian_reference':
+        wait_until(lambda: refusal_counts(running)[0] > counts[0], TIMEOUT, 'kinematics to refuse')
+    elif topic == 'joint_reference':
+        wait_until(lambda: refusal_counts(running)[1] > counts[1], TIMEOUT, 'the guard to refuse')
+    elif topic == 'joint_command':
+        wait_until(lambda: refusal_counts(running)[2] > counts[2], TIMEOUT, 'the driver to refuse')
+        running.client.node.destroy_publisher(publisher)
+    else:
+        wait_until(lambda: 'joint_states' in running.status('trajectory')['reason']
+                   or 'joint_states' in running.status('kinematics')['last_refusal'], TIMEOUT,
+                   'joint_states refused')
+    assert np.allclose(running.wait_at_rest(), before, atol=2e-6)
+    assert running.dead() == []
+    if running.status('guard')['state'] == 'halted':     # a refused reference latches a halt
+        running.reset()
 
 
 def test_second_commander_is_refused(running: RunningSuite) -> None:
