@@ -4,7 +4,8 @@ samples at the driver, CPU per node, unloaded and with a busy-loop process on on
 The suite (orthoglide_ros.suite: trajectory, kinematics, guard, driver and recorder, default
 config/orthoglide.yaml) runs on an isolated domain; this process is its only client and the one
 subscriber that times every stream. For WINDOW_S it sends a loop of setpoints (random targets
-in the middle 40 % of the workspace cube; the next one as soon as the machine rests), so the
+in the middle 40 % of the workspace cube; the next one as soon as trajectory_status goes from
+moving to idle, i.e. the last sample is due), so the
 machine moves nearly all the time. Per setpoint (publish time t0, system clock = ROS clock):
 
 - setpoint -> the first cartesian_reference / joint_reference / joint_command chunk received
@@ -28,6 +29,7 @@ same run under the same load; ratios are latency p50 / relay round trip p50.
 """
 from __future__ import annotations
 
+import bisect
 import os
 import sys
 import tempfile
@@ -39,6 +41,7 @@ from typing import Callable
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
@@ -46,11 +49,11 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from bench.bench_driver import _cpu_seconds
 from bench.bench_guard import RELAY, round_trips
 from bench.report import machine_line, table
-from orthoglide_ros.machine import load_machine
+from orthoglide_ros.machine import load_machine, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.paths import default_config_path
 from orthoglide_ros.process import ChildProcess
-from orthoglide_ros.suite import SHUTDOWN_ORDER, Suite, SuiteClient, status_value
+from orthoglide_ros.suite import SHUTDOWN_ORDER, Suite, SuiteClient, SuiteError, status_value
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 from support.ros import DomainLease, wait_until  # noqa: E402
@@ -64,6 +67,7 @@ SETPOINT_TIMEOUT_S = 10.0    # a setpoint whose motion has not ended by then cou
 TARGET_SPAN = 0.4            # targets in the middle 40 % of the cube side
 SEED = 20261213
 MACHINE = load_machine()
+REPLAN_DELAY_MS = load_parameters()['trajectory.replan_delay'] * 1e3
 
 
 def _stamp_ns(header) -> int:
@@ -72,13 +76,16 @@ def _stamp_ns(header) -> int:
 
 @dataclass
 class Probe:
-    """What the one subscriber saw: (arrival ns, stamp ns[, extra]) per message, per stream."""
+    """What the one subscriber saw: (arrival ns, stamp ns[, extra]) per message, per stream.
+
+    joint_states (500 Hz) are kept raw and decoded only where a latency needs them: decoding
+    every one in Python took 36 % of a core and delayed this process's own arrival times.
+    """
 
     cartesian: list[tuple[int, int]] = field(default_factory=list)
     joint_reference: list[tuple[int, int]] = field(default_factory=list)
     joint_command: list[tuple[int, int, int | None]] = field(default_factory=list)  # first moving sample
-    joint_states: list[tuple[int, int, float]] = field(default_factory=list)        # max |velocity|
-    last_moving_ns: int = 0     # arrival of the newest joint_states sample in motion
+    joint_states: list[tuple[int, bytes]] = field(default_factory=list)            # arrival, raw
 
     def attach(self, client: SuiteClient) -> None:
         node = client.node
@@ -89,7 +96,9 @@ class Probe:
                                  lambda m: self.joint_reference.append((time.time_ns(), _stamp_ns(m.header))),
                                  COMMAND_QOS)
         node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
-        node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        node.create_subscription(JointState, 'joint_states',
+                                 lambda raw: self.joint_states.append((time.time_ns(), raw)),
+                                 STATE_QOS, raw=True)
 
     def _on_command(self, msg: JointTrajectory) -> None:
         arrival, stamp = time.time_ns(), _stamp_ns(msg.header)
@@ -98,24 +107,22 @@ class Probe:
                       None)
         self.joint_command.append((arrival, stamp, moving))
 
-    def _on_state(self, msg: JointState) -> None:
-        arrival, speed = time.time_ns(), max(map(abs, msg.velocity), default=0.0)
-        self.joint_states.append((arrival, _stamp_ns(msg.header), speed))
-        if speed > MOVING_SPEED:
-            self.last_moving_ns = arrival
+    def first_motion(self, start_ns: int) -> tuple[int, int] | None:
+        """(arrival, stamp) of the first joint_states sample stamped at or after ``start_ns``
+        (a motion's first sample, at rest) whose speed exceeds MOVING_SPEED; None if none."""
+        arrivals = [arrival for arrival, _ in self.joint_states]
+        for arrival, raw in self.joint_states[bisect.bisect_left(arrivals, start_ns):]:
+            state = deserialize_message(raw, JointState)
+            if (_stamp_ns(state.header) >= start_ns
+                    and max(map(abs, state.velocity), default=0.0) > MOVING_SPEED):
+                return arrival, _stamp_ns(state.header)
+        return None
 
-    def resting(self) -> bool:
-        return bool(self.joint_states) and self.joint_states[-1][2] < REST_SPEED
 
-    def moved_since(self, t_ns: int) -> bool:
-        return self.last_moving_ns > t_ns
-
-
-def _first_after(samples: list[tuple], times_ns: list[int]) -> list[tuple | None]:
-    """For each time, the first sample (in arrival order) that arrived after it, or None."""
-    arrivals = np.array([s[0] for s in samples], dtype=np.int64)
-    indices = np.searchsorted(arrivals, np.array(times_ns, dtype=np.int64), side='right')
-    return [samples[i] if i < len(samples) else None for i in indices]
+def _first_after(samples: list[tuple], time_ns: int) -> tuple | None:
+    """The first sample (in arrival order) that arrived after ``time_ns``, or None."""
+    index = bisect.bisect_right([s[0] for s in samples], time_ns)
+    return samples[index] if index < len(samples) else None
 
 
 def _arrivals_by_stamp(samples: list[tuple]) -> dict[int, int]:
@@ -156,10 +163,10 @@ def _counters(client: SuiteClient) -> dict[str, int]:
 
 
 class SetpointLoop:
-    """Sends setpoints one after another (each once the machine rests) and times them."""
+    """Sends setpoints one after another (each once the last motion is over) and times them."""
 
-    def __init__(self, client: SuiteClient, probe: Probe) -> None:
-        self.client, self.probe = client, probe
+    def __init__(self, client: SuiteClient) -> None:
+        self.client = client
         self.publisher = client.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
         wait_until(lambda: self.publisher.get_subscription_count() > 0, 30.0, 'the setpoint subscriber')
         cube = MACHINE.workspace
@@ -168,11 +175,10 @@ class SetpointLoop:
         self.low, self.high = middle - half, middle + half
 
     def send(self) -> tuple[int, bool]:
-        """One setpoint; (publish time ns, whether its motion started and ended in time)."""
-        try:
-            wait_until(self.probe.resting, SETPOINT_TIMEOUT_S, 'the machine to rest')
-        except AssertionError:
-            return time.time_ns(), False
+        """One setpoint; (publish time ns, whether the trajectory node went from moving to idle
+        in time: its motion is over once its last sample is due)."""
+        statuses = self.client.status['trajectory']
+        statuses.clear()
         message = PointStamped()
         message.header.frame_id = MACHINE.frame_id
         message.header.stamp = self.client.node.get_clock().now().to_msg()
@@ -180,10 +186,13 @@ class SetpointLoop:
                                                              self.rng.uniform(self.low, self.high, 3))
         sent = time.time_ns()
         self.publisher.publish(message)
+
+        def over(messages: list[DiagnosticStatus]) -> bool:
+            states = [status_value(m, 'state') for m in messages]
+            return 'moving' in states and states[-1] == 'idle' and states.index('moving') < len(states) - 1
         try:
-            wait_until(lambda: self.probe.moved_since(sent) and self.probe.resting(),
-                       SETPOINT_TIMEOUT_S, 'the setpoint motion', period=0.005)
-        except AssertionError:
+            statuses.wait_for(over, SETPOINT_TIMEOUT_S, 'the setpoint motion')
+        except SuiteError:
             return sent, False
         return sent, True
 
@@ -203,24 +212,28 @@ def recover(client: SuiteClient, window: Window) -> None:
 
 
 def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> None:
-    """Per setpoint: the first chunk of each stream after it, and the first motion."""
+    """Per setpoint: its first cartesian_reference chunk (the first to arrive after it), the
+    same stamp downstream, the first moving sample planned and the first motion measured
+    (stamped at or after that chunk's start: the servo may still settle the previous motion
+    when the next setpoint is sent)."""
     ms = 1e-6
-    firsts = zip(sent_ns, _first_after(probe.cartesian, sent_ns),
-                 _first_after(probe.joint_reference, sent_ns),
-                 _first_after(probe.joint_command, sent_ns),
-                 _first_after([c for c in probe.joint_command if c[2] is not None], sent_ns),
-                 _first_after([s for s in probe.joint_states if s[2] > MOVING_SPEED], sent_ns))
-    for t0, cartesian, joint, command, moving_command, moving_state in firsts:
-        if None in (cartesian, joint, command, moving_command, moving_state):
+    joint = _arrivals_by_stamp(probe.joint_reference)
+    commands = {stamp: (arrival, moving) for arrival, stamp, moving in reversed(probe.joint_command)}
+    for t0 in sent_ns:
+        cartesian = _first_after(probe.cartesian, t0)
+        motion = None if cartesian is None else probe.first_motion(cartesian[1])
+        if motion is None or cartesian[1] not in joint or cartesian[1] not in commands:
             window.lost_setpoints += 1
             continue
-        window.add('setpoint -> cartesian_reference received', [(cartesian[0] - t0) * ms])
-        window.add('setpoint -> joint_reference received', [(joint[0] - t0) * ms])
-        window.add('setpoint -> joint_command received', [(command[0] - t0) * ms])
-        window.add('setpoint -> first moving joint_command sample (planned time)',
-                   [(moving_command[2] - t0) * ms])
-        window.add('setpoint -> first moving joint_states sample (stamp)', [(moving_state[1] - t0) * ms])
-        window.add('setpoint -> first moving joint_states sample (received)', [(moving_state[0] - t0) * ms])
+        stamp = cartesian[1]
+        moving = next((m for arrival, s, m in probe.joint_command if s >= stamp and m is not None), None)
+        window.add('setpoint -> its first cartesian_reference chunk received', [(cartesian[0] - t0) * ms])
+        window.add('setpoint -> that chunk as joint_reference received', [(joint[stamp] - t0) * ms])
+        window.add('setpoint -> that chunk as joint_command received', [(commands[stamp][0] - t0) * ms])
+        if moving is not None:
+            window.add('setpoint -> first moving joint_command sample (planned time)', [(moving - t0) * ms])
+        window.add('setpoint -> first moving joint_states sample (stamp)', [(motion[1] - t0) * ms])
+        window.add('setpoint -> first moving joint_states sample (received)', [(motion[0] - t0) * ms])
 
 
 def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
@@ -234,8 +247,9 @@ def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
     window.add('guard hop: joint_command - joint_reference (same stamp)',
                [(command[s] - a) * ms for s, a in joint.items() if s in command])
     window.add('driver margin: joint_command stamp - its arrival', [(s - a) * ms for s, a in command.items()])
-    window.add('driver publication: joint_states arrival - stamp',
-               [(a - s) * ms for a, s, _ in probe.joint_states if a > since_ns])
+    window.add('driver publication: joint_states arrival - stamp (every 50th)',
+               [(arrival - _stamp_ns(deserialize_message(raw, JointState).header)) * ms
+                for arrival, raw in probe.joint_states[::50] if arrival > since_ns])
 
 
 def measure(label: str, suite: Suite, client: SuiteClient, probe: Probe, loop: SetpointLoop,
@@ -307,7 +321,7 @@ def run(window_s: float) -> list[Window]:
         probe.attach(client)
         client.wait_for_nodes(suite.names(), 60.0, suite.dead)
         client.enable_and_home(120.0)
-        loop = SetpointLoop(client, probe)
+        loop = SetpointLoop(client)
         for _ in range(WARM_UP_SETPOINTS):
             loop.send()
         windows = [measure('unloaded', suite, client, probe, loop, floor_unloaded, window_s, {})]
@@ -379,7 +393,8 @@ def main(window_s: float = WINDOW_S) -> str:
         '## Pipeline, whole suite (bench/bench_pipeline.py)', machine_line(),
         f'The five nodes as separate processes (default config, recorder on), {window_s:g} s per '
         'condition of a loop of setpoints (random targets in the middle 40 % of the workspace '
-        'cube, the next one as soon as the machine rests), then the same with a second process '
+        'cube, the next one as soon as the trajectory node reports the motion over), then the '
+        'same with a second process '
         'busy-looping on one core. One subscriber process (the benchmark) times every stream on '
         'the system clock. The machine has 2 cores shared with other engineers running tests '
         '(see the load average), so the "unloaded" column is not idle either. Floor: a bare '
@@ -389,7 +404,8 @@ def main(window_s: float = WINDOW_S) -> str:
         'rest within the time-out is counted as lost; the benchmark then resets a halted guard '
         '(or resets and re-homes a driver out of operation), counts that, and carries on.',
         'The setpoint rows measure from the setpoint\'s publication. The first moving sample is '
-        'planned trajectory.replan_delay (80 ms) after the command by design (the lead that '
+        f'planned trajectory.replan_delay ({REPLAN_DELAY_MS:g} ms) after the command by design '
+        '(the lead that '
         'absorbs stalls), so the actuator starts then; the "received" rows are the pipeline '
         'itself. Hops are matched by chunk stamp over every chunk of the window; the driver '
         'margin is how long before it is due a joint_command chunk arrives (below 0 = late).',
