@@ -20,12 +20,15 @@ class ChildProcess:
     """One executable from this environment's bin/ running as its own process (and session)."""
 
     def __init__(self, executable: str, arguments: Sequence[str], env: Mapping[str, str],
-                 log_path: Path | None = None, name: str | None = None) -> None:
+                 log_path: Path | None = None, name: str | None = None,
+                 prefix: Sequence[str] = ()) -> None:
+        """``prefix`` runs the executable through another command (e.g. ``ip netns exec NS``)
+        that must exec it, so that the process group stays the node's."""
         self.name = name or executable
         self.log_path = log_path
         self._log: IO[bytes] | None = open(log_path, 'wb') if log_path is not None else None
         self.process = subprocess.Popen(
-            [str(BIN_DIR / executable), *arguments], env=dict(env),
+            [*prefix, str(BIN_DIR / executable), *arguments], env=dict(env),
             stdout=self._log if self._log else subprocess.DEVNULL, stderr=subprocess.STDOUT,
             start_new_session=True)
 

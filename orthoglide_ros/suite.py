@@ -67,6 +67,9 @@ class Suite:
     record: bool = True
     env: Mapping[str, str] = field(default_factory=lambda: dict(os.environ))
     ros_args: Sequence[str] = ()
+    # node name -> a command the node's executable is run through (e.g. another network
+    # namespace); None runs every node directly.
+    command_prefix: Callable[[str], Sequence[str]] | None = None
     processes: dict[str, ChildProcess] = field(default_factory=dict)
 
     def arguments(self, node: str) -> list[str]:
@@ -88,8 +91,9 @@ class Suite:
                 continue
             if name in self.processes and self.processes[name].alive():
                 continue
+            prefix = self.command_prefix(name) if self.command_prefix is not None else ()
             self.processes[name] = ChildProcess(executable, self.arguments(name), env,
-                                                self.log_dir / f'{name}.log', name)
+                                                self.log_dir / f'{name}.log', name, prefix)
 
     def names(self) -> list[str]:
         return [name for _, name in SUITE if name in self.processes]
