@@ -80,7 +80,7 @@
       compression_level: 1         # zstd
       queue_size: 100000           # messages
       subscription_depth: 1000     # messages, per topic
-      niceness: 5                  # below the motion nodes (a setpoint flood saturated the machine)
+      niceness: 0                  # added to the nice value (5 delayed its log times by seconds under load: the checker then saw late chunks)
       discovery_period: 0.2        # s
     replay:
       bag: ''                      # required

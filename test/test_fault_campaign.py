@@ -1,6 +1,6 @@
 """Fault campaign on the whole suite as real processes: kill -9 of each node mid-move, a
-setpoint flood, garbage on every input topic (hypothesis), a second commander on
-joint_command, and the demo job with the driver on a second "host" (network namespace).
+setpoint flood, garbage on every input topic (hypothesis) and a second commander on
+joint_command. The two-host run is test/test_two_hosts.py (its own suite, after this one is down).
 
 One suite per module (homing takes ~11 s); every test leaves it in operation (reset) for the
 next. Bags that are truncated, empty or not MCAP are covered by
@@ -9,7 +9,6 @@ test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import time
@@ -29,7 +28,6 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
 from orthoglide_ros.machine import JOINT_NAMES
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.process import BIN_DIR
-from support.netns import TwoHosts
 from support.running_suite import (A_MAX, FRAME, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX,
                                    SOFT_MIN, TIMEOUT, V_MAX, VALUES, RunningSuite,
                                    command_violations, measured_motion, stamp_s)
@@ -316,29 +314,3 @@ def test_second_commander_is_refused(running: RunningSuite) -> None:
     running.reset()
     running.move_to(np.array([0.01, 0.0, 0.0]))
 
-
-# --- two hosts --------------------------------------------------------------------------------
-TWO_HOST_JOB = Path(__file__).resolve().parent / 'support' / 'two_host_job.py'
-
-
-@pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root')
-def test_two_hosts_demo_job_with_the_driver_across_udp(tmp_path: Path) -> None:
-    """The driver in one network namespace, the rest of the suite and the job client in the
-    other, DDS over UDP across a veth pair: the demo job arrives, every node exits 0, and the
-    checker passes on the bag."""
-    bag = tmp_path / 'two_hosts.mcap'
-    with TwoHosts() as hosts:
-        profile_a = hosts.dds_profile(hosts.host_a, tmp_path / 'host_a.xml')
-        profile_b = hosts.dds_profile(hosts.host_b, tmp_path / 'host_b.xml')
-        job = subprocess.run(
-            hosts.command(hosts.host_a, [sys.executable, str(TWO_HOST_JOB), hosts.host_b, str(bag),
-                                         str(tmp_path / 'logs'), str(profile_a), str(profile_b)]),
-            capture_output=True, text=True, timeout=400)
-    logs = {path.name: path.read_text() for path in (tmp_path / 'logs').glob('*.log')}
-    assert job.returncode == 0, job.stdout + job.stderr[-3000:] + logs.get('driver.log', '')[-2000:]
-    assert job.stdout.count('arrived') == 5, job.stdout
-    for name, text in logs.items():
-        assert 'Traceback' not in text, f'{name}:\n{text[-3000:]}'
-    checked = subprocess.run([str(BIN_DIR / 'orthoglide'), 'check', str(bag)],
-                             capture_output=True, text=True, timeout=300)
-    assert checked.returncode == 0, checked.stdout + checked.stderr

@@ -47,6 +47,7 @@ NODES = ('recorder', 'driver', 'guard', 'kinematics', 'trajectory')
 # Polls of the measured state: often enough for the tests, rare enough not to load the machine
 # the suite runs on (each poll decodes joint_states in Python).
 POLL_PERIOD = 0.05
+GHOST_SETTLE_S = 2.0     # s after a killed node left this client's graph
 
 
 def values(status: Any) -> dict[str, str]:
@@ -204,6 +205,10 @@ class RunningSuite:
         wait_until(lambda: node not in {name for name, _ in
                                         self.client.node.get_node_names_and_namespaces()},
                    STARTUP_TIMEOUT, f'the killed {node} to leave the graph')
+        # Each peer drops the dead participant on its own lease timer (announcements come every
+        # second): let them all, before a new one may take the same ports. Suspected, not
+        # proven: a restarted guard or kinematics that received nothing for 60 s (2 of ~11 runs).
+        time.sleep(GHOST_SETTLE_S)
         self.suite.start(only=[node])
         self.client.wait_for_nodes([node], STARTUP_TIMEOUT, self.suite.dead)
         if status is not None:
