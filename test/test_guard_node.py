@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticStatus
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -15,12 +16,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from orthoglide_ros.guard import ActuatorLimits, GuardLimits, check_actuator_samples
 from orthoglide_ros.machine import MachineDescription, load_parameters
-from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATUS_QOS
+from orthoglide_ros.nodes.common import COMMAND_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_msg, time_to_ns
 from orthoglide_ros.stopping import at_rest
 from support.pipeline import prime, status_values
 from support.ros import wait_until
 from support.streams import PERIOD, PERIOD_NS, joint_walk, rest_chunk
+
+SCALES_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=1000)
 
 VALUES = load_parameters()
 MACHINE = MachineDescription.from_parameters(VALUES)
@@ -38,7 +42,9 @@ class Guard:
         self.process = launcher.start('guard_node')
         self.client = client
         self.commands = client.subscribe(JointTrajectory, 'joint_command', COMMAND_QOS)
-        self.scales = client.subscribe(Float64, 'speed_scale', INPUT_QOS)
+        # Deep: the guard (SCHED_FIFO) answers a burst of chunks with a burst of scales faster
+        # than this client takes them; keep-last 10 dropped the first ones.
+        self.scales = client.subscribe(Float64, 'speed_scale', SCALES_QOS)
         self.statuses = client.subscribe(DiagnosticStatus, 'guard_status', STATUS_QOS)
         self.references = client.publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         client.wait_for_subscribers(self.references)
