@@ -20,6 +20,7 @@ from orthoglide_ros.machine import JOINT_NAMES, load_machine
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import joint_chunk_to_msg, s_to_duration
 from support.moves import plan_move
+from support.pipeline import newest_status_where, status_values
 from support.ros import Inbox, Launcher, RosClient, wait_until
 
 MACHINE = load_machine()
@@ -28,10 +29,6 @@ HOME = np.full(3, L)
 SOFT_MAX = MACHINE.workspace.actuator_max + 0.002        # driver.soft_limit_margin
 STREAMER = Path(__file__).resolve().parent / 'support' / 'command_streamer.py'
 TIMEOUT = 30.0
-
-
-def values(status: DiagnosticStatus) -> dict[str, str]:
-    return {pair.key: pair.value for pair in status.values}
 
 
 class Driver:
@@ -57,15 +54,10 @@ class Driver:
         return self._commands
 
     def wait_status(self, predicate: Any, what: str, timeout: float = TIMEOUT) -> dict[str, str]:
-        def check(messages: list[DiagnosticStatus]) -> dict[str, str] | None:
-            for message in reversed(messages):
-                if predicate(values(message)):
-                    return values(message)
-            return None
         try:
-            return self.status.wait_for(check, timeout, what)
+            return self.status.wait_for(newest_status_where(predicate), timeout, what)
         except AssertionError:
-            raise AssertionError(f'{what}; last status {values(self.status.messages[-1])}; '
+            raise AssertionError(f'{what}; last status {status_values(self.status.messages[-1])}; '
                                  f'driver log:\n{self.process.output()[-3000:]}') from None
 
     def position(self) -> np.ndarray:

@@ -27,6 +27,7 @@ from orthoglide_ros.machine import JOINT_NAMES, load_machine, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.paths import default_config_path
 from orthoglide_ros.suite import Suite, SuiteClient, SuiteError
+from support.pipeline import newest_status_where, status_values
 from support.ros import DomainLease, wait_until
 
 MACHINE = load_machine()
@@ -48,10 +49,6 @@ NODES = ('recorder', 'driver', 'guard', 'kinematics', 'trajectory')
 # the suite runs on (each poll decodes joint_states in Python).
 POLL_PERIOD = 0.05
 GHOST_SETTLE_S = 2.0     # s after a killed node left this client's graph
-
-
-def values(status: Any) -> dict[str, str]:
-    return {pair.key: pair.value for pair in status.values}
 
 
 class RunningSuite:
@@ -101,22 +98,17 @@ class RunningSuite:
     # --- observing ----------------------------------------------------------------------------
     def status(self, node: str, timeout: float = TIMEOUT) -> dict[str, str]:
         """The newest status of ``node`` as a dict."""
-        return values(self.client.status[node].latest(timeout, f'{node}_status'))
+        return status_values(self.client.status[node].latest(timeout, f'{node}_status'))
 
     def wait_status(self, node: str, predicate: Callable[[dict[str, str]], bool], what: str,
                     timeout: float = TIMEOUT) -> dict[str, str]:
         """The first status of ``node`` (newest first among those kept) that satisfies ``predicate``."""
-        def check(messages: list[Any]) -> dict[str, str] | None:
-            for message in reversed(messages):
-                if predicate(values(message)):
-                    return values(message)
-            return None
         try:
-            return self.client.status[node].wait_for(check, timeout, what)
+            return self.client.status[node].wait_for(newest_status_where(predicate), timeout, what)
         except SuiteError as error:
             newest = self.client.status[node].newest()
             raise AssertionError(f'{error}; newest {node}_status: '
-                                 f'{values(newest) if newest else None}') from None
+                                 f'{status_values(newest) if newest else None}') from None
 
     def measured(self, newest: int | None = None, step: int = 1) -> list[JointState]:
         """The joint_states received (the ``newest`` ones only, if given; every ``step``-th
