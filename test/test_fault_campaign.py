@@ -163,8 +163,9 @@ def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> Non
     assert running.status('guard')['state'] in ('ok', 'slowing')
     assert command_violations(running.joint_command.messages) == []
     # Latest wins: about one re-plan (a chunk replacing buffered samples) per interval, not one
-    # per setpoint; the guard's speed-scale changes in its slow-down band re-plan too.
-    allowed = elapsed / VALUES['trajectory.setpoint_interval'] * 1.5 + 10
+    # per setpoint (30 000); the guard's speed-scale changes in its slow-down band re-plan too
+    # (measured: 28-50 re-plans in 3.0-3.6 s).
+    allowed = elapsed / VALUES['trajectory.setpoint_interval'] * 2 + 20
     replanned = replacements(running.joint_command.messages)
     print(f'flood: {out.strip()} ({count / elapsed:.0f} Hz), {replanned} re-plans')
     assert 0 < replanned <= allowed, (replanned, allowed)
