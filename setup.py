@@ -43,12 +43,13 @@ setup(
     entry_points={
         'console_scripts': [
             'orthoglide = orthoglide_ros.cli:main',
-            'driver_node = orthoglide_ros.nodes.driver:main',
-            'recorder_node = orthoglide_ros.nodes.recorder:main',
-            'replay_node = orthoglide_ros.nodes.replay:main',
-            'trajectory_node = orthoglide_ros.nodes.trajectory:main',
-            'ik_node = orthoglide_ros.nodes.kinematics:main',
-            'guard_node = orthoglide_ros.nodes.guard:main',
+            'driver_node = orthoglide_ros.nodes.driver_node:main',
+            'recorder_node = orthoglide_ros.nodes.recorder_node:main',
+            'replay_node = orthoglide_ros.nodes.replay_node:main',
+            'trajectory_node = orthoglide_ros.nodes.trajectory_node:main',
+            'kinematics_node = orthoglide_ros.nodes.kinematics_node:main',
+            'ik_node = orthoglide_ros.nodes.kinematics_node:main',   # the old name, kept for users
+            'guard_node = orthoglide_ros.nodes.guard_node:main',
         ],
     },
 )

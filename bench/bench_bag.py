@@ -117,8 +117,8 @@ def checker_benchmark() -> tuple[list[list[object]], str]:
     from rosbags.rosbag2.storage_mcap import McapReader
 
     from orthoglide_ros.bag import BagReader
-    from orthoglide_ros.checker import check_run
-    from orthoglide_ros.run_data import load_run
+    from orthoglide_ros.analysis.checker import check_run
+    from orthoglide_ros.analysis.run_data import load_run
     from support.synthetic import STORE, RunSpec, write_run
 
     directory = Path(tempfile.mkdtemp(prefix='bench_check_'))

@@ -18,8 +18,8 @@ from typing import Callable
 import numpy as np
 
 from bench.report import machine_line, table
-from orthoglide_ros.drive import Drive
-from orthoglide_ros.machine import load_machine, load_parameters
+from orthoglide_ros.drive.drive import Drive
+from orthoglide_ros.core.machine import load_machine, load_parameters
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
@@ -128,7 +128,7 @@ def baseline_publisher() -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from orthoglide_ros.machine import JOINT_NAMES
+    from orthoglide_ros.core.machine import JOINT_NAMES
     from orthoglide_ros.nodes.common import STATE_QOS
 
     rclpy.init(args=sys.argv)

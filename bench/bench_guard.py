@@ -23,11 +23,11 @@ import numpy as np
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from bench.report import machine_line, table
-from orthoglide_ros.chunk import TrajectoryChunk
-from orthoglide_ros.guard import ActuatorLimits, GuardLimits
-from orthoglide_ros.guard_monitor import GuardMonitor, MonitorSettings
-from orthoglide_ros.joint_space import joint_chunk
-from orthoglide_ros.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits
+from orthoglide_ros.safety.monitor import GuardMonitor, MonitorSettings
+from orthoglide_ros.mapping.joint_space import joint_chunk
+from orthoglide_ros.core.machine import MachineDescription, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_chunk_to_msg
 

@@ -13,8 +13,8 @@ import numpy as np
 from scipy.optimize import root
 
 from bench.report import machine_line, table
-from orthoglide_ros.kinematics import conditioning, forward_kinematics, inverse_kinematics
-from orthoglide_ros.workspace import design_workspace
+from orthoglide_ros.core.kinematics import conditioning, forward_kinematics, inverse_kinematics
+from orthoglide_ros.core.workspace import design_workspace
 
 L = 0.31025
 POINTS = 1_000_000

@@ -1,7 +1,7 @@
 """The whole suite as separate processes: latency from a setpoint to motion, per hop, late
 samples at the driver, CPU per node, unloaded and with a busy-loop process on one core.
 
-The suite (orthoglide_ros.suite: trajectory, kinematics, guard, driver and recorder, default
+The suite (orthoglide_ros.tools.suite: trajectory, kinematics, guard, driver and recorder, default
 config/orthoglide.yaml) runs on an isolated domain; this process is its only client and the one
 subscriber that times every stream. For WINDOW_S it sends a loop of setpoints (random targets
 in the middle 40 % of the workspace cube; the next one as soon as trajectory_status goes from
@@ -49,11 +49,11 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from bench.bench_driver import _cpu_seconds
 from bench.bench_guard import RELAY, round_trips
 from bench.report import machine_line, table
-from orthoglide_ros.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
-from orthoglide_ros.paths import default_config_path
-from orthoglide_ros.process import ChildProcess
-from orthoglide_ros.suite import SHUTDOWN_ORDER, Suite, SuiteClient, SuiteError, status_value
+from orthoglide_ros.core.paths import default_config_path
+from orthoglide_ros.tools.process import ChildProcess
+from orthoglide_ros.tools.suite import SHUTDOWN_ORDER, Suite, SuiteClient, SuiteError, status_value
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 from support.ros import DomainLease, wait_until  # noqa: E402

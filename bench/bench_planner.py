@@ -2,7 +2,7 @@
 ratios, planning latency, Ruckig calculation time and path throughput.
 
 On a fixed set of random rest-to-rest moves in the workspace cube:
-- ours: :class:`orthoglide_ros.planner.Planner` (per-move limits from the Jacobian along the
+- ours: :class:`orthoglide_ros.motion.planner.Planner` (per-move limits from the Jacobian along the
   line, sampled check in actuator space, time-scaling to the tightest sample);
 - naive: one Ruckig move along the same line with Cartesian limits derated by the workspace's
   worst velocity amplification (v, a, j = actuator limits x worst psi_min), the usual fixed
@@ -22,11 +22,11 @@ import toppra.constraint
 from ruckig import InputParameter, Ruckig, Trajectory
 
 from bench.report import machine_line, table
-from orthoglide_ros.guard import GuardLimits
-from orthoglide_ros.kinematics import actuator_derivatives, inverse_kinematics
-from orthoglide_ros.machine import MachineDescription, load_machine, load_parameters
+from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
+from orthoglide_ros.core.machine import MachineDescription, load_machine, load_parameters
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg
-from orthoglide_ros.planner import Planner, PlannerSettings
+from orthoglide_ros.motion.planner import Planner, PlannerSettings
 
 MOVES = 200
 SEED = 20261213

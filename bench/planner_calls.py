@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from orthoglide_ros.guard import GuardLimits
-from orthoglide_ros.jobs import pocket_job
-from orthoglide_ros.machine import load_machine, load_parameters
-from orthoglide_ros.planner import Planner, PlannerSettings
+from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.tools.jobs import pocket_job
+from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.motion.planner import Planner, PlannerSettings
 
 
 @dataclass

@@ -16,7 +16,7 @@ from launch_ros.substitutions import FindPackageShare
 NODES = (
     ('driver_node', 'driver'),
     ('guard_node', 'guard'),
-    ('ik_node', 'kinematics'),
+    ('kinematics_node', 'kinematics'),
     ('trajectory_node', 'trajectory'),
     ('recorder_node', 'recorder'),
 )

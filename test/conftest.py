@@ -1,4 +1,6 @@
-"""Shared fixtures: an isolated DDS domain, a process launcher and the test's own ROS client."""
+"""Shared fixtures (an isolated DDS domain, a process launcher, the test's own ROS client) and the
+test layers: every test is marked after its folder, ``unit`` (pure, no DDS), ``node`` (one node
+as a process) or ``system`` (the whole suite), so ``./run test -m unit`` is the edit loop."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,6 +9,18 @@ from typing import Iterator
 import pytest
 
 from support.ros import DomainLease, Launcher, RosClient
+
+
+LAYERS = ('unit', 'node', 'system')
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Marks each test with the layer its folder names (test/unit, test/node, test/system)."""
+    for item in items:
+        layer = Path(str(item.fspath)).parent.name
+        if layer not in LAYERS:
+            raise pytest.UsageError(f'{item.nodeid}: a test belongs in test/unit, test/node or test/system')
+        item.add_marker(getattr(pytest.mark, layer))
 
 
 @pytest.fixture

@@ -5,10 +5,12 @@ Split like the ``rosbags`` package: :mod:`.errors` (one exception per failure),
 (the MCAP record layer), :mod:`.writer`, :mod:`.reader` and :mod:`.cdr` (decoding the suite's
 message types). docs/bags.md describes the file layout and its guarantees.
 """
-from .errors import (BagError, CorruptBagError, DecodeError, DefinitionNotFoundError, EmptyBagError,
-                     NotMcapError, TruncatedBagError, UnknownSchemaError)
-from .reader import BagInfo, BagReader, Channel, Message
-from .writer import BagWriter, ChannelInfo
+from orthoglide_ros.bag.errors import (
+    BagError, CorruptBagError, DecodeError, DefinitionNotFoundError, EmptyBagError, NotMcapError,
+    TruncatedBagError, UnknownSchemaError,
+)
+from orthoglide_ros.bag.reader import BagInfo, BagReader, Channel, Message
+from orthoglide_ros.bag.writer import BagWriter, ChannelInfo
 
 __all__ = ['BagError', 'BagInfo', 'BagReader', 'BagWriter', 'Channel', 'ChannelInfo',
            'CorruptBagError', 'DecodeError', 'DefinitionNotFoundError', 'EmptyBagError', 'Message',

@@ -5,15 +5,15 @@ depends on (depth first, each once, dependencies of one file in sorted order), b
 ``=`` characters, a line ``MSG: <package>/<Type>`` and that type's .msg text. Readers such as
 Foxglove and ``rosbags`` parse exactly this. The .msg files are the installed ones,
 ``<prefix>/share/<package>/msg/<Type>.msg`` (found through the ament index, see
-:func:`orthoglide_ros.paths.package_share_directory`).
+:func:`orthoglide_ros.core.paths.package_share_directory`).
 """
 from __future__ import annotations
 
 import re
 from functools import lru_cache
 
-from ..paths import package_share_directory
-from .errors import DefinitionNotFoundError
+from orthoglide_ros.core.paths import package_share_directory
+from orthoglide_ros.bag.errors import DefinitionNotFoundError
 
 SEPARATOR = '=' * 80 + '\n'
 

@@ -4,7 +4,7 @@ The command line turns every :class:`BagError` into exit code 2 with its one-lin
 """
 from __future__ import annotations
 
-from ..errors import OrthoglideError
+from orthoglide_ros.core.errors import OrthoglideError
 
 
 class BagError(OrthoglideError):

@@ -23,10 +23,14 @@ from typing import BinaryIO, Callable, Collection, Iterator
 
 import zstandard
 
-from .errors import CorruptBagError, EmptyBagError, NotMcapError, TruncatedBagError, UnknownSchemaError
-from .qos import QosProfile, parse_offered_qos
-from .records import (CHUNK_FIELDS, FOOTER_SIZE, MAGIC, MESSAGE_FIELDS, PROFILE, RECORD_PREFIX, Op,
-                      read_string, read_string_map)
+from orthoglide_ros.bag.errors import (
+    CorruptBagError, EmptyBagError, NotMcapError, TruncatedBagError, UnknownSchemaError,
+)
+from orthoglide_ros.bag.qos import QosProfile, parse_offered_qos
+from orthoglide_ros.bag.records import (
+    CHUNK_FIELDS, FOOTER_SIZE, MAGIC, MESSAGE_FIELDS, PROFILE, RECORD_PREFIX, Op, read_string,
+    read_string_map,
+)
 
 
 @dataclass(frozen=True)

@@ -30,10 +30,12 @@ from typing import Mapping
 import yaml
 import zstandard
 
-from .errors import BagError
-from .qos import QosProfile, offered_qos_yaml
-from .records import (CHUNK_FIELDS, COMPRESSION, MAGIC, MESSAGE_ENCODING, MESSAGE_PREFIX, PROFILE,
-                      SCHEMA_ENCODING, Op, record, string, string_map)
+from orthoglide_ros.bag.errors import BagError
+from orthoglide_ros.bag.qos import QosProfile, offered_qos_yaml
+from orthoglide_ros.bag.records import (
+    CHUNK_FIELDS, COMPRESSION, MAGIC, MESSAGE_ENCODING, MESSAGE_PREFIX, PROFILE, SCHEMA_ENCODING,
+    Op, record, string, string_map,
+)
 
 ROSBAG2_METADATA_VERSION = 9        # Jazzy
 ROS_DISTRO = 'jazzy'

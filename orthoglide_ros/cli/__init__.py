@@ -11,9 +11,9 @@ import json
 import sys
 from typing import Any, Callable, NoReturn, Sequence
 
-from ..errors import OrthoglideError
-from ..machine import MachineDescription, load_machine
-from ..paths import ensure_ament_prefix_path
+from orthoglide_ros.core.errors import OrthoglideError
+from orthoglide_ros.core.machine import MachineDescription, load_machine
+from orthoglide_ros.core.paths import ensure_ament_prefix_path
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -57,7 +57,7 @@ def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import bag, kinematics, suite  # one module per group of subcommands
+    from orthoglide_ros.cli import bag, kinematics, suite  # one module per group of subcommands
     parser = _Parser(prog='orthoglide', description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                        parser_class=_Parser)

@@ -1,6 +1,6 @@
 """``python -m orthoglide_ros.cli`` runs the ``orthoglide`` command line."""
 import sys
 
-from . import main
+from orthoglide_ros.cli import main
 
 sys.exit(main())

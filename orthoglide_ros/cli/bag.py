@@ -6,8 +6,8 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from ..machine import read_parameter_file
-from . import EXIT_CHECK_FAILED, EXIT_OK, emit
+from orthoglide_ros.core.machine import read_parameter_file
+from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit
 
 _PROGRESS_MIN_BYTES = 8 << 20   # bags smaller than this check too fast for a bar to matter
 
@@ -44,9 +44,9 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from ..bag import BagReader
-    from ..checker import check_run
-    from ..run_data import load_run
+    from orthoglide_ros.bag import BagReader
+    from orthoglide_ros.analysis.checker import check_run
+    from orthoglide_ros.analysis.run_data import load_run
     path = Path(args.bag)
     with BagReader(path) as reader:
         show = sys.stderr.isatty() and reader.info.size >= _PROGRESS_MIN_BYTES
@@ -55,7 +55,7 @@ def _check(args: argparse.Namespace) -> int:
     report = check_run(run)
     data = report.to_json()
     if args.report is not None:
-        from ..report import write_report   # matplotlib only when asked for
+        from orthoglide_ros.analysis.report import write_report   # matplotlib only when asked for
         data['report'] = [str(p) for p in write_report(report, Path(args.report))]
     text = report.table() + (f'\nreport   {data["report"][0]}' if 'report' in data else '')
     emit(args, data, text)
@@ -89,10 +89,10 @@ def replay_arguments(args: argparse.Namespace) -> list[str]:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from ..bag import BagReader
+    from orthoglide_ros.bag import BagReader
     with BagReader(args.bag):   # a bad bag is refused here, with exit code 2
         pass
-    from ..nodes.replay import main as replay_main   # rclpy only when replaying
+    from orthoglide_ros.nodes.replay_node import main as replay_main   # rclpy only when replaying
     return replay_main(replay_arguments(args))
 
 

@@ -8,10 +8,10 @@ from typing import Callable
 
 import numpy as np
 
-from ..guard import GuardLimits
-from ..kinematics import conditioning, forward_kinematics, inverse_kinematics
-from ..machine import MachineDescription
-from . import Handler, emit, machine_from_args
+from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.core.kinematics import conditioning, forward_kinematics, inverse_kinematics
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.cli import Handler, emit, machine_from_args
 
 
 def _finite(text: str) -> float:
@@ -92,7 +92,7 @@ def _workspace(args: argparse.Namespace) -> int:
         'plots': [],
     }
     if args.plot is not None:
-        from ..plots import plot_workspace  # matplotlib only when asked for
+        from orthoglide_ros.analysis.plots import plot_workspace  # matplotlib only when asked for
         limits = GuardLimits.from_parameters(machine, machine.parameters)
         data['plots'] = [str(p) for p in plot_workspace(machine, limits, Path(args.plot))]
     text = '\n'.join([

@@ -2,7 +2,7 @@
 
 Both start the five nodes as separate processes with the same parameter file, wait until they
 are up, enable and home the driver; ``demo`` then runs the pocket job of
-:mod:`orthoglide_ros.jobs` through the suite, records it, and checks the bag offline.
+:mod:`orthoglide_ros.tools.jobs` through the suite, records it, and checks the bag offline.
 """
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..machine import MachineDescription
-from ..paths import default_config_path
-from . import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.paths import default_config_path
+from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
 
 STARTUP_TIMEOUT_S = 60.0
 
@@ -35,7 +35,7 @@ def _ros_args(args: argparse.Namespace) -> list[str]:
 
 def _start(args: argparse.Namespace, bag: Path | None, record: bool, log_dir: Path):
     """Start the suite and bring it to operation; returns (suite, client)."""
-    from ..suite import Suite, SuiteClient
+    from orthoglide_ros.tools.suite import Suite, SuiteClient
     suite = Suite(log_dir=log_dir, config=Path(args.config) if args.config else default_config_path(),
                   bag=bag, record=record, ros_args=_ros_args(args))
     suite.start()
@@ -86,11 +86,11 @@ def _bringup(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ..bag import BagReader
-    from ..checker import check_run
-    from ..jobs import pocket_job
-    from ..report import write_report
-    from ..run_data import load_run
+    from orthoglide_ros.bag import BagReader
+    from orthoglide_ros.analysis.checker import check_run
+    from orthoglide_ros.tools.jobs import pocket_job
+    from orthoglide_ros.analysis.report import write_report
+    from orthoglide_ros.analysis.run_data import load_run
     machine: MachineDescription = machine_from_args(args)
     bag, report_dir = Path(args.bag).resolve(), Path(args.report).resolve()
     bag.parent.mkdir(parents=True, exist_ok=True)

@@ -25,11 +25,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .. import params
-from ..errors import ConfigError, OrthoglideError
-from ..machine import MachineDescription, load_parameters
-from ..paths import ensure_ament_prefix_path
-from ..process import set_realtime_priority
+from orthoglide_ros.core import params
+from orthoglide_ros.core.errors import ConfigError, OrthoglideError
+from orthoglide_ros.core.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.paths import ensure_ament_prefix_path
+from orthoglide_ros.tools.process import set_realtime_priority
 
 RCLError = rclpy_implementation.RCLError
 

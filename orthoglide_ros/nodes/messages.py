@@ -14,9 +14,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
 
-from ..chunk import TrajectoryChunk
-from ..errors import MessageError
-from ..machine import JOINT_NAMES
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.errors import MessageError
+from orthoglide_ros.core.machine import JOINT_NAMES
 
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
 

@@ -16,7 +16,7 @@ import rclpy
 from geometry_msgs.msg import PointStamped
 from rclpy.serialization import serialize_message
 
-from orthoglide_ros.machine import load_machine
+from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.nodes.common import INPUT_QOS
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from orthoglide_ros.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import TrajectoryChunk
 
 MS = 1_000_000
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from orthoglide_ros.chunk import TrajectoryChunk
-from orthoglide_ros.kinematics import actuator_derivatives
-from orthoglide_ros.machine import MachineDescription
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.kinematics import actuator_derivatives
+from orthoglide_ros.core.machine import MachineDescription
 
 
 class ReferenceStream:

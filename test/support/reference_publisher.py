@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orthoglide_ros.machine import load_machine  # noqa: E402
+from orthoglide_ros.core.machine import load_machine  # noqa: E402
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATUS_QOS  # noqa: E402
 from orthoglide_ros.nodes.messages import joint_chunk_to_msg  # noqa: E402
 from support.streams import PERIOD_NS, joint_walk  # noqa: E402

@@ -19,15 +19,15 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.bag import BagReader
-from orthoglide_ros.checker import check_run, motion_segments
-from orthoglide_ros.kinematics import forward_kinematics
-from orthoglide_ros.machine import load_machine
+from orthoglide_ros.analysis.checker import check_run, motion_segments
+from orthoglide_ros.core.kinematics import forward_kinematics
+from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.nodes.common import STATE_QOS, STATUS_QOS
-from orthoglide_ros.run_data import load_run
-from orthoglide_ros.suite import status_value
+from orthoglide_ros.analysis.run_data import load_run
+from orthoglide_ros.tools.suite import status_value
 from support.ros import Inbox, wait_until
 
-PIPELINE = ('driver_node', 'guard_node', 'ik_node', 'trajectory_node')
+PIPELINE = ('driver_node', 'guard_node', 'kinematics_node', 'trajectory_node')
 TARGETS = ((0.02, 0.01, -0.01), (-0.015, 0.02, 0.01), (0.0, 0.0, 0.0))   # m, a short run
 
 

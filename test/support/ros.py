@@ -20,8 +20,8 @@ from typing import Any, Callable, TypeVar
 
 from rclpy.qos import QoSProfile
 
-from orthoglide_ros.process import ChildProcess
-from orthoglide_ros.suite import Inbox, RosSession
+from orthoglide_ros.tools.process import ChildProcess
+from orthoglide_ros.tools.suite import Inbox, RosSession
 
 __all__ = ['DomainLease', 'Inbox', 'Launcher', 'NodeProcess', 'RosClient', 'wait_until']
 T = TypeVar('T')

@@ -1,7 +1,7 @@
 """The whole node suite as real processes for integration and fault tests, driven as a user does.
 
-Built from :class:`orthoglide_ros.suite.Suite` (the five node processes, one parameter file)
-and :class:`orthoglide_ros.suite.SuiteClient` (readiness, enable and home, paths), on a domain of
+Built from :class:`orthoglide_ros.tools.suite.Suite` (the five node processes, one parameter file)
+and :class:`orthoglide_ros.tools.suite.SuiteClient` (readiness, enable and home, paths), on a domain of
 the test's own with localhost discovery. Adds what tests need on top: the joint_states and
 joint_command streams, setpoints, service calls, kill / restart of one node, the reset that
 brings a halted or faulted suite back to operation, and the measured-motion checks.
@@ -22,11 +22,11 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from orthoglide_ros.kinematics import forward_kinematics
-from orthoglide_ros.machine import JOINT_NAMES, load_machine, load_parameters
+from orthoglide_ros.core.kinematics import forward_kinematics
+from orthoglide_ros.core.machine import JOINT_NAMES, load_machine, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
-from orthoglide_ros.paths import default_config_path
-from orthoglide_ros.suite import Suite, SuiteClient, SuiteError
+from orthoglide_ros.core.paths import default_config_path
+from orthoglide_ros.tools.suite import Suite, SuiteClient, SuiteError
 from support.pipeline import newest_status_where, status_values
 from support.ros import DomainLease, wait_until
 

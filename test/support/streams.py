@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from orthoglide_ros.chunk import TrajectoryChunk
-from orthoglide_ros.joint_space import joint_chunk
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.mapping.joint_space import joint_chunk
 
 PERIOD = 0.001          # s, the stream's sample period
 PERIOD_NS = 1_000_000

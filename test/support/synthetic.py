@@ -18,9 +18,9 @@ from rosbags.typesys import Stores, get_typestore
 from orthoglide_ros.bag import BagWriter
 from orthoglide_ros.bag.definitions import full_definition
 from orthoglide_ros.bag.qos import QosProfile
-from orthoglide_ros.kinematics import actuator_derivatives
-from orthoglide_ros.machine import JOINT_NAMES, load_parameters
-from orthoglide_ros.recording import METADATA_NAME, run_metadata
+from orthoglide_ros.core.kinematics import actuator_derivatives
+from orthoglide_ros.core.machine import JOINT_NAMES, load_parameters
+from orthoglide_ros.bag.metadata import METADATA_NAME, run_metadata
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T0_NS = 1_700_000_000_000_000_000

@@ -12,10 +12,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orthoglide_ros.jobs import pocket_job  # noqa: E402
-from orthoglide_ros.machine import load_machine  # noqa: E402
-from orthoglide_ros.paths import default_config_path  # noqa: E402
-from orthoglide_ros.suite import Suite, SuiteClient  # noqa: E402
+from orthoglide_ros.tools.jobs import pocket_job  # noqa: E402
+from orthoglide_ros.core.machine import load_machine  # noqa: E402
+from orthoglide_ros.core.paths import default_config_path  # noqa: E402
+from orthoglide_ros.tools.suite import Suite, SuiteClient  # noqa: E402
 from support.netns import TwoHosts  # noqa: E402
 from support.ros import DomainLease  # noqa: E402
 

@@ -1,0 +1,76 @@
+"""What a recording holds besides the messages, and where it goes (pure; used by the recorder).
+
+The bag carries the run's parameters in an MCAP metadata record named ``orthoglide`` (key
+``parameters``: the flat {dotted name: value} map as JSON), so that ``orthoglide check`` needs
+nothing but the bag. The values are those every node of the run sees: the shipped
+config/orthoglide.yaml, then the ``--params-file`` files the recorder was started with, then the
+recorder's own declared values (which include ``-p`` overrides).
+"""
+from __future__ import annotations
+
+import json
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from orthoglide_ros.core import params
+from orthoglide_ros.core.errors import ConfigError
+from orthoglide_ros.core.machine import read_parameter_file
+
+METADATA_NAME = 'orthoglide'
+PARAMETERS_KEY = 'parameters'
+
+
+def bag_path(output: str, directory: str, prefix: str, now: datetime) -> Path:
+    """``output`` if given, else ``<directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap``, never an existing file."""
+    if output:
+        return Path(output)
+    stem = f'{prefix}_{now.strftime("%Y%m%d_%H%M%S")}'
+    candidate = Path(directory) / f'{stem}.mcap'
+    serial = 1
+    while candidate.exists():
+        candidate = Path(directory) / f'{stem}_{serial}.mcap'
+        serial += 1
+    return candidate
+
+
+def parameter_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file FILE`` arguments inside ``--ros-args`` sections of a command line."""
+    files, in_ros_args = [], False
+    for index, token in enumerate(argv):
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token == '--params-file' and index + 1 < len(argv):
+            files.append(argv[index + 1])
+    return files
+
+
+def run_parameters(shipped: Mapping[str, Any], files: Sequence[str], declared: Mapping[str, Any],
+                   node_name: str) -> dict[str, params.ParameterValue]:
+    """The run's parameter values: shipped, then each parameter file, then the declared values."""
+    values = dict(shipped)
+    for path in files:
+        values.update(read_parameter_file(path, node_name))
+    values.update(declared)
+    return params.validate_values(values, params.ALL, 'run parameters')
+
+
+def run_metadata(parameters: Mapping[str, Any], node: str) -> dict[str, str]:
+    """The ``orthoglide`` metadata record: the parameters as JSON and the recording node."""
+    return {PARAMETERS_KEY: json.dumps(dict(parameters), sort_keys=True), 'node': node}
+
+
+def parameters_from_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, Any] | None:
+    """The parameters stored by :func:`run_metadata`; None when the bag has no such record."""
+    record = metadata.get(METADATA_NAME)
+    if record is None or PARAMETERS_KEY not in record:
+        return None
+    try:
+        values = json.loads(record[PARAMETERS_KEY])
+    except json.JSONDecodeError as error:
+        raise ConfigError(f'the bag\'s {METADATA_NAME} record holds invalid JSON ({error})') from None
+    if not isinstance(values, dict):
+        raise ConfigError(f'the bag\'s {METADATA_NAME} record holds no parameter map')
+    return values

@@ -1,0 +1,257 @@
+"""Three simulated linear servo axes (pure): plant, servo controller and encoder, vectorised.
+
+Each axis is a moving mass on a linear guide driven by a force-limited motor (docs/driver.md):
+
+    m_i x_ddot_i = F_i - b_i x_dot_i - F_c,i sign(x_dot_i)                 (plant)
+
+with viscous friction b_i and Coulomb friction F_c,i (stiction held by the Karnopp rule: an
+axis at rest stays at rest while |F_i| <= F_c,i). The moving mass is the slider's own mass plus
+the platform's mass reflected through the kinematics. The platform's kinetic energy is
+(1/2) m_p |p_dot|^2 = (1/2) rho_dot^T (m_p J^T J) rho_dot with J = dp/drho (seed eq. 4a), so the
+axes see the inertia matrix M(rho) = diag(m_slider) + m_p J^T J. The simulation keeps its
+diagonal, m_i = m_slider,i + m_p (J^T J)_ii, refreshed every ``MASS_UPDATE_STEPS`` servo steps:
+the coupling terms (zero at the isotropic point, where J = I) and the velocity-product terms
+dM/dt rho_dot are neglected, and gravity is taken as compensated. Leg masses are lumped into the
+slider and platform masses.
+
+The controller is a cascade like a servo drive's: a P position loop with velocity
+feed-forward, a PI velocity loop and acceleration feed-forward, scaled by the reflected mass
+(gain scheduling over the pose, as a PKM controller does: with the mass of the isotropic point
+the loop would be up to five times softer near the workspace edges):
+
+    v_cmd = k_vff v_ref + k_p (x_ref - x_meas)
+    F     = m_i (k_aff a_ref + k_v (v_cmd - v_meas) + integral k_i (v_cmd - v_meas) dt)
+
+clipped to the motor force limit (the integral holds while saturated: anti-windup). The
+encoder quantises the position to its resolution after optional Gaussian noise; the velocity
+is the backward difference of two readings. Integration is semi-implicit Euler at the servo
+period with the force held over the step and the viscous term implicit.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from orthoglide_ros.core.errors import ConfigError, KinematicsError
+from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics, jacobian
+from orthoglide_ros.core.machine import JOINT_NAMES
+
+# The reflected mass changes with the pose; refreshing it every 10 ms is plenty at 1.2 m/s.
+MASS_UPDATE_STEPS = 10
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class AxisParameters:
+    """Physical and controller parameters of the three axes (SI units; arrays are per axis)."""
+
+    servo_period: float              # s
+    leg_length: float                # m, for the reflected platform mass
+    slider_mass: FloatArray          # kg
+    platform_mass: float             # kg
+    viscous_friction: FloatArray     # N s/m
+    coulomb_friction: FloatArray     # N
+    force_limit: FloatArray          # N
+    position_gain: float             # 1/s
+    velocity_gain: float             # 1/s
+    velocity_integral_gain: float    # 1/s^2
+    velocity_feedforward: float      # 0..1
+    acceleration_feedforward: float  # 0..1
+    encoder_resolution: float        # m
+    measurement_noise: float         # m, standard deviation before quantisation
+
+    @classmethod
+    def from_parameters(cls, leg_length: float, values: Mapping[str, Any]) -> 'AxisParameters':
+        """From validated ``driver.*`` parameter values."""
+        return cls(
+            servo_period=values['driver.servo_period'],
+            leg_length=leg_length,
+            slider_mass=np.array(values['driver.slider_mass']),
+            platform_mass=values['driver.platform_mass'],
+            viscous_friction=np.array(values['driver.viscous_friction']),
+            coulomb_friction=np.array(values['driver.coulomb_friction']),
+            force_limit=np.array(values['driver.force_limit']),
+            position_gain=values['driver.position_gain'],
+            velocity_gain=values['driver.velocity_gain'],
+            velocity_integral_gain=values['driver.velocity_integral_gain'],
+            velocity_feedforward=values['driver.velocity_feedforward'],
+            acceleration_feedforward=values['driver.acceleration_feedforward'],
+            encoder_resolution=values['driver.encoder_resolution'],
+            measurement_noise=values['driver.measurement_noise'],
+        )
+
+    @property
+    def nominal_mass(self) -> FloatArray:
+        """The mass each axis moves at the isotropic point, where J = I (kg)."""
+        return self.slider_mass + self.platform_mass
+
+
+def _axis_mask(name: str) -> BoolArray:
+    """True for the joint called ``name`` ('' selects none)."""
+    return np.array([joint == name for joint in JOINT_NAMES])
+
+
+@dataclass(frozen=True)
+class InjectedFaults:
+    """Faults a test can switch on (docs/driver.md): all off by default.
+
+    stuck: the axis is mechanically jammed (does not move whatever the force).
+    encoder_dropout: the axis' encoder reading freezes at its last value.
+    feedback_delay_steps: the controller sees readings this many servo steps old.
+    force_scale: the motors deliver this fraction of their force limit.
+    """
+
+    stuck: BoolArray = field(default_factory=lambda: np.zeros(3, dtype=bool))
+    encoder_dropout: BoolArray = field(default_factory=lambda: np.zeros(3, dtype=bool))
+    feedback_delay_steps: int = 0
+    force_scale: float = 1.0
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any], servo_period: float) -> 'InjectedFaults':
+        """From validated ``driver.fault_injection.*`` values."""
+        return cls(stuck=_axis_mask(values['driver.fault_injection.stuck_axis']),
+                   encoder_dropout=_axis_mask(values['driver.fault_injection.encoder_dropout_axis']),
+                   feedback_delay_steps=int(round(values['driver.fault_injection.feedback_delay']
+                                                  / servo_period)),
+                   force_scale=values['driver.fault_injection.force_scale'])
+
+
+def reflected_mass(actuators: FloatArray, parameters: AxisParameters) -> FloatArray:
+    """m_i = m_slider,i + m_p (J^T J)_ii at actuator positions ``actuators`` (kg, shape (3,)).
+
+    Raises KinematicsError where the legs do not meet (outside the assembly mode).
+    """
+    J = jacobian(forward_kinematics(actuators, parameters.leg_length), parameters.leg_length)
+    return parameters.slider_mass + parameters.platform_mass * np.einsum('ki,ki->i', J, J)
+
+
+def quantise(values: FloatArray, resolution: float) -> FloatArray:
+    """Round to the nearest encoder count (m)."""
+    return np.round(values / resolution) * resolution
+
+
+@dataclass(frozen=True)
+class ServoSample:
+    """What one servo step produced at its sample time (arrays of shape (3,))."""
+
+    measured_position: FloatArray   # m, the encoder reading the controller used
+    measured_velocity: FloatArray   # m/s, backward difference of readings
+    force: FloatArray               # N, motor force applied over the step
+    saturated: BoolArray            # the controller asked for more than the force limit
+
+
+class ServoAxes:
+    """The three axes' state; ``step`` advances them by one servo period."""
+
+    def __init__(self, parameters: AxisParameters, initial_position: FloatArray,
+                 encoder_offset: FloatArray, faults: InjectedFaults | None = None,
+                 seed: int = 0) -> None:
+        if not parameters.servo_period > 0.0:
+            raise ConfigError('driver.servo_period must be positive')
+        self.parameters = parameters
+        self.position = np.array(initial_position, dtype=np.float64)    # true slider position, m
+        self.velocity = np.zeros(3)                                      # true velocity, m/s
+        self.encoder_offset = np.array(encoder_offset, dtype=np.float64)  # reading - truth, m
+        self._rng = np.random.default_rng(seed)
+        self._integral = np.zeros(3)       # velocity-loop integral, m/s^2
+        self._mass = parameters.nominal_mass
+        self._steps_to_mass_update = 0
+        self.faults = InjectedFaults()
+        self.set_faults(faults or InjectedFaults())
+        self._previous_reading = self.read_encoder()
+
+    def set_faults(self, faults: InjectedFaults) -> None:
+        """Switch injected faults; the delay line restarts filled with the current reading."""
+        self.faults = faults
+        self._delay_line: deque[FloatArray] = deque(maxlen=faults.feedback_delay_steps + 1)
+        self._last_reading = quantise(self.position + self.encoder_offset,
+                                      self.parameters.encoder_resolution)
+
+    @property
+    def mass(self) -> FloatArray:
+        """The moving mass each axis currently sees (kg)."""
+        return self._mass
+
+    def read_encoder(self) -> FloatArray:
+        """The quantised reading of the current true position (with noise, dropout, delay)."""
+        p = self.parameters
+        raw = self.position + self.encoder_offset
+        if p.measurement_noise > 0.0:
+            raw = raw + self._rng.normal(0.0, p.measurement_noise, 3)
+        reading = np.where(self.faults.encoder_dropout, self._last_reading,
+                           quantise(raw, p.encoder_resolution))
+        self._last_reading = reading
+        self._delay_line.append(reading)
+        return self._delay_line[0]
+
+    def shift_encoder(self, correction: FloatArray) -> None:
+        """Add ``correction`` to every future reading (homing sets the reference this way)."""
+        self.encoder_offset = self.encoder_offset + correction
+        self._previous_reading = self._previous_reading + correction
+        self._last_reading = self._last_reading + correction
+        self._delay_line = deque((r + correction for r in self._delay_line),
+                                 maxlen=self._delay_line.maxlen)
+
+    def reset_controller(self) -> None:
+        """Clear the velocity-loop integral (on enable, so no stale force appears)."""
+        self._integral = np.zeros(3)
+
+    def step(self, position: FloatArray, velocity: FloatArray, acceleration: FloatArray,
+             powered: bool) -> ServoSample:
+        """One servo period: read the encoder, compute the force for the reference, move.
+
+        The reference (m, m/s, m/s^2) is the one for this step's sample time; an unpowered drive
+        applies no force (the axes coast to rest on friction).
+        """
+        p = self.parameters
+        dt = p.servo_period
+        self._update_mass()
+        reading = self.read_encoder()
+        measured_velocity = (reading - self._previous_reading) / dt
+        self._previous_reading = reading
+        if powered:
+            velocity_error = (p.velocity_feedforward * velocity
+                              + p.position_gain * (position - reading) - measured_velocity)
+            demand = self._mass * (p.acceleration_feedforward * acceleration
+                                           + p.velocity_gain * velocity_error + self._integral)
+            limit = p.force_limit * self.faults.force_scale
+            saturated = np.abs(demand) > limit
+            force = np.clip(demand, -limit, limit)
+            self._integral = np.where(saturated, self._integral,
+                                      self._integral + p.velocity_integral_gain * velocity_error * dt)
+        else:
+            saturated = np.zeros(3, dtype=bool)
+            force = np.zeros(3)
+            self._integral = np.zeros(3)
+        self._integrate(force)
+        return ServoSample(reading, measured_velocity, force, saturated)
+
+    def _integrate(self, force: FloatArray) -> None:
+        """Semi-implicit Euler over one period with Karnopp stiction (docs/driver.md)."""
+        p = self.parameters
+        dt = p.servo_period
+        m, b, coulomb = self._mass, p.viscous_friction, p.coulomb_friction
+        moving = self.velocity != 0.0
+        direction = np.where(moving, np.sign(self.velocity), np.sign(force))
+        new_velocity = (m * self.velocity + dt * (force - coulomb * direction)) / (m + b * dt)
+        # Friction stops a moving axis rather than reversing it; a resting one breaks away only
+        # when the force exceeds the Coulomb friction.
+        stops = np.where(moving, np.sign(new_velocity) != np.sign(self.velocity),
+                         np.abs(force) <= coulomb)
+        new_velocity = np.where(stops | self.faults.stuck, 0.0, new_velocity)
+        self.velocity = new_velocity
+        self.position = self.position + dt * new_velocity
+
+    def _update_mass(self) -> None:
+        if self._steps_to_mass_update > 0:
+            self._steps_to_mass_update -= 1
+            return
+        self._steps_to_mass_update = MASS_UPDATE_STEPS - 1
+        try:
+            self._mass = reflected_mass(self.position, self.parameters)
+        except KinematicsError:
+            pass   # outside the assembly mode (only past the hard limits): keep the last mass

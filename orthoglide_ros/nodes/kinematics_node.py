@@ -1,0 +1,146 @@
+"""kinematics_node (node `kinematics`; `ik_node` is its old name): cartesian_reference -> joint_reference, joint_states -> tool state.
+
+ROS wiring only; the mapping is :mod:`orthoglide_ros.mapping.joint_space`, the drawing
+:mod:`orthoglide_ros.mapping.machine_geometry`. A chunk with a sample that has no IK solution (or a
+malformed chunk) is not forwarded; kinematics_status says which sample and why.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Point, PointStamped, TwistStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from orthoglide_ros.core import params
+from orthoglide_ros.core.errors import KinematicsError, MessageError
+from orthoglide_ros.mapping.joint_space import joint_chunk, tool_state
+from orthoglide_ros.mapping.machine_geometry import MachineGeometry, machine_geometry
+from orthoglide_ros.nodes.common import (
+    COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
+)
+from orthoglide_ros.nodes.messages import (
+    cartesian_chunk_from_msg, joint_chunk_to_msg, joint_state_from_msg, ns_to_time,
+)
+
+_GREY = ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
+_ORANGE = ColorRGBA(r=1.0, g=0.55, b=0.1, a=1.0)
+_BLUE = ColorRGBA(r=0.2, g=0.45, b=0.9, a=1.0)
+_GREEN = ColorRGBA(r=0.2, g=0.8, b=0.3, a=0.6)
+
+
+class KinematicsNode(SuiteNode):
+    """IK of the reference stream and FK of the measured state, with markers."""
+
+    def __init__(self) -> None:
+        super().__init__('kinematics')
+        self._machine, values = declare_machine(self, params.KINEMATICS, self._on_parameter)
+        self.use_realtime_priority(values['kinematics.realtime_priority'])
+        self._status = StatusReporter(self, 'kinematics_status')
+        self._joint_reference = self.create_publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
+        self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)
+        self._tool_twist = self.create_publisher(TwistStamped, 'tool_twist', STATE_QOS)
+        self._markers = self.create_publisher(MarkerArray, 'machine_markers', STATE_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference', self._on_reference,
+                                 COMMAND_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state, STATE_QOS)
+        self._marker_timer = self.create_timer(1.0 / values['kinematics.marker_rate'],
+                                               self._publish_markers)
+        self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
+        self._decimation = values['kinematics.tool_state_decimation']
+        self._joint_states_seen = 0
+        self._mapped = 0
+        self._refused = 0
+        self._last_refusal = ''
+        self._report(Level.OK, 'ok', 'waiting for cartesian_reference')
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        if name == 'kinematics.tool_state_decimation':
+            self._decimation = value
+        if name == 'kinematics.marker_rate':
+            self._marker_timer.cancel()
+            self._marker_timer = self.create_timer(1.0 / value, self._publish_markers)
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            chunk = joint_chunk(cartesian_chunk_from_msg(msg, self._machine.frame_id),
+                                self._machine.leg_length)
+        except (MessageError, KinematicsError) as error:
+            self._refused += 1
+            self._last_refusal = str(error)
+            sample = getattr(error, 'sample', None)
+            self.get_logger().warning(f'cartesian_reference refused: {error}')
+            self._report(Level.ERROR, 'refused', str(error),
+                         sample='' if sample is None else sample)
+            return
+        self._joint_reference.publish(joint_chunk_to_msg(chunk))
+        self._mapped += 1
+        if self._mapped == 1 or self._state != 'ok':
+            self._report(Level.OK, 'ok', 'mapping cartesian_reference')
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._joint_states_seen += 1
+        if (self._joint_states_seen - 1) % self._decimation:
+            return
+        try:
+            stamp_ns, actuators, velocities = joint_state_from_msg(msg)
+            position, velocity = tool_state(actuators, np.zeros(3) if velocities is None
+                                            else velocities, self._machine.leg_length)
+        except (MessageError, KinematicsError) as error:
+            if self._state != 'refused' or self._reason != f'joint_states: {error}':
+                self.get_logger().warning(f'joint_states refused: {error}')
+                self._report(Level.ERROR, 'refused', f'joint_states: {error}')
+            return
+        self._measured = (stamp_ns, actuators)
+        point = PointStamped()
+        point.header.stamp = msg.header.stamp
+        point.header.frame_id = self._machine.frame_id
+        point.point.x, point.point.y, point.point.z = position.tolist()
+        self._tool_state.publish(point)
+        if velocities is not None:
+            twist = TwistStamped()
+            twist.header = point.header
+            twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = velocity.tolist()
+            self._tool_twist.publish(twist)
+
+    def _publish_markers(self) -> None:
+        if self._measured is None:
+            return
+        stamp_ns, actuators = self._measured
+        try:
+            geometry = machine_geometry(self._machine, actuators)
+        except KinematicsError:
+            return   # already refused (and reported) when the joint state arrived
+        self._markers.publish(self._marker_array(geometry, stamp_ns))
+
+    def _marker_array(self, geometry: MachineGeometry, stamp_ns: int) -> MarkerArray:
+        def marker(ident: int, ns: str, kind: int, scale: float, color: ColorRGBA,
+                   points: np.ndarray) -> Marker:
+            item = Marker(ns=ns, id=ident, type=kind, action=Marker.ADD, color=color)
+            item.header.stamp = ns_to_time(stamp_ns)
+            item.header.frame_id = self._machine.frame_id
+            item.pose.orientation.w = 1.0
+            item.scale.x = item.scale.y = item.scale.z = scale
+            item.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in points]
+            return item
+        return MarkerArray(markers=[
+            marker(0, 'rails', Marker.LINE_LIST, 0.004, _GREY, geometry.rails.reshape(-1, 3)),
+            marker(1, 'sliders', Marker.CUBE_LIST, 0.03, _ORANGE, geometry.sliders),
+            marker(2, 'legs', Marker.LINE_LIST, 0.006, _BLUE, geometry.legs.reshape(-1, 3)),
+            marker(3, 'platform', Marker.SPHERE_LIST, 0.025, _ORANGE, geometry.platform[np.newaxis]),
+            marker(4, 'workspace', Marker.LINE_LIST, 0.002, _GREEN,
+                   geometry.cube_edges.reshape(-1, 3)),
+        ])
+
+    def _report(self, level: Level, state: str, reason: str, **values: Any) -> None:
+        self._state, self._reason = state, reason
+        self._status.publish(level, reason, {'state': state, 'reason': reason,
+                                             'mapped': self._mapped, 'refused': self._refused,
+                                             'last_refusal': self._last_refusal, **values})
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(KinematicsNode, args)

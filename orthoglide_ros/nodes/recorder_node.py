@@ -1,0 +1,168 @@
+"""recorder_node (node ``recorder``): records topics of the graph into an MCAP bag.
+
+Shell only: topic discovery, raw subscriptions and the ~/split service. The bag format is
+:mod:`orthoglide_ros.bag` (written from its own thread); what goes into the bag besides the
+messages is :mod:`orthoglide_ros.bag.metadata`. Messages are recorded as the raw CDR bytes DDS
+delivered (``raw=True``), with the DDS receive time as log time and the source time as
+publish time, so nothing is deserialized on the hot path.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from datetime import datetime
+from typing import Any
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from std_srvs.srv import Trigger
+
+from orthoglide_ros.core import params
+from orthoglide_ros.bag import BagError, BagWriter, DefinitionNotFoundError
+from orthoglide_ros.bag.definitions import full_definition, split_type_name
+from orthoglide_ros.bag.qos import QosProfile, subscription_request
+from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.bag.metadata import (
+    bag_path, parameter_files, run_metadata, run_parameters, METADATA_NAME,
+)
+from orthoglide_ros.tools.process import lower_priority
+from orthoglide_ros.nodes.common import SuiteNode, declare_machine, run
+
+_DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
+_DRAIN_LIMIT = 3.0    # s at most
+
+
+def bag_qos(profile: QoSProfile) -> QosProfile:
+    """An rclpy QoS profile (as the graph reports a publisher's offer) in the bag's terms."""
+    return QosProfile(
+        history=profile.history.name.lower(), depth=int(profile.depth),
+        reliability=profile.reliability.name.lower(), durability=profile.durability.name.lower(),
+        deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def message_class(type_name: str) -> type:
+    """The Python message class of 'pkg/msg/Type' (DefinitionNotFoundError if not installed)."""
+    package, name = split_type_name(type_name)
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError):
+        raise DefinitionNotFoundError(f'message type {type_name} is not installed') from None
+
+
+class RecorderNode(SuiteNode):
+    """Subscribes to the configured topics as they appear and writes every message to a bag."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        self.machine, self._values = declare_machine(self, params.RECORDER)
+        lower_priority(self._values['recorder.niceness'])
+        parameters = run_parameters(load_parameters(node_name=self.get_name()),
+                                    parameter_files(sys.argv), self._values, self.get_name())
+        self._metadata = run_metadata(parameters, self.get_fully_qualified_name())
+        self._wanted = {self.resolve_topic_name(topic) for topic in self._values['recorder.topics']}
+        self._recording: dict[str, tuple[Subscription, Any]] = {}
+        self._channels: list[tuple[str, str, str, list[QosProfile], str]] = []
+        self._skipped: set[str] = set()
+        self._writer = self._open_writer()
+        self.create_timer(self._values['recorder.discovery_period'], self._discover)
+        self.create_service(Trigger, '~/split', self._split)
+        self.get_logger().info(f'recording {", ".join(sorted(self._wanted))} to {self._writer.path}')
+        self._discover()
+
+    def _open_writer(self) -> BagWriter:
+        values = self._values
+        path = bag_path(values['recorder.output'], values['recorder.directory'],
+                        values['recorder.prefix'], datetime.now())
+        writer = BagWriter(path, chunk_size=values['recorder.chunk_size'],
+                           chunk_interval=values['recorder.chunk_interval'],
+                           compression_level=values['recorder.compression_level'],
+                           queue_size=values['recorder.queue_size'])
+        writer.add_metadata(METADATA_NAME, self._metadata)
+        for channel in self._channels:
+            writer.add_channel(*channel)
+        return writer
+
+    def _discover(self) -> None:
+        """Subscribe to every configured topic that now has a publisher."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in self._wanted or topic in self._recording or topic in self._skipped:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            type_name = types[0]
+            try:
+                msg_type = message_class(type_name)
+                definition = full_definition(type_name)
+            except DefinitionNotFoundError as error:
+                self.get_logger().error(f'not recording {topic}: {error}')
+                self._skipped.add(topic)
+                continue
+            offers = [bag_qos(info.qos_profile) for info in publishers]
+            reliability, durability = subscription_request(offers)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                             depth=self._values['recorder.subscription_depth'],
+                             reliability=ReliabilityPolicy[reliability.upper()],
+                             durability=DurabilityPolicy[durability.upper()])
+            channel = (topic, type_name, definition, offers, str(publishers[0].topic_type_hash))
+            self._channels.append(channel)
+            channel_id = self._writer.add_channel(*channel).id
+            callback = self._recorder(channel_id)
+            subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
+            self._recording[topic] = (subscription, callback)
+            self.get_logger().info(f'recording {topic} ({type_name}, {reliability}, {durability})')
+
+    def _recorder(self, channel_id: int):
+        def record(data: bytes, info: dict[str, int]) -> None:
+            self._writer.write(channel_id, info['received_timestamp'] or time.time_ns(), data,
+                               info['source_timestamp'], info['publication_sequence_number'])
+        return record
+
+    def _split(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Close the current bag and continue in a new one (same topics)."""
+        old = self._writer
+        try:
+            self._writer = self._open_writer()
+            old.close()
+        except BagError as error:
+            response.success, response.message = False, str(error)
+            return response
+        self.get_logger().info(f'closed {old.path} ({old.message_count} messages); '
+                               f'recording to {self._writer.path}')
+        response.success, response.message = True, str(self._writer.path)
+        return response
+
+    def _drain(self) -> None:
+        """Take what DDS still holds after shutdown was requested, so that nothing is lost."""
+        deadline = quiet_since = time.monotonic()
+        deadline += _DRAIN_LIMIT
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < _DRAIN_QUIET:
+            took = False
+            for subscription, callback in self._recording.values():
+                while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                    callback(*taken)
+                    took = True
+            if took:
+                quiet_since = time.monotonic()
+            else:
+                time.sleep(0.02)
+
+    def destroy_node(self) -> None:
+        try:
+            self._drain()
+        finally:
+            try:
+                self._writer.close()
+                self.get_logger().info(f'closed {self._writer.path}: {self._writer.message_count} '
+                                       f'messages, writer queue peak {self._writer.queue_peak}')
+            except BagError as error:
+                self.get_logger().error(str(error))
+            super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(RecorderNode, args)

@@ -1,0 +1,368 @@
+"""trajectory_node (node ``trajectory``): setpoints and paths in, cartesian_reference out.
+
+A thin shell around :class:`orthoglide_ros.motion.planner.Planner`: it turns messages into planner
+commands at the sample index ``now + replan_delay``, publishes the planner's chunks until the
+reference is ``lead_time + stall_margin`` ahead of the clock, and reports the planner's state.
+The timer only decides how far ahead to fill; every sample comes from the planner at its exact
+time on the grid n * sample_period.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from typing import Any, Callable
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from orthoglide_ros.core import params
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningError
+from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
+from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.motion.planner import Planner, PlannerSettings
+from orthoglide_ros.nodes.common import (
+    COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
+    declare_machine, run,
+)
+from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, time_to_ns
+
+_STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
+_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
+           'fault': Level.ERROR}
+
+
+def _point_text(point: FloatArray | None) -> str:
+    return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
+
+
+class TrajectoryNode(SuiteNode):
+    """Wires the planner to topics, services and a fill timer."""
+
+    def __init__(self) -> None:
+        super().__init__('trajectory')
+        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
+                                                      on_change=self._on_parameter)
+        self.use_realtime_priority(self._values['trajectory.realtime_priority'])
+        settings = PlannerSettings.from_parameters(self._values)
+        self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
+                                settings)
+        self._period_ns = settings.period_ns
+        self._measured: FloatArray | None = None
+        self._refusal = ''          # reason of the last refusal
+        self._refused_now = False   # the next status says state=refused
+        # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
+        # published that much later as a whole: the planner's clock runs this far behind.
+        self._delay_ns = 0
+        self._check_start = False
+        self._guard_halted = False   # speed_scale 0 seen and no positive one since
+        self._reported: tuple[str, str] | None = None
+        self._resyncs = 0
+        self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
+        self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
+        self._status = StatusReporter(self, 'trajectory_status')
+        self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
+                                                COMMAND_QOS)
+        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS)
+        self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
+        self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
+        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
+        self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
+        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
+        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
+        self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
+        self.get_logger().info(
+            f'sampling every {settings.sample_period * 1e3:g} ms, '
+            f'{self._values["trajectory.lead_time"] * 1e3:g} ms ahead; waiting for joint_states')
+        self._report(force=True)
+
+    # --- time ---------------------------------------------------------------------------------
+    def _clock_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _now_ns(self) -> int:
+        """The planner's clock: the ROS clock less the delay of a late-planned motion."""
+        return self._clock_ns() - self._delay_ns
+
+    def _command_index(self) -> int:
+        """The first sample a command may change: now + replan_delay, on the sample grid."""
+        at_ns = self._now_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        return -(-at_ns // self._period_ns)
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _take_setpoints(self) -> None:
+        """Drain the setpoint queue (polled each tick and before every other command).
+
+        The newest valid one waits to be planned, at once or when setpoint_interval has passed
+        since the last (latest wins). Every re-plan re-sends the samples from now +
+        replan_delay to the horizon (~100) through kinematics, guard, driver and recorder, so a
+        flood costs one re-plan per interval, not one per message. Each setpoint's header and
+        numbers are checked as it is taken: a bad one is refused by itself and never replaces
+        a good one that is waiting.
+        """
+        for msg in self._setpoints.take():
+            self._check_setpoint(msg)
+
+    def _check_setpoint(self, msg: PointStamped) -> None:
+        try:
+            self._check_header(msg.header)
+            point = np.array([msg.point.x, msg.point.y, msg.point.z])
+            if not np.all(np.isfinite(point)):
+                raise MessageError('the point is NaN or Inf')
+        except MessageError as error:
+            self._refuse(f'setpoint: {error}')
+            return
+        self._pending_setpoint = msg
+
+    def _plan_pending_setpoint(self, when_due: bool = False) -> None:
+        """Take queued setpoints, then plan the one waiting (``when_due``: only once
+        setpoint_interval has passed since the last)."""
+        self._take_setpoints()
+        now = self._clock_ns()
+        interval_ns = int(self._values['trajectory.setpoint_interval'] * 1e9)
+        if when_due and now - self._setpoint_planned_ns < interval_ns:
+            return
+        msg, self._pending_setpoint = self._pending_setpoint, None
+        if msg is not None:
+            self._setpoint_planned_ns = now
+            target = np.array([msg.point.x, msg.point.y, msg.point.z])
+            self._command('setpoint', None, lambda at: self._planner.move_to(target, at))
+
+    def _on_path(self, msg: Path) -> None:
+        def follow(at: int) -> None:
+            for index, pose in enumerate(msg.poses):
+                if pose.header.frame_id not in ('', self._machine.frame_id):
+                    raise MessageError(f'pose {index}: frame_id must be {self._machine.frame_id!r}'
+                                       f' or empty, got {pose.header.frame_id!r}')
+            points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                               for p in msg.poses], dtype=np.float64).reshape(-1, 3)
+            self._planner.follow(points, at)
+        self._command('path', msg.header, follow)
+
+    def _on_speed_scale(self, msg: Float64) -> None:
+        value = float(msg.data)
+        if value == 0.0:
+            action = self._on_guard_halt
+        elif self._guard_halted and 0.0 < value <= 1.0:
+            action = lambda: self._on_guard_reset(value)  # noqa: E731
+        else:
+            action = lambda: self._planner.set_speed_scale(value, self._command_index())  # noqa: E731
+        self._act('speed_scale', action)
+
+    def _on_guard_halt(self) -> None:
+        """speed_scale 0: the guard has halted (its slow-down band never sends 0).
+
+        The guard sends its own stop and refuses every chunk until it is reset, so the motion
+        is dropped at once: braking along a path the machine no longer follows would only
+        leave chunks in flight that a just-reset guard could forward from the wrong place.
+        """
+        self._planner.set_speed_scale(0.0, self._command_index())
+        if not self._guard_halted:
+            self._guard_halted = True
+            if self._planner.state != 'idle':
+                self._planner.abandon()
+                self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
+                                          're-synchronising from joint_states after its reset')
+
+    def _on_guard_reset(self, value: float) -> None:
+        """The first positive speed_scale after 0: the guard was reset, which it allows only
+        with the machine at rest where its stop left it; start from there."""
+        self._guard_halted = False
+        self._resync_if_settled(settled=True)
+        self._planner.set_speed_scale(value, self._command_index())
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        try:
+            if sorted(msg.name) != sorted(JOINT_NAMES) or len(msg.position) != len(msg.name):
+                raise MessageError(f'joint_states must name {", ".join(JOINT_NAMES)} with one '
+                                   f'position each, got {list(msg.name)} / {len(msg.position)}')
+            names = list(msg.name)
+            rho = np.array([msg.position[names.index(name)] for name in JOINT_NAMES])
+            self._measured = forward_kinematics(rho, self._machine.leg_length)
+        except (MessageError, KinematicsError) as error:
+            reason = f'joint_states: {error}'
+            if reason != self._refusal:
+                self._refuse(reason)
+            return
+        if not self._planner.ready:
+            self._planner.reset(self._measured)
+            self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
+            self._report()
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        self._values[name] = value
+        if name == 'trajectory.feed_override':
+            self._act('feed_override', lambda: self._planner.set_feed_override(
+                value, self._command_index()))
+        else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
+            if name.startswith('limits.'):
+                self._machine = MachineDescription.from_parameters(self._values)
+            self._planner.configure(self._machine,
+                                    GuardLimits.from_parameters(self._machine, self._values),
+                                    PlannerSettings.from_parameters(self._values))
+
+    def _service(self, action: Callable[[int], None], done: str
+                 ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
+        def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            self._plan_pending_setpoint()
+            self._resync_if_settled()
+            try:
+                action(self._command_index())
+                response.success, response.message = True, done
+            except PlanningError as error:
+                response.success, response.message = False, str(error)
+            self._fill()
+            self._report()
+            return response
+        return serve
+
+    # --- acting on commands -------------------------------------------------------------------
+    def _check_header(self, header: Header) -> None:
+        """A command's frame must be the machine frame and its stamp (if set) near the clock."""
+        if header.frame_id != self._machine.frame_id:
+            raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
+                               f'got {header.frame_id!r}')
+        stamp = time_to_ns(header.stamp)
+        tolerance = self._values['trajectory.stamp_tolerance']
+        if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
+            raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
+                               f'clock (tolerance {tolerance:g} s)')
+
+    def _command(self, what: str, header: Header | None, action: Callable[[int], None]) -> None:
+        """Check the header (unless checked on arrival), re-synchronise if idle and off, then
+        run the planner command. A waiting setpoint is planned first: motion commands keep
+        their order (speed changes apply to whatever moves, so they do not wait for it)."""
+        self._plan_pending_setpoint()
+
+        def checked() -> None:
+            if header is not None:
+                self._check_header(header)
+            starting = self._planner.state == 'idle'
+            if starting:
+                self._delay_ns = 0
+            action(self._command_index())
+            self._check_start = starting
+        self._act(what, checked)
+
+    def _act(self, what: str, action: Callable[[], None]) -> None:
+        self._resync_if_settled()
+        try:
+            action()
+        except (PlanningError, MessageError) as error:
+            self._refuse(f'{what}: {error}')
+            return
+        self._fill()
+        self._report()
+
+    def _resync_if_settled(self, settled: bool = False) -> None:
+        """After a stop by the guard or the driver, start from where the machine really is.
+
+        Before any command, once the stream sent has ended at rest (idle, or held at rest) and
+        its last sample has been due for a lead time (``settled``: known to be at rest anyway,
+        as after the guard's reset): until then the machine may still be on its way to it. A
+        held motion is dropped then.
+        """
+        rest = self._planner.rest_position
+        if self._measured is None or rest is None:
+            return
+        settled_ns = (self._planner.next_index * self._period_ns
+                      + int(self._values['trajectory.lead_time'] * 1e9))
+        if not settled and self._now_ns() < settled_ns:
+            return
+        offset = float(np.linalg.norm(self._measured - rest))
+        if offset > self._values['trajectory.resync_tolerance']:
+            dropped = ', the held motion dropped' if self._planner.state == 'holding' else ''
+            self._planner.reset(self._measured)
+            self._resyncs += 1
+            self.get_logger().warning(f're-synchronised to the measured position '
+                                      f'{_point_text(self._measured)} m ({offset * 1e3:.3f} mm off'
+                                      f'{dropped})')
+
+    def _refuse(self, reason: str) -> None:
+        self._refusal = reason
+        self._refused_now = True
+        self.get_logger().warning(f'refused: {reason}')
+        self._report(force=True)
+
+    # --- output -------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        self._plan_pending_setpoint(when_due=True)
+        self._fill()
+
+    def _fill(self) -> None:
+        """Publish chunks until the reference reaches now + lead_time + stall_margin.
+
+        A chunk holds at least chunk_duration of samples; when more is due at once (a motion's
+        start, a re-plan, after a stall) one chunk covers all of it: every receiver then takes
+        one message instead of a burst, which a busy single-threaded executor (the driver's)
+        would drain one per wake-up, hundreds of milliseconds late.
+        """
+        samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
+        now = self._now_ns()
+        self._planner.advance(now // self._period_ns)
+        horizon = now + int((self._values['trajectory.lead_time']
+                             + self._values['trajectory.stall_margin']) * 1e9)
+        while self._planner.next_index * self._period_ns <= horizon:
+            due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
+            chunk = self._planner.sample(max(samples, int(due)))
+            if chunk is None:
+                break
+            if self._check_start:
+                self._delay_late_start(chunk)
+            if self._delay_ns:
+                chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
+            self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+        self._report()
+
+    def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
+        """Shift a motion from rest whose first sample would reach downstream too late.
+
+        Downstream refuses samples in the past (the guard halts on a stale chunk). A motion that
+        starts at rest can start later as a whole, so when planning took part of the replan
+        delay, the motion is delayed until its first sample is a whole replan delay ahead of
+        the clock at publication: the three hops to the driver always get that time.
+        """
+        self._check_start = False
+        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
+        if late > 0:
+            self._delay_ns = late
+            if late > self._values['trajectory.chunk_duration'] * 1e9:    # more than a chunk: log it
+                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the replan delay: '
+                                       'motion start delayed by as much')
+
+    def _report(self, force: bool = False) -> None:
+        planner = self._planner
+        planner_state = 'fault' if planner.fault else planner.state
+        state = 'refused' if self._refused_now else planner_state
+        # A refusal changes nothing: the planner's state after it is no news, so the refused
+        # status stays the latest (status is keep-last 1) until a real change or the period.
+        key = (planner_state, self._refusal)
+        if not force and key == self._reported:
+            return
+        self._reported = key
+        self._refused_now = False
+        reason = planner.fault if state == 'fault' else self._refusal
+        message = {'refused': reason, 'fault': reason,
+                   'idle': 'waiting for joint_states' if not planner.ready else 'at rest',
+                   'moving': 'moving', 'holding': 'holding'}[state]
+        self._status.publish(_LEVELS[state], message, {
+            'state': state,
+            'target': _point_text(planner.target),
+            'measured': _point_text(self._measured),
+            'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
+            'speed_factor': planner.speed_factor,
+            'resyncs': self._resyncs,
+            'reason': reason,
+        })
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(TrajectoryNode, args)
