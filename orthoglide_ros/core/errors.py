@@ -35,3 +35,11 @@ class MessageError(OrthoglideError):
 
 class PlanningError(OrthoglideError):
     """A target or path is refused, or no motion within the limits exists; the message says why."""
+
+
+class ProgramError(OrthoglideError):
+    """A part program is unreadable or refused: ``file:line: reason`` (LinuxCNC wording)."""
+
+    def __init__(self, file: str, line: int, reason: str) -> None:
+        super().__init__(f'{file}:{line}: {reason}')
+        self.file, self.line, self.reason = file, line, reason
