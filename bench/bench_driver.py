@@ -19,7 +19,8 @@ import numpy as np
 
 from bench.report import machine_line, table
 from orthoglide_ros.drive.drive import Drive
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_settings
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
@@ -32,8 +33,8 @@ BASELINE_RATE_HZ = 500.0
 
 
 def _drive(**overrides: object) -> Drive:
-    values = load_parameters(overrides={f'driver.{k}': v for k, v in overrides.items()})
-    drive = Drive.from_parameters(load_machine(), values)
+    settings = load_settings(overrides={f'driver.{k}': v for k, v in overrides.items()})
+    drive = Drive.from_settings(load_machine(), settings.driver)
     drive.advance(0)
     drive.enable(True)
     return drive

@@ -27,15 +27,16 @@ from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits
 from orthoglide_ros.safety.monitor import GuardMonitor, MonitorSettings
 from orthoglide_ros.mapping.joint_space import joint_chunk
-from orthoglide_ros.core.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_chunk_to_msg
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 from support.ros import DomainLease, Launcher, RosClient, wait_until  # noqa: E402
 
-VALUES = load_parameters()
-MACHINE = MachineDescription.from_parameters(VALUES)
+SETTINGS = load_settings()
+MACHINE = MachineDescription.from_settings(SETTINGS)
 L = MACHINE.leg_length
 PERIOD_NS = 1_000_000
 LEAD_NS = 100_000_000                      # chunks arrive this long before they are due
@@ -53,9 +54,9 @@ def _walk(first_index: int, count: int, stamp_ns: int) -> TrajectoryChunk:
 
 
 def _monitor() -> GuardMonitor:
-    return GuardMonitor(MACHINE, GuardLimits.from_parameters(MACHINE, VALUES),
-                        ActuatorLimits.from_parameters(MACHINE, VALUES),
-                        MonitorSettings.from_parameters(VALUES))
+    return GuardMonitor(MACHINE, GuardLimits.from_settings(MACHINE, SETTINGS.guard),
+                        ActuatorLimits.from_settings(MACHINE, SETTINGS.guard),
+                        MonitorSettings.from_settings(SETTINGS.guard))
 
 
 def _median_us(function: Callable[[int], object]) -> float:

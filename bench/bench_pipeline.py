@@ -49,7 +49,8 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from bench.bench_driver import _cpu_seconds
 from bench.bench_guard import RELAY, round_trips
 from bench.report import machine_line, table
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.tools.process import ChildProcess
@@ -67,7 +68,7 @@ SETPOINT_TIMEOUT_S = 10.0    # a setpoint whose motion has not ended by then cou
 TARGET_SPAN = 0.4            # targets in the middle 40 % of the cube side
 SEED = 20261213
 MACHINE = load_machine()
-REPLAN_DELAY_MS = load_parameters()['trajectory.replan_delay'] * 1e3
+REPLAN_DELAY_MS = load_settings().trajectory.replan_delay * 1e3
 
 
 def _stamp_ns(header) -> int:

@@ -24,7 +24,8 @@ from ruckig import InputParameter, Ruckig, Trajectory
 from bench.report import machine_line, table
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
-from orthoglide_ros.core.machine import MachineDescription, load_machine, load_parameters
+from orthoglide_ros.core.machine import MachineDescription, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 
@@ -132,9 +133,10 @@ def _path_throughput(planner: Planner) -> tuple[float, float]:
 
 def main() -> str:
     machine = load_machine()
-    values = load_parameters()
-    settings = PlannerSettings.from_parameters(values)
-    planner = Planner(machine, GuardLimits.from_parameters(machine, values), settings)
+    loaded = load_settings()
+    guard = GuardLimits.from_settings(machine, loaded.guard)
+    settings = PlannerSettings.from_settings(loaded.trajectory)
+    planner = Planner(machine, guard, settings)
     cube = machine.workspace
     rng = np.random.default_rng(SEED)
     starts = rng.uniform(cube.cube_min, cube.cube_max, (MOVES, 3))
@@ -153,8 +155,7 @@ def main() -> str:
     ours, naive, bound = np.array(ours), np.array(naive), np.array(bound)
     worst_ours, worst_naive = np.max(ours_ratios, axis=0), np.max(naive_ratios, axis=0)
     motion, cpu = _path_throughput(planner)
-    stopping = Planner(machine, GuardLimits.from_parameters(machine, values),
-                       dataclasses.replace(settings, exact_stop=True))
+    stopping = Planner(machine, guard, dataclasses.replace(settings, exact_stop=True))
     motion_stopping, _ = _path_throughput(stopping)
     ruckig_1, ruckig_3 = _ruckig_calculation_us(1), _ruckig_calculation_us(3)
 

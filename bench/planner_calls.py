@@ -18,7 +18,8 @@ import numpy as np
 
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.tools.jobs import pocket_job
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import Settings, load_settings
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 
 
@@ -39,25 +40,26 @@ class CallCosts:
                 'motion_s': self.motion, 'sample_calls': len(samples)}
 
 
-def node_planner() -> tuple[Planner, dict]:
+def node_planner() -> tuple[Planner, Settings]:
     """A Planner as TrajectoryNode builds it, from the shipped parameters."""
-    values = load_parameters()
+    settings = load_settings()
     machine = load_machine()
     machine.workspace       # designed once, on first use (~0.1-0.4 s): not a planner call's cost
-    planner = Planner(machine, GuardLimits.from_parameters(machine, values),
-                      PlannerSettings.from_parameters(values))
-    return planner, values
+    planner = Planner(machine, GuardLimits.from_settings(machine, settings.guard),
+                      PlannerSettings.from_settings(settings.trajectory))
+    return planner, settings
 
 
 def run_paths(paths: list[np.ndarray], start: np.ndarray | None = None,
               keep_positions: bool = False) -> CallCosts:
     """Send each path after the previous one has finished, sampling like the node's timer."""
-    planner, values = node_planner()
+    planner, settings = node_planner()
+    trajectory = settings.trajectory
     period_ns = planner.settings.period_ns
-    samples = int(round(values['trajectory.chunk_duration'] * 1e9 / period_ns))
-    tick_ns = int(0.5 * values['trajectory.chunk_duration'] * 1e9)
-    ahead_ns = int((values['trajectory.lead_time'] + values['trajectory.stall_margin']) * 1e9)
-    delay = int(round(values['trajectory.replan_delay'] * 1e9 / period_ns))
+    samples = int(round(trajectory.chunk_duration * 1e9 / period_ns))
+    tick_ns = int(0.5 * trajectory.chunk_duration * 1e9)
+    ahead_ns = int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
+    delay = int(round(trajectory.replan_delay * 1e9 / period_ns))
     planner.reset(np.zeros(3) if start is None else np.asarray(start, dtype=float))
     costs = CallCosts()
     now_ns = 10 ** 9

@@ -177,7 +177,7 @@ def _contiguous_differences(times_ns: np.ndarray, values: FloatArray) -> tuple[n
 def _command_checks(run: RunData) -> list[CheckResult]:
     name = 'joint_command' if 'joint_command' in run.streams else 'joint_reference'
     stream = run.streams.get(name)
-    machine, tolerance = run.machine, run.parameters['check.limit_tolerance']
+    machine, tolerance = run.machine, run.settings.check.limit_tolerance
     labels = ('position', 'velocity', 'acceleration', 'jerk')
     if stream is None or len(stream) == 0:
         return [CheckResult(f'actuator {label}', None, 'no joint_command or joint_reference')
@@ -205,7 +205,7 @@ def _command_checks(run: RunData) -> list[CheckResult]:
         _upper(f'actuator acceleration ({name})', t, stream.accelerations,
                machine.max_actuator_acceleration, tolerance, 'm/s^2', JOINT_NAMES),
         _upper(f'actuator jerk ({name})', run.seconds(jerk_times), jerk, machine.max_actuator_jerk,
-               max(tolerance, run.parameters['trajectory.jerk_tolerance']), 'm/s^3', JOINT_NAMES),
+               max(tolerance, run.settings.trajectory.jerk_tolerance), 'm/s^3', JOINT_NAMES),
     ]
 
 
@@ -214,7 +214,7 @@ def _feed_checks(run: RunData) -> list[CheckResult]:
     if stream is None or len(stream) == 0:
         return [CheckResult(f'feed {label}', None, 'no cartesian_reference')
                 for label in ('speed', 'acceleration', 'jerk')]
-    machine, tolerance = run.machine, run.parameters['check.limit_tolerance']
+    machine, tolerance = run.machine, run.settings.check.limit_tolerance
     t = run.seconds(stream.times)
     jerk_times, jerk = _contiguous_differences(stream.times, stream.accelerations)
     return [
@@ -376,7 +376,7 @@ def _tracking_checks(run: RunData) -> list[CheckResult]:
         error = np.abs(error)
         axis = np.argmax(error, axis=1)
         worst = error[np.arange(len(times)), axis]
-        limit = run.parameters['check.max_following_error']
+        limit = run.settings.check.max_following_error
         checks.append(_verdict('following error', run.seconds(times), worst - limit, worst * 1e3,
                                limit * 1e3, 'mm', lambda i: JOINT_NAMES[axis[i]]))
     try:
@@ -388,7 +388,7 @@ def _tracking_checks(run: RunData) -> list[CheckResult]:
         checks.append(CheckResult('contour error', None, 'needs cartesian_reference and joint_states'))
     else:
         times, distances = contour
-        limit = run.parameters['check.max_contour_error']
+        limit = run.settings.check.max_contour_error
         checks.append(_verdict('contour error', run.seconds(times), distances - limit, distances * 1e3,
                                limit * 1e3, 'mm', lambda i: 'tool point'))
     return checks
@@ -421,10 +421,10 @@ def _straightness_check(run: RunData) -> CheckResult:
     stream = run.streams.get('cartesian_reference')
     if stream is None or len(stream) == 0:
         return CheckResult('straightness', None, 'no cartesian_reference')
-    limit = run.parameters['check.max_straightness_error']
-    path_tolerance = run.parameters['trajectory.junction_tolerance']
+    limit = run.settings.check.max_straightness_error
+    path_tolerance = run.settings.trajectory.junction_tolerance
     worst, worst_time, broken, checked, redirected, first_broken = 0.0, 0.0, 0, 0, 0, None
-    for first, last in motion_segments(stream, run.parameters['check.rest_speed']):
+    for first, last in motion_segments(stream, run.settings.check.rest_speed):
         span = stream.times[first:last + 1]
         if np.any((stream.replaced_at > span[0]) & (stream.replaced_at < span[-1])):
             redirected += 1        # redirected while moving: not meant to be straight
@@ -459,7 +459,7 @@ def _straightness_check(run: RunData) -> CheckResult:
 
 
 def _timing_checks(run: RunData) -> list[CheckResult]:
-    p = run.parameters
+    check = run.settings.check
     checks = []
     measured = run.measured
     if measured is None or len(measured.times) < 2:
@@ -467,11 +467,11 @@ def _timing_checks(run: RunData) -> list[CheckResult]:
                    CheckResult('joint_states rate', None, 'fewer than two joint_states')]
     else:
         gaps = np.diff(measured.times) * 1e-9
-        checks.append(_verdict('joint_states gaps', run.seconds(measured.times[1:]), gaps - p['check.max_gap'],
-                               gaps * 1e3, p['check.max_gap'] * 1e3, 'ms', lambda i: 'gap'))
+        checks.append(_verdict('joint_states gaps', run.seconds(measured.times[1:]), gaps - check.max_gap,
+                               gaps * 1e3, check.max_gap * 1e3, 'ms', lambda i: 'gap'))
         span = (measured.times[-1] - measured.times[0]) * 1e-9
         rate = (len(measured.times) - 1) / span if span > 0 else 0.0
-        minimum = p['check.min_joint_state_rate']
+        minimum = check.min_joint_state_rate
         checks.append(CheckResult('joint_states rate', bool(rate >= minimum),
                                   f'{rate:.1f} Hz over {span:.3f} s ({"at least" if rate >= minimum else "below"} '
                                   f'{minimum:g} Hz)', rate, minimum, 'Hz'))
@@ -480,8 +480,8 @@ def _timing_checks(run: RunData) -> list[CheckResult]:
             continue
         lateness = (stream.chunk_log_times - stream.chunk_starts) * 1e-9
         checks.append(_verdict(f'late chunks ({name})', run.seconds(stream.chunk_log_times),
-                               lateness - p['check.late_chunk_tolerance'], lateness * 1e3,
-                               p['check.late_chunk_tolerance'] * 1e3, 'ms',
+                               lateness - check.late_chunk_tolerance, lateness * 1e3,
+                               check.late_chunk_tolerance * 1e3, 'ms',
                                lambda i: 'arrival after the first sample time'))
         checks.append(_continuity_check(run, name, stream))
     checks.append(_latency_check(run))
@@ -495,7 +495,7 @@ def _continuity_check(run: RunData, name: str, stream: Stream) -> CheckResult:
         return CheckResult(title, None, 'fewer than two samples')
     dt = np.diff(stream.times)
     period = float(np.median(dt))
-    moving = np.max(np.abs(stream.velocities[:-1]), axis=1) > run.parameters['check.rest_speed']
+    moving = np.max(np.abs(stream.velocities[:-1]), axis=1) > run.settings.check.rest_speed
     lost = (dt > _CONTIGUOUS * period) & moving
     if lost.any():
         index = int(np.argmax(lost))
@@ -516,7 +516,7 @@ def _latency_check(run: RunData) -> CheckResult:
     if path is None or targets.size == 0:
         return CheckResult('setpoint latency', None, 'needs setpoints or paths and a commanded path')
     stream = run.streams.get('cartesian_reference') or run.streams.get('joint_command')
-    moving_times = stream.times[np.max(np.abs(stream.velocities), axis=1) > run.parameters['check.rest_speed']]
+    moving_times = stream.times[np.max(np.abs(stream.velocities), axis=1) > run.settings.check.rest_speed]
     if moving_times.size == 0:
         return CheckResult('setpoint latency', None, 'no commanded motion')
     following = np.searchsorted(moving_times, targets)
@@ -526,7 +526,7 @@ def _latency_check(run: RunData) -> CheckResult:
     valid &= starts < next_target
     latency = (starts - targets)[valid] * 1e-9
     without = int((~valid).sum())
-    limit = run.parameters['check.max_latency']
+    limit = run.settings.check.max_latency
     result = _verdict('setpoint latency', run.seconds(targets[valid]), latency - limit, latency * 1e3,
                       limit * 1e3, 'ms', lambda i: 'target to motion')
     if without:

@@ -160,14 +160,14 @@ def _errors(report: CheckReport, path: Path) -> bool:
         for axis in range(3):
             ax.plot(run.seconds(times)[step], error[step, axis] * 1e3, linewidth=0.8,
                     label=f'following {JOINT_NAMES[axis]}')
-        limit = run.parameters['check.max_following_error'] * 1e3
+        limit = run.settings.check.max_following_error * 1e3
         ax.axhline(limit, color='red', linestyle='--', linewidth=0.8)
         ax.axhline(-limit, color='red', linestyle='--', linewidth=0.8)
     if contour is not None:
         times, distances = contour
         step = _every(len(times))
         ax.plot(run.seconds(times)[step], distances[step] * 1e3, 'k', linewidth=0.8, label='contour')
-        ax.axhline(run.parameters['check.max_contour_error'] * 1e3, color='black', linestyle='--',
+        ax.axhline(run.settings.check.max_contour_error * 1e3, color='black', linestyle='--',
                    linewidth=0.8)
     ax.set_xlabel('time [s]')
     ax.set_ylabel('error [mm]')

@@ -25,7 +25,8 @@ from orthoglide_ros.bag.errors import DecodeError
 from orthoglide_ros.core.errors import ConfigError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
-from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription, load_parameters
+from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.settings import Settings, load_parameters, settings_from_values
 from orthoglide_ros.bag.metadata import parameters_from_metadata
 
 # Suite topic (relative name) -> the type the checker expects on it.
@@ -101,7 +102,7 @@ class RunData:
     duration: float
     machine: MachineDescription
     limits: GuardLimits
-    parameters: dict[str, Any]
+    settings: Settings
     machine_source: str
     streams: dict[str, Stream] = field(default_factory=dict)
     measured: Measured | None = None
@@ -119,14 +120,14 @@ class RunData:
         return (np.asarray(ns, dtype=np.int64) - self.t0) * 1e-9
 
 
-def run_parameters(bag_parameters: Mapping[str, Any] | None, overrides: Mapping[str, Any]
-                   ) -> dict[str, params.ParameterValue]:
+def run_settings(bag_parameters: Mapping[str, Any] | None, overrides: Mapping[str, Any]
+                 ) -> Settings:
     """Shipped defaults, then the bag's stored parameters (known keys), then ``overrides``."""
     values: dict[str, Any] = dict(load_parameters())
     if bag_parameters is not None:
         values.update({k: v for k, v in bag_parameters.items() if k in params.SPECS})
     values.update(overrides)
-    return params.validate_values(values, params.ALL, 'bag parameters')
+    return settings_from_values(values, 'bag parameters')
 
 
 class _Chunks:
@@ -214,13 +215,13 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     if stored is None and not overrides:
         raise ConfigError(f'{reader.path}: the bag holds no machine description (no orthoglide '
                           'metadata record); pass --config FILE')
-    values = run_parameters(stored, overrides or {})
-    machine = MachineDescription.from_parameters(values)
+    settings = run_settings(stored, overrides or {})
+    machine = MachineDescription.from_settings(settings)
     source = 'the bag' if stored is not None else 'the command line / shipped config'
     if stored is not None and overrides:
         source = 'the bag, with command-line overrides'
     run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
-                  machine, GuardLimits.from_parameters(machine, values), values, source)
+                  machine, GuardLimits.from_settings(machine, settings.guard), settings, source)
     names = {channel_id: name for name, channel_id in channels.items()}
     batched: dict[str, tuple[list[int], list[bytes]]] = {
         name: ([], []) for name in STREAMS + ('joint_states',) if name in channels}

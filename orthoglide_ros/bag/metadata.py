@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError
-from orthoglide_ros.core.machine import read_parameter_file
+from orthoglide_ros.core.settings import read_parameter_file
 
 METADATA_NAME = 'orthoglide'
 PARAMETERS_KEY = 'parameters'

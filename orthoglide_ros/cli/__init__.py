@@ -12,8 +12,9 @@ import sys
 from typing import Any, Callable, NoReturn, Sequence
 
 from orthoglide_ros.core.errors import OrthoglideError
-from orthoglide_ros.core.machine import MachineDescription, load_machine
+from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.paths import ensure_ament_prefix_path
+from orthoglide_ros.core.settings import Settings, load_settings
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -41,14 +42,19 @@ def common_options() -> argparse.ArgumentParser:
     return parent
 
 
-def machine_from_args(args: argparse.Namespace) -> MachineDescription:
-    """The machine description the options select (validated; ConfigError names the key)."""
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """The settings the options select (validated; ConfigError names the key)."""
     overrides: dict[str, Any] = {}
     if args.leg_length is not None:
         overrides['machine.leg_length'] = args.leg_length
     if args.psi_bounds is not None:
         overrides['machine.psi_min'], overrides['machine.psi_max'] = args.psi_bounds
-    return load_machine(args.config, overrides)
+    return load_settings(args.config, overrides)
+
+
+def machine_from_args(args: argparse.Namespace) -> MachineDescription:
+    """The machine description the options select (validated; ConfigError names the key)."""
+    return MachineDescription.from_settings(settings_from_args(args))
 
 
 def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:

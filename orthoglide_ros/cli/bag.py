@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from orthoglide_ros.core.machine import read_parameter_file
+from orthoglide_ros.core.settings import read_parameter_file
 from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit
 
 _PROGRESS_MIN_BYTES = 8 << 20   # bags smaller than this check too fast for a bar to matter

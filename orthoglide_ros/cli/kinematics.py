@@ -11,7 +11,7 @@ import numpy as np
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import conditioning, forward_kinematics, inverse_kinematics
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.cli import Handler, emit, machine_from_args
+from orthoglide_ros.cli import Handler, emit, machine_from_args, settings_from_args
 
 
 def _finite(text: str) -> float:
@@ -72,7 +72,8 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _workspace(args: argparse.Namespace) -> int:
-    machine = machine_from_args(args)
+    settings = settings_from_args(args)
+    machine = MachineDescription.from_settings(settings)
     design = machine.workspace
     data = {
         'leg_length': machine.leg_length,
@@ -93,7 +94,7 @@ def _workspace(args: argparse.Namespace) -> int:
     }
     if args.plot is not None:
         from orthoglide_ros.analysis.plots import plot_workspace  # matplotlib only when asked for
-        limits = GuardLimits.from_parameters(machine, machine.parameters)
+        limits = GuardLimits.from_settings(machine, settings.guard)
         data['plots'] = [str(p) for p in plot_workspace(machine, limits, Path(args.plot))]
     text = '\n'.join([
         design.summary(),

@@ -1,11 +1,12 @@
 """The parameter schema: every parameter's name, type, unit, bounds and description, once.
 
 The values live in config/orthoglide.yaml (a ROS parameter file, ``/**: ros__parameters:``);
-this module says what each value means and which values are valid. The same specs feed the
-YAML loader of the command-line tools (:mod:`orthoglide_ros.core.machine`) and every node's
-``declare_parameter`` with a descriptor (:mod:`orthoglide_ros.nodes.common`), so a name or a
-bound is written down in one place only. Nested YAML maps become dotted ROS names
-(``machine: {leg_length: ...}`` is ``machine.leg_length``).
+this module says what each value means and which values are valid. The same specs generate the
+typed settings and feed the loader of parameter files (:mod:`orthoglide_ros.core.settings`) and
+every node's ``declare_parameter`` with a descriptor (:mod:`orthoglide_ros.nodes.common`), so a
+name or a bound is written down in one place only. Nested YAML maps become dotted ROS names
+(``machine: {leg_length: ...}`` is ``machine.leg_length``), and ``group.key`` is read in code
+as ``settings.group.key``.
 """
 from __future__ import annotations
 

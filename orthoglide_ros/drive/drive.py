@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
@@ -36,6 +36,7 @@ from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import ConfigError, OrthoglideError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.settings import DriverSettings
 
 # A sample is at rest when its velocity and acceleration are zero to this tolerance (m/s, m/s^2).
 AT_REST = 1e-9
@@ -86,22 +87,22 @@ class DriveConfig:
     require_homing: bool
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]) -> 'DriveConfig':
+    def from_settings(cls, machine: MachineDescription, driver: DriverSettings) -> 'DriveConfig':
         """Soft limits = the workspace's actuator range widened by the margin; hard beyond."""
         workspace = machine.workspace
-        soft_margin = values['driver.soft_limit_margin']
-        hard_margin = values['driver.hard_limit_margin']
-        servo_period = values['driver.servo_period']
-        publish_every = round(1.0 / (values['driver.publish_rate'] * servo_period))
+        soft_margin = driver.soft_limit_margin
+        hard_margin = driver.hard_limit_margin
+        servo_period = driver.servo_period
+        publish_every = round(1.0 / (driver.publish_rate * servo_period))
         if publish_every < 1:
             raise ConfigError('driver.publish_rate: must not exceed the servo rate '
                               f'{1.0 / servo_period:g} Hz')
-        deceleration = values['driver.quick_stop_deceleration']
+        deceleration = driver.quick_stop_deceleration
         if deceleration < float(np.max(machine.max_actuator_acceleration)):
             raise ConfigError('driver.quick_stop_deceleration: must be at least '
                               'limits.max_actuator_acceleration, or planned stops near a soft '
                               'limit would trip the limit governor')
-        if values['driver.min_following_error'] > values['driver.max_following_error']:
+        if driver.min_following_error > driver.max_following_error:
             raise ConfigError('driver.min_following_error must not exceed driver.max_following_error')
         ones = np.ones(3)
         soft_min = (workspace.actuator_min - soft_margin) * ones
@@ -112,16 +113,16 @@ class DriveConfig:
             hard_min=soft_min - hard_margin, hard_max=soft_max + hard_margin,
             home_switch=workspace.actuator_max * ones,
             home_position=machine.leg_length * ones,
-            homing_speed=values['driver.homing_speed'],
+            homing_speed=driver.homing_speed,
             max_acceleration=machine.max_actuator_acceleration,
             max_jerk=machine.max_actuator_jerk,
             max_velocity=machine.max_actuator_velocity,
             quick_stop_deceleration=deceleration,
-            min_following_error=values['driver.min_following_error'],
-            max_following_error=values['driver.max_following_error'],
-            force_saturation_timeout=values['driver.force_saturation_timeout'],
-            watchdog_timeout_ns=int(round(values['driver.watchdog_timeout'] * 1e9)),
-            require_homing=values['driver.require_homing'],
+            min_following_error=driver.min_following_error,
+            max_following_error=driver.max_following_error,
+            force_saturation_timeout=driver.force_saturation_timeout,
+            watchdog_timeout_ns=int(round(driver.watchdog_timeout * 1e9)),
+            require_homing=driver.require_homing,
         )
 
     def following_error_limit(self, reference_velocity: FloatArray) -> FloatArray:
@@ -398,14 +399,14 @@ class Drive:
         self.min_buffered_ns: int | None = None    # low-water mark of the command buffer
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]) -> 'Drive':
+    def from_settings(cls, machine: MachineDescription, driver: DriverSettings) -> 'Drive':
         """A drive at ``driver.initial_position_offset`` from rho = L, encoders off by
         ``driver.initial_encoder_error`` until homed."""
-        parameters = AxisParameters.from_parameters(machine.leg_length, values)
-        initial = machine.leg_length + np.array(values['driver.initial_position_offset'])
-        axes = ServoAxes(parameters, initial, np.array(values['driver.initial_encoder_error']),
-                         InjectedFaults.from_parameters(values, parameters.servo_period))
-        return cls(DriveConfig.from_parameters(machine, values), axes)
+        parameters = AxisParameters.from_settings(machine.leg_length, driver)
+        initial = machine.leg_length + np.array(driver.initial_position_offset)
+        axes = ServoAxes(parameters, initial, np.array(driver.initial_encoder_error),
+                         InjectedFaults.from_settings(driver.fault_injection, parameters.servo_period))
+        return cls(DriveConfig.from_settings(machine, driver), axes)
 
     # --- clock -------------------------------------------------------------------------------
     @property

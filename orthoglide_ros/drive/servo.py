@@ -31,7 +31,6 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +38,7 @@ from numpy.typing import NDArray
 from orthoglide_ros.core.errors import ConfigError, KinematicsError
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics, jacobian
 from orthoglide_ros.core.machine import JOINT_NAMES
+from orthoglide_ros.core.settings import DriverSettings, FaultInjectionSettings
 
 # The reflected mass changes with the pose; refreshing it every 10 ms is plenty at 1.2 m/s.
 MASS_UPDATE_STEPS = 10
@@ -65,23 +65,23 @@ class AxisParameters:
     measurement_noise: float         # m, standard deviation before quantisation
 
     @classmethod
-    def from_parameters(cls, leg_length: float, values: Mapping[str, Any]) -> 'AxisParameters':
-        """From validated ``driver.*`` parameter values."""
+    def from_settings(cls, leg_length: float, driver: DriverSettings) -> 'AxisParameters':
+        """From the ``driver.*`` settings."""
         return cls(
-            servo_period=values['driver.servo_period'],
+            servo_period=driver.servo_period,
             leg_length=leg_length,
-            slider_mass=np.array(values['driver.slider_mass']),
-            platform_mass=values['driver.platform_mass'],
-            viscous_friction=np.array(values['driver.viscous_friction']),
-            coulomb_friction=np.array(values['driver.coulomb_friction']),
-            force_limit=np.array(values['driver.force_limit']),
-            position_gain=values['driver.position_gain'],
-            velocity_gain=values['driver.velocity_gain'],
-            velocity_integral_gain=values['driver.velocity_integral_gain'],
-            velocity_feedforward=values['driver.velocity_feedforward'],
-            acceleration_feedforward=values['driver.acceleration_feedforward'],
-            encoder_resolution=values['driver.encoder_resolution'],
-            measurement_noise=values['driver.measurement_noise'],
+            slider_mass=np.array(driver.slider_mass),
+            platform_mass=driver.platform_mass,
+            viscous_friction=np.array(driver.viscous_friction),
+            coulomb_friction=np.array(driver.coulomb_friction),
+            force_limit=np.array(driver.force_limit),
+            position_gain=driver.position_gain,
+            velocity_gain=driver.velocity_gain,
+            velocity_integral_gain=driver.velocity_integral_gain,
+            velocity_feedforward=driver.velocity_feedforward,
+            acceleration_feedforward=driver.acceleration_feedforward,
+            encoder_resolution=driver.encoder_resolution,
+            measurement_noise=driver.measurement_noise,
         )
 
     @property
@@ -111,13 +111,12 @@ class InjectedFaults:
     force_scale: float = 1.0
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, Any], servo_period: float) -> 'InjectedFaults':
-        """From validated ``driver.fault_injection.*`` values."""
-        return cls(stuck=_axis_mask(values['driver.fault_injection.stuck_axis']),
-                   encoder_dropout=_axis_mask(values['driver.fault_injection.encoder_dropout_axis']),
-                   feedback_delay_steps=int(round(values['driver.fault_injection.feedback_delay']
-                                                  / servo_period)),
-                   force_scale=values['driver.fault_injection.force_scale'])
+    def from_settings(cls, faults: FaultInjectionSettings, servo_period: float) -> 'InjectedFaults':
+        """From the ``driver.fault_injection.*`` settings."""
+        return cls(stuck=_axis_mask(faults.stuck_axis),
+                   encoder_dropout=_axis_mask(faults.encoder_dropout_axis),
+                   feedback_delay_steps=int(round(faults.feedback_delay / servo_period)),
+                   force_scale=faults.force_scale)
 
 
 def reflected_mass(actuators: FloatArray, parameters: AxisParameters) -> FloatArray:

@@ -35,7 +35,7 @@ from collections import deque
 from functools import partial
 from itertools import islice
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable, Mapping
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -44,6 +44,7 @@ from orthoglide_ros.core.errors import KinematicsError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits, check_positions
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import TrajectorySettings
 from orthoglide_ros.motion.lookahead import (
     Blend, Line, PathPiece, blend_half_length, exit_speed_range, first_junction_speed,
     speed_change_distance,
@@ -86,14 +87,14 @@ class PlannerSettings:
     feed_override: float          # initial feed override, [0, 2]
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, Any]) -> 'PlannerSettings':
-        return cls(sample_period=values['trajectory.sample_period'],
-                   replan_window=values['trajectory.lead_time'],
-                   exact_stop=values['trajectory.exact_stop'],
-                   junction_tolerance=values['trajectory.junction_tolerance'],
-                   max_path_segments=values['trajectory.max_path_segments'],
-                   jerk_tolerance=values['trajectory.jerk_tolerance'],
-                   feed_override=values['trajectory.feed_override'])
+    def from_settings(cls, trajectory: TrajectorySettings) -> 'PlannerSettings':
+        return cls(sample_period=trajectory.sample_period,
+                   replan_window=trajectory.lead_time,
+                   exact_stop=trajectory.exact_stop,
+                   junction_tolerance=trajectory.junction_tolerance,
+                   max_path_segments=trajectory.max_path_segments,
+                   jerk_tolerance=trajectory.jerk_tolerance,
+                   feed_override=trajectory.feed_override)
 
     @property
     def period_ns(self) -> int:

@@ -27,7 +27,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError, OrthoglideError
-from orthoglide_ros.core.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import (
+    Settings, load_parameters, settings_from_values, with_values,
+)
 from orthoglide_ros.core.paths import ensure_ament_prefix_path
 from orthoglide_ros.tools.process import set_realtime_priority
 
@@ -141,16 +144,19 @@ def _descriptor(spec: params.ParameterSpec) -> ParameterDescriptor:
     return descriptor
 
 
-def declare_parameters(node: Node, specs: Iterable[params.ParameterSpec],
-                       on_change: Callable[[str, Any], None] | None = None
-                       ) -> dict[str, params.ParameterValue]:
-    """Declare ``specs`` with descriptors; defaults from the shipped config/orthoglide.yaml.
+def declare_settings(node: Node, specs: Iterable[params.ParameterSpec],
+                     on_change: Callable[[Settings, Settings], None] | None = None) -> Settings:
+    """Declare ``specs`` with descriptors and return them as typed settings; defaults from the
+    shipped config/orthoglide.yaml.
 
     A --params-file or -p override applies as usual; every value is then checked against the
     schema (ConfigError names the key). Later changes (``ros2 param set``) are validated the
-    same way and refused with the reason; accepted ones are passed to ``on_change``.
+    same way and refused with the reason; an accepted change calls ``on_change(old, new)`` with
+    the settings before and after it, and a ConfigError from ``on_change`` (e.g. bands that no
+    longer nest) refuses the change with that reason.
     """
     specs = tuple(specs)
+    source = f'node {node.get_name()}'
     defaults = load_parameters(node_name=node.get_name())
     for spec in specs:
         try:
@@ -158,33 +164,35 @@ def declare_parameters(node: Node, specs: Iterable[params.ParameterSpec],
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterException) as error:
             raise ConfigError(f'{spec.name}: {error}') from None
-    values = params.validate_values({spec.name: node.get_parameter(spec.name).value
-                                     for spec in specs}, specs, f'node {node.get_name()}')
+    current = settings_from_values({spec.name: node.get_parameter(spec.name).value
+                                    for spec in specs}, source)
     by_name = {spec.name: spec for spec in specs}
 
     def validate(changes: list[Parameter]) -> SetParametersResult:
+        nonlocal current
         try:
-            accepted = [(change.name, by_name[change.name].validate(change.value))
-                        for change in changes if change.name in by_name]
+            checked = {change.name: by_name[change.name].validate(change.value)
+                       for change in changes if change.name in by_name}
+            new = with_values(current, checked, source)
+            if on_change is not None and new != current:
+                on_change(current, new)
         except ConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        if on_change is not None:
-            for name, value in accepted:
-                on_change(name, value)
+        current = new
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(validate)
-    return values
+    return current
 
 
 def declare_machine(node: Node, specs: Iterable[params.ParameterSpec] = (),
-                    on_change: Callable[[str, Any], None] | None = None
-                    ) -> tuple[MachineDescription, dict[str, params.ParameterValue]]:
+                    on_change: Callable[[Settings, Settings], None] | None = None
+                    ) -> tuple[MachineDescription, Settings]:
     """Declare the machine description plus a node's own ``specs``; log the workspace once."""
-    values = declare_parameters(node, params.MACHINE + tuple(specs), on_change)
-    machine = MachineDescription.from_parameters(values)
+    settings = declare_settings(node, params.MACHINE + tuple(specs), on_change)
+    machine = MachineDescription.from_settings(settings)
     node.get_logger().info(machine.workspace.summary())
-    return machine, values
+    return machine, settings
 
 
 class Level(enum.IntEnum):

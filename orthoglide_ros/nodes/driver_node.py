@@ -18,6 +18,7 @@ from orthoglide_ros.drive.servo import InjectedFaults
 from orthoglide_ros.drive.drive import Drive, DriveState, JointSample
 from orthoglide_ros.core.errors import OrthoglideError
 from orthoglide_ros.core.machine import JOINT_NAMES
+from orthoglide_ros.core.settings import Settings, changed_values
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
 )
@@ -33,9 +34,9 @@ class DriverNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('driver')
-        machine, self._values = declare_machine(self, params.DRIVER, self._on_parameter)
-        self.use_realtime_priority(self._values['driver.realtime_priority'])
-        self._drive = Drive.from_parameters(machine, self._values)
+        machine, settings = declare_machine(self, params.DRIVER, self._on_settings)
+        self.use_realtime_priority(settings.driver.realtime_priority)
+        self._drive = Drive.from_settings(machine, settings.driver)
         config = self._drive.config
         self._states = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._status = StatusReporter(self, 'driver_status')
@@ -116,13 +117,13 @@ class DriverNode(SuiteNode):
         self._publish_status()
         return response
 
-    def _on_parameter(self, name: str, value: Any) -> None:
+    def _on_settings(self, old: Settings, new: Settings) -> None:
         """Fault-injection parameters apply at once (the others are read-only)."""
-        self._values[name] = value
-        if name.startswith('driver.fault_injection.'):
-            self._drive.set_faults(InjectedFaults.from_parameters(
-                self._values, self._drive.axes.parameters.servo_period))
-            self.get_logger().warning(f'fault injection: {name} = {value!r}')
+        if new.driver.fault_injection != old.driver.fault_injection:
+            self._drive.set_faults(InjectedFaults.from_settings(
+                new.driver.fault_injection, self._drive.axes.parameters.servo_period))
+            for name, value in changed_values(old, new).items():
+                self.get_logger().warning(f'fault injection: {name} = {value!r}')
 
     def _log_events(self) -> None:
         logger = self.get_logger()

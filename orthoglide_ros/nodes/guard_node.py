@@ -7,8 +7,6 @@ halt or when the watchdog fires; speed_scale for the trajectory node; guard_stat
 """
 from __future__ import annotations
 
-from typing import Any
-
 from rclpy.timer import Timer
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -16,6 +14,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError, MessageError
+from orthoglide_ros.core.settings import GuardSettings, Settings, changed_values
 from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits
 from orthoglide_ros.safety.monitor import Decision, GuardMonitor, GuardState, MonitorSettings
 from orthoglide_ros.nodes.common import (
@@ -31,48 +30,47 @@ class GuardNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('guard')
-        self._machine, self._values = declare_machine(self, params.GUARD, self._on_parameter)
-        self.use_realtime_priority(self._values['guard.realtime_priority'])
-        limits, actuator_limits, settings = self._configuration(self._values)
-        self._monitor = GuardMonitor(self._machine, limits, actuator_limits, settings)
+        self._machine, settings = declare_machine(self, params.GUARD, self._on_settings)
+        guard = settings.guard
+        self.use_realtime_priority(guard.realtime_priority)
+        limits, actuator_limits, monitor_settings = self._configuration(guard)
+        self._monitor = GuardMonitor(self._machine, limits, actuator_limits, monitor_settings)
         self.get_logger().info(
             f'slow-down band psi outside [{limits.slow_psi_min:g}, {limits.slow_psi_max:g}] or '
             f'kappa > {limits.slow_kappa:g}; halt band psi outside [{limits.halt_psi_min:.4g}, '
             f'{limits.halt_psi_max:g}], kappa > {limits.halt_kappa:g}, actuators outside '
             f'[{actuator_limits.position_min * 1e3:.2f}, {actuator_limits.position_max * 1e3:.2f}] mm; '
-            f'watchdog {settings.watchdog_timeout_ns * 1e-9:g} s')
+            f'watchdog {monitor_settings.watchdog_timeout_ns * 1e-9:g} s')
         self._command = self.create_publisher(JointTrajectory, 'joint_command', COMMAND_QOS)
         self._speed_scale = self.create_publisher(Float64, 'speed_scale', INPUT_QOS)
         self._status = StatusReporter(self, 'guard_status')
         self.create_subscription(JointTrajectory, 'joint_reference', self._on_reference, COMMAND_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self._watchdog = self._watchdog_timer(self._values['guard.watchdog_timeout'])
-        self._status_period_ns = round(self._values['guard.status_period'] * 1e9)
+        self._watchdog = self._watchdog_timer(guard.watchdog_timeout)
+        self._status_period_ns = round(guard.status_period * 1e9)
         self._status_sent_ns = 0
         self._status_dirty = False
         self._speed_scale.publish(Float64(data=1.0))
         self._publish_status()
 
-    def _configuration(self, values: dict[str, Any]
+    def _configuration(self, guard: GuardSettings
                        ) -> tuple[GuardLimits, ActuatorLimits, MonitorSettings]:
-        return (GuardLimits.from_parameters(self._machine, values),
-                ActuatorLimits.from_parameters(self._machine, values),
-                MonitorSettings.from_parameters(values))
+        return (GuardLimits.from_settings(self._machine, guard),
+                ActuatorLimits.from_settings(self._machine, guard),
+                MonitorSettings.from_settings(guard))
 
-    def _on_parameter(self, name: str, value: Any) -> None:
+    def _on_settings(self, old: Settings, new: Settings) -> None:
         """A validated ``ros2 param set``: re-derive the bands (refused if they stop nesting)."""
-        candidate = {**self._values, name: value}
         try:
-            configuration = self._configuration(candidate)
+            configuration = self._configuration(new.guard)
         except ConfigError as error:
-            self.get_logger().error(f'{name} not applied: {error}')
-            return
-        self._values = candidate
+            self.get_logger().error(f'{", ".join(changed_values(old, new))} not applied: {error}')
+            raise
         self._monitor.configure(*configuration)
-        self._status_period_ns = round(candidate['guard.status_period'] * 1e9)
-        if name == 'guard.watchdog_timeout':
+        self._status_period_ns = round(new.guard.status_period * 1e9)
+        if new.guard.watchdog_timeout != old.guard.watchdog_timeout:
             self._watchdog.cancel()
-            self._watchdog = self._watchdog_timer(value)
+            self._watchdog = self._watchdog_timer(new.guard.watchdog_timeout)
 
     def _watchdog_timer(self, timeout: float) -> Timer:
         """The watchdog (and periodic status) tick: four per timeout, so it fires <= 1.25 x late."""

@@ -17,6 +17,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import KinematicsError, MessageError
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.mapping.joint_space import joint_chunk, tool_state
 from orthoglide_ros.mapping.machine_geometry import MachineGeometry, machine_geometry
 from orthoglide_ros.nodes.common import (
@@ -37,8 +38,9 @@ class KinematicsNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('kinematics')
-        self._machine, values = declare_machine(self, params.KINEMATICS, self._on_parameter)
-        self.use_realtime_priority(values['kinematics.realtime_priority'])
+        self._machine, settings = declare_machine(self, params.KINEMATICS, self._on_settings)
+        kinematics = settings.kinematics
+        self.use_realtime_priority(kinematics.realtime_priority)
         self._status = StatusReporter(self, 'kinematics_status')
         self._joint_reference = self.create_publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)
@@ -47,22 +49,22 @@ class KinematicsNode(SuiteNode):
         self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference', self._on_reference,
                                  COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, STATE_QOS)
-        self._marker_timer = self.create_timer(1.0 / values['kinematics.marker_rate'],
+        self._marker_timer = self.create_timer(1.0 / kinematics.marker_rate,
                                                self._publish_markers)
         self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
-        self._decimation = values['kinematics.tool_state_decimation']
+        self._decimation = kinematics.tool_state_decimation
         self._joint_states_seen = 0
         self._mapped = 0
         self._refused = 0
         self._last_refusal = ''
         self._report(Level.OK, 'ok', 'waiting for cartesian_reference')
 
-    def _on_parameter(self, name: str, value: Any) -> None:
-        if name == 'kinematics.tool_state_decimation':
-            self._decimation = value
-        if name == 'kinematics.marker_rate':
+    def _on_settings(self, old: Settings, new: Settings) -> None:
+        self._decimation = new.kinematics.tool_state_decimation
+        if new.kinematics.marker_rate != old.kinematics.marker_rate:
             self._marker_timer.cancel()
-            self._marker_timer = self.create_timer(1.0 / value, self._publish_markers)
+            self._marker_timer = self.create_timer(1.0 / new.kinematics.marker_rate,
+                                                   self._publish_markers)
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:

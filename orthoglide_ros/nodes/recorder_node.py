@@ -22,7 +22,7 @@ from orthoglide_ros.core import params
 from orthoglide_ros.bag import BagError, BagWriter, DefinitionNotFoundError
 from orthoglide_ros.bag.definitions import full_definition, split_type_name
 from orthoglide_ros.bag.qos import QosProfile, subscription_request
-from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.core.settings import load_parameters, to_values
 from orthoglide_ros.bag.metadata import (
     bag_path, parameter_files, run_metadata, run_parameters, METADATA_NAME,
 )
@@ -58,29 +58,29 @@ class RecorderNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('recorder')
-        self.machine, self._values = declare_machine(self, params.RECORDER)
-        lower_priority(self._values['recorder.niceness'])
+        self.machine, settings = declare_machine(self, params.RECORDER)
+        self._settings = settings.recorder
+        lower_priority(self._settings.niceness)
         parameters = run_parameters(load_parameters(node_name=self.get_name()),
-                                    parameter_files(sys.argv), self._values, self.get_name())
+                                    parameter_files(sys.argv), to_values(settings), self.get_name())
         self._metadata = run_metadata(parameters, self.get_fully_qualified_name())
-        self._wanted = {self.resolve_topic_name(topic) for topic in self._values['recorder.topics']}
+        self._wanted = {self.resolve_topic_name(topic) for topic in self._settings.topics}
         self._recording: dict[str, tuple[Subscription, Any]] = {}
         self._channels: list[tuple[str, str, str, list[QosProfile], str]] = []
         self._skipped: set[str] = set()
         self._writer = self._open_writer()
-        self.create_timer(self._values['recorder.discovery_period'], self._discover)
+        self.create_timer(self._settings.discovery_period, self._discover)
         self.create_service(Trigger, '~/split', self._split)
         self.get_logger().info(f'recording {", ".join(sorted(self._wanted))} to {self._writer.path}')
         self._discover()
 
     def _open_writer(self) -> BagWriter:
-        values = self._values
-        path = bag_path(values['recorder.output'], values['recorder.directory'],
-                        values['recorder.prefix'], datetime.now())
-        writer = BagWriter(path, chunk_size=values['recorder.chunk_size'],
-                           chunk_interval=values['recorder.chunk_interval'],
-                           compression_level=values['recorder.compression_level'],
-                           queue_size=values['recorder.queue_size'])
+        recorder = self._settings
+        path = bag_path(recorder.output, recorder.directory, recorder.prefix, datetime.now())
+        writer = BagWriter(path, chunk_size=recorder.chunk_size,
+                           chunk_interval=recorder.chunk_interval,
+                           compression_level=recorder.compression_level,
+                           queue_size=recorder.queue_size)
         writer.add_metadata(METADATA_NAME, self._metadata)
         for channel in self._channels:
             writer.add_channel(*channel)
@@ -105,7 +105,7 @@ class RecorderNode(SuiteNode):
             offers = [bag_qos(info.qos_profile) for info in publishers]
             reliability, durability = subscription_request(offers)
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                             depth=self._values['recorder.subscription_depth'],
+                             depth=self._settings.subscription_depth,
                              reliability=ReliabilityPolicy[reliability.upper()],
                              durability=DurabilityPolicy[durability.upper()])
             channel = (topic, type_name, definition, offers, str(publishers[0].topic_type_hash))

@@ -46,13 +46,13 @@ def ros_qos(profile: QosProfile) -> QoSProfile:
 class ReplayNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('replay')
-        self.machine, values = declare_machine(self, params.REPLAY)
-        if not values['replay.bag']:
+        self.machine, settings = declare_machine(self, params.REPLAY)
+        replay = self._settings = settings.replay
+        if not replay.bag:
             raise ConfigError('replay.bag: no bag given')
-        self._values = values
-        self._reader = BagReader(values['replay.bag'])
-        wanted = parse_topics(values['replay.topics'])
-        remaps = parse_remaps(values['replay.remap'])
+        self._reader = BagReader(replay.bag)
+        wanted = parse_topics(replay.topics)
+        remaps = parse_remaps(replay.remap)
         topics = {channel.topic for channel in self._reader.info.channels.values()}
         if wanted is not None:
             missing = sorted(t for t in wanted if t not in topics and '/' + t not in topics)
@@ -67,18 +67,18 @@ class ReplayNode(SuiteNode):
                                               remapped(channel.topic, remaps),
                                               ros_qos(replay_offer(channel.offered_qos)))
             for channel_id, channel in self._channels.items()}
-        self._playback = PlaybackClock(values['replay.rate'], values['replay.start_paused'])
+        self._playback = PlaybackClock(replay.rate, replay.start_paused)
         self._playing = False
         self._stopping = threading.Event()
-        if values['replay.clock']:
+        if replay.clock:
             self._clock_publisher = self.create_publisher(Clock, '/clock', 10)
-            self.create_timer(1.0 / values['replay.clock_rate'], self._publish_clock)
+            self.create_timer(1.0 / replay.clock_rate, self._publish_clock)
         self.create_service(Trigger, '~/pause', self._pause)
         self.create_service(Trigger, '~/resume', self._resume)
         self.get_logger().info(
             f'replaying {self._reader.path} ({self._reader.info.duration:.3f} s) at rate '
-            f'{values["replay.rate"]:g}: {", ".join(sorted(remapped(t, remaps) for t in self._topics))}'
-            + (' (paused; call ~/resume)' if values['replay.start_paused'] else ''))
+            f'{replay.rate:g}: {", ".join(sorted(remapped(t, remaps) for t in self._topics))}'
+            + (' (paused; call ~/resume)' if replay.start_paused else ''))
         self._thread = threading.Thread(target=self._play, daemon=True)
         self._thread.start()
 
@@ -98,9 +98,9 @@ class ReplayNode(SuiteNode):
         return response
 
     def _play(self) -> None:
-        if self._stopping.wait(self._values['replay.delay']):
+        if self._stopping.wait(self._settings.delay):
             return
-        start = self._reader.info.start_time + int(self._values['replay.start_offset'] * 1e9)
+        start = self._reader.info.start_time + int(self._settings.start_offset * 1e9)
         count = 0
         while True:
             self._playback.restart(start, time.monotonic())
@@ -112,7 +112,7 @@ class ReplayNode(SuiteNode):
                     return
                 self._outputs[channel_id].publish(data)
                 count += 1
-            if not self._values['replay.loop']:
+            if not self._settings.loop:
                 break
         for publisher in self._outputs.values():
             publisher.wait_for_all_acked(_ACK_TIMEOUT)

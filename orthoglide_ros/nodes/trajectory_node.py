@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
@@ -26,6 +26,7 @@ from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningEr
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
@@ -38,6 +39,11 @@ _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused':
            'fault': Level.ERROR}
 
 
+def _without_feed_override(settings: Settings) -> Settings:
+    """``settings`` with the feed override left out of a comparison."""
+    return replace(settings, trajectory=replace(settings.trajectory, feed_override=0.0))
+
+
 def _point_text(point: FloatArray | None) -> str:
     return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
 
@@ -47,13 +53,15 @@ class TrajectoryNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('trajectory')
-        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
-                                                      on_change=self._on_parameter)
-        self.use_realtime_priority(self._values['trajectory.realtime_priority'])
-        settings = PlannerSettings.from_parameters(self._values)
-        self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
-                                settings)
-        self._period_ns = settings.period_ns
+        self._machine, self._settings = declare_machine(self, params.TRAJECTORY + params.GUARD,
+                                                        on_change=self._on_settings)
+        trajectory = self._settings.trajectory
+        self.use_realtime_priority(trajectory.realtime_priority)
+        planner_settings = PlannerSettings.from_settings(trajectory)
+        self._planner = Planner(self._machine,
+                                GuardLimits.from_settings(self._machine, self._settings.guard),
+                                planner_settings)
+        self._period_ns = planner_settings.period_ns
         self._measured: FloatArray | None = None
         self._refusal = ''          # reason of the last refusal
         self._refused_now = False   # the next status says state=refused
@@ -76,11 +84,11 @@ class TrajectoryNode(SuiteNode):
         self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
         self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
         self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
-        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
+        self.create_timer(max(0.001, 0.5 * trajectory.chunk_duration), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
-            f'sampling every {settings.sample_period * 1e3:g} ms, '
-            f'{self._values["trajectory.lead_time"] * 1e3:g} ms ahead; waiting for joint_states')
+            f'sampling every {planner_settings.sample_period * 1e3:g} ms, '
+            f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for joint_states')
         self._report(force=True)
 
     # --- time ---------------------------------------------------------------------------------
@@ -93,7 +101,7 @@ class TrajectoryNode(SuiteNode):
 
     def _command_index(self) -> int:
         """The first sample a command may change: now + replan_delay, on the sample grid."""
-        at_ns = self._now_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        at_ns = self._now_ns() + int(self._settings.trajectory.replan_delay * 1e9)
         return -(-at_ns // self._period_ns)
 
     # --- inputs -------------------------------------------------------------------------------
@@ -126,7 +134,7 @@ class TrajectoryNode(SuiteNode):
         setpoint_interval has passed since the last)."""
         self._take_setpoints()
         now = self._clock_ns()
-        interval_ns = int(self._values['trajectory.setpoint_interval'] * 1e9)
+        interval_ns = int(self._settings.trajectory.setpoint_interval * 1e9)
         if when_due and now - self._setpoint_planned_ns < interval_ns:
             return
         msg, self._pending_setpoint = self._pending_setpoint, None
@@ -196,17 +204,20 @@ class TrajectoryNode(SuiteNode):
             self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
             self._report()
 
-    def _on_parameter(self, name: str, value: Any) -> None:
-        self._values[name] = value
-        if name == 'trajectory.feed_override':
+    def _on_settings(self, old: Settings, new: Settings) -> None:
+        """A ``ros2 param set``: the feed override re-plans the motion; limits.*, guard.* and
+        the other trajectory.* values apply to the moves planned from now on."""
+        self._settings = new
+        feed_override = new.trajectory.feed_override
+        if feed_override != old.trajectory.feed_override:
             self._act('feed_override', lambda: self._planner.set_feed_override(
-                value, self._command_index()))
-        else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
-            if name.startswith('limits.'):
-                self._machine = MachineDescription.from_parameters(self._values)
+                feed_override, self._command_index()))
+        if _without_feed_override(new) != _without_feed_override(old):
+            if new.limits != old.limits:
+                self._machine = MachineDescription.from_settings(new)
             self._planner.configure(self._machine,
-                                    GuardLimits.from_parameters(self._machine, self._values),
-                                    PlannerSettings.from_parameters(self._values))
+                                    GuardLimits.from_settings(self._machine, new.guard),
+                                    PlannerSettings.from_settings(new.trajectory))
 
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -230,7 +241,7 @@ class TrajectoryNode(SuiteNode):
             raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
                                f'got {header.frame_id!r}')
         stamp = time_to_ns(header.stamp)
-        tolerance = self._values['trajectory.stamp_tolerance']
+        tolerance = self._settings.trajectory.stamp_tolerance
         if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
             raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
                                f'clock (tolerance {tolerance:g} s)')
@@ -273,11 +284,11 @@ class TrajectoryNode(SuiteNode):
         if self._measured is None or rest is None:
             return
         settled_ns = (self._planner.next_index * self._period_ns
-                      + int(self._values['trajectory.lead_time'] * 1e9))
+                      + int(self._settings.trajectory.lead_time * 1e9))
         if not settled and self._now_ns() < settled_ns:
             return
         offset = float(np.linalg.norm(self._measured - rest))
-        if offset > self._values['trajectory.resync_tolerance']:
+        if offset > self._settings.trajectory.resync_tolerance:
             dropped = ', the held motion dropped' if self._planner.state == 'holding' else ''
             self._planner.reset(self._measured)
             self._resyncs += 1
@@ -304,11 +315,11 @@ class TrajectoryNode(SuiteNode):
         one message instead of a burst, which a busy single-threaded executor (the driver's)
         would drain one per wake-up, hundreds of milliseconds late.
         """
-        samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
+        samples = max(1, int(round(self._settings.trajectory.chunk_duration * 1e9 / self._period_ns)))
         now = self._now_ns()
         self._planner.advance(now // self._period_ns)
-        horizon = now + int((self._values['trajectory.lead_time']
-                             + self._values['trajectory.stall_margin']) * 1e9)
+        horizon = now + int((self._settings.trajectory.lead_time
+                             + self._settings.trajectory.stall_margin) * 1e9)
         while self._planner.next_index * self._period_ns <= horizon:
             due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
             chunk = self._planner.sample(max(samples, int(due)))
@@ -330,11 +341,11 @@ class TrajectoryNode(SuiteNode):
         the clock at publication: the three hops to the driver always get that time.
         """
         self._check_start = False
-        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        earliest = self._clock_ns() + int(self._settings.trajectory.replan_delay * 1e9)
         late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
         if late > 0:
             self._delay_ns = late
-            if late > self._values['trajectory.chunk_duration'] * 1e9:    # more than a chunk: log it
+            if late > self._settings.trajectory.chunk_duration * 1e9:    # more than a chunk: log it
                 self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the replan delay: '
                                        'motion start delayed by as much')
 

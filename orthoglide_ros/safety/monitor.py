@@ -18,7 +18,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from orthoglide_ros.safety.rules import (
 )
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import GuardSettings
 from orthoglide_ros.safety.stopping import at_rest, stop_trajectory
 
 
@@ -49,11 +50,11 @@ class MonitorSettings:
     stop_sample_period: float      # s
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, Any]) -> 'MonitorSettings':
-        return cls(min_speed_scale=values['guard.min_speed_scale'],
-                   watchdog_timeout_ns=round(values['guard.watchdog_timeout'] * 1e9),
-                   stale_tolerance_ns=round(values['guard.stale_tolerance'] * 1e9),
-                   stop_sample_period=values['guard.stop_sample_period'])
+    def from_settings(cls, guard: GuardSettings) -> 'MonitorSettings':
+        return cls(min_speed_scale=guard.min_speed_scale,
+                   watchdog_timeout_ns=round(guard.watchdog_timeout * 1e9),
+                   stale_tolerance_ns=round(guard.stale_tolerance * 1e9),
+                   stop_sample_period=guard.stop_sample_period)
 
 
 @dataclass(frozen=True)

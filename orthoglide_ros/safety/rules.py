@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from orthoglide_ros.core.kinematics import (
     Conditioning, FloatArray, conditioning, forward_kinematics,
 )
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import GuardSettings
 
 
 @dataclass(frozen=True)
@@ -51,16 +52,16 @@ class GuardLimits:
                               f'guard.halt_kappa ({self.halt_kappa:g})')
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]) -> 'GuardLimits':
+    def from_settings(cls, machine: MachineDescription, guard: GuardSettings) -> 'GuardLimits':
         """Halt psi bounds are the machine's; the rest come from the ``guard.*`` parameters."""
         return cls(
             halt_psi_min=machine.psi_min, halt_psi_max=machine.psi_max,
-            slow_psi_min=values['guard.slow_psi_min'], slow_psi_max=values['guard.slow_psi_max'],
-            slow_kappa=values['guard.slow_kappa'], halt_kappa=values['guard.halt_kappa'],
-            min_serial_margin=values['guard.min_serial_margin'],
-            min_parallel_margin=values['guard.min_parallel_margin'],
-            cube_tolerance=values['guard.cube_tolerance'],
-            segment_check_step=values['guard.segment_check_step'],
+            slow_psi_min=guard.slow_psi_min, slow_psi_max=guard.slow_psi_max,
+            slow_kappa=guard.slow_kappa, halt_kappa=guard.halt_kappa,
+            min_serial_margin=guard.min_serial_margin,
+            min_parallel_margin=guard.min_parallel_margin,
+            cube_tolerance=guard.cube_tolerance,
+            segment_check_step=guard.segment_check_step,
         )
 
 
@@ -161,10 +162,9 @@ class ActuatorLimits:
     acceleration: FloatArray
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]
-                        ) -> 'ActuatorLimits':
-        slack = values['guard.position_tolerance']
-        rate = 1.0 + values['guard.rate_tolerance']
+    def from_settings(cls, machine: MachineDescription, guard: GuardSettings) -> 'ActuatorLimits':
+        slack = guard.position_tolerance
+        rate = 1.0 + guard.rate_tolerance
         return cls(position_min=machine.workspace.actuator_min - slack,
                    position_max=machine.workspace.actuator_max + slack,
                    velocity=machine.max_actuator_velocity * rate,

@@ -15,7 +15,8 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits, check_actuator_samples
-from orthoglide_ros.core.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_msg, time_to_ns
 from orthoglide_ros.safety.stopping import at_rest
@@ -26,10 +27,10 @@ from support.streams import PERIOD, PERIOD_NS, joint_walk, rest_chunk
 SCALES_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         depth=1000)
 
-VALUES = load_parameters()
-MACHINE = MachineDescription.from_parameters(VALUES)
-LIMITS = GuardLimits.from_parameters(MACHINE, VALUES)
-ACTUATOR_LIMITS = ActuatorLimits.from_parameters(MACHINE, VALUES)
+SETTINGS = load_settings()
+MACHINE = MachineDescription.from_settings(SETTINGS)
+LIMITS = GuardLimits.from_settings(MACHINE, SETTINGS.guard)
+ACTUATOR_LIMITS = ActuatorLimits.from_settings(MACHINE, SETTINGS.guard)
 L = MACHINE.leg_length
 DIAGONAL = np.ones(3) / math.sqrt(3.0)
 SUPPORT = Path(__file__).resolve().parents[1] / 'support'

@@ -22,15 +22,16 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core.kinematics import inverse_kinematics
-from orthoglide_ros.core.machine import JOINT_NAMES, load_machine, load_parameters
+from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import cartesian_chunk_from_msg
 from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
 from support.ros import Inbox, Launcher, RosClient, wait_until
 
 MACHINE = load_machine()
-VALUES = load_parameters()
-PERIOD = VALUES['trajectory.sample_period']
+TRAJECTORY = load_settings().trajectory
+PERIOD = TRAJECTORY.sample_period
 PERIOD_NS = int(round(PERIOD * 1e9))
 FRAME = MACHINE.frame_id
 TIMEOUT = 30.0
@@ -182,8 +183,8 @@ def assert_motion_ok(stream: ReferenceStream) -> tuple[np.ndarray, np.ndarray, n
     _, p, v, a = stream.arrays()
     ratios = actuator_ratios(MACHINE, p, v, a, PERIOD)
     assert ratios[0] <= 1.0 + 1e-9 and ratios[1] <= 1.0 + 1e-9, ratios
-    assert ratios[2] <= 1.0 + VALUES['trajectory.jerk_tolerance'] + 0.05, ratios
-    jerk = 2.0 * MACHINE.max_feed_jerk * (1.0 + VALUES['trajectory.jerk_tolerance'])
+    assert ratios[2] <= 1.0 + TRAJECTORY.jerk_tolerance + 0.05, ratios
+    jerk = 2.0 * MACHINE.max_feed_jerk * (1.0 + TRAJECTORY.jerk_tolerance)
     dp, dv, da = jump_sizes(p, v, a, PERIOD)
     assert dp <= jerk * PERIOD ** 3 / 6 + 1e-12 and dv <= jerk * PERIOD ** 2 / 2 + 1e-12
     assert da <= jerk * PERIOD + 1e-9
@@ -207,8 +208,8 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     # configured size (a stall of the node can make one longer), the last what is left.
     for before, after in zip(stream.chunks, stream.chunks[1:]):
         assert after.stamp_ns == before.end_ns + PERIOD_NS
-    size = int(round(VALUES['trajectory.chunk_duration'] / PERIOD))
-    horizon = int(round((VALUES['trajectory.lead_time'] + VALUES['trajectory.stall_margin']) / PERIOD)) + 1
+    size = int(round(TRAJECTORY.chunk_duration / PERIOD))
+    horizon = int(round((TRAJECTORY.lead_time + TRAJECTORY.stall_margin) / PERIOD)) + 1
     assert size < len(stream.chunks[0]) <= horizon
     middle = [len(chunk) for chunk in stream.chunks[1:-1]]
     assert all(size <= n <= horizon for n in middle) and middle.count(size) >= 0.8 * len(middle)
@@ -236,7 +237,7 @@ def test_path_runs_through_its_vertices(rig: Rig) -> None:
     rig.send_path(vertices)
     stream = rig.wait_at_rest_at(vertices[-1])
     p, _, _ = assert_motion_ok(stream)
-    tolerance = VALUES['trajectory.junction_tolerance']
+    tolerance = TRAJECTORY.junction_tolerance
     assert np.max(distance_to_polyline(p, np.vstack([np.zeros(3), vertices]))) <= tolerance + 1e-12
     # A blended corner is cut, never missed: within the tolerance of both its lines, so within
     # 2 x tolerance of the vertex for these corners (90 and 120 degree turns).
@@ -362,7 +363,7 @@ def test_resync_from_the_measured_state_when_idle(rig: Rig) -> None:
     rig.publish_joints(measured)
     rig.wait_measured(measured)
     # The node re-synchronises only once the last sample has been due for a lead time.
-    settled_ns = end_ns + int(VALUES['trajectory.lead_time'] * 1e9)
+    settled_ns = end_ns + int(TRAJECTORY.lead_time * 1e9)
     wait_until(lambda: rig.client.node.get_clock().now().nanoseconds > settled_ns, TIMEOUT,
                'the last sample to be due')
     rig.reference.clear()

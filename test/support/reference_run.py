@@ -112,7 +112,7 @@ def motions(bag: Path) -> list[tuple[np.ndarray, np.ndarray]]:
         run = load_run(reader)
     stream = run.streams['joint_command']
     return [((stream.times[a:b + 1] - stream.times[a]) * 1e-9, stream.positions[a:b + 1])
-            for a, b in motion_segments(stream, run.parameters['check.rest_speed'])]
+            for a, b in motion_segments(stream, run.settings.check.rest_speed)]
 
 
 def compare_actuator_trajectories(bag_a: Path, bag_b: Path) -> float:

@@ -23,7 +23,8 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from orthoglide_ros.core.kinematics import forward_kinematics
-from orthoglide_ros.core.machine import JOINT_NAMES, load_machine, load_parameters
+from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.tools.suite import Suite, SuiteClient, SuiteError
@@ -31,17 +32,17 @@ from support.pipeline import newest_status_where, status_values
 from support.ros import DomainLease, wait_until
 
 MACHINE = load_machine()
-VALUES = load_parameters()
+SETTINGS = load_settings()
 L = MACHINE.leg_length
 FRAME = MACHINE.frame_id
 V_MAX = MACHINE.max_actuator_velocity
 A_MAX = MACHINE.max_actuator_acceleration
 # The driver's soft limits (docs/driver.md): the workspace's actuator range widened by the margin.
-SOFT_MIN = MACHINE.workspace.actuator_min - VALUES['driver.soft_limit_margin']
-SOFT_MAX = MACHINE.workspace.actuator_max + VALUES['driver.soft_limit_margin']
-QUICK_STOP_DECELERATION = VALUES['driver.quick_stop_deceleration']
+SOFT_MIN = MACHINE.workspace.actuator_min - SETTINGS.driver.soft_limit_margin
+SOFT_MAX = MACHINE.workspace.actuator_max + SETTINGS.driver.soft_limit_margin
+QUICK_STOP_DECELERATION = SETTINGS.driver.quick_stop_deceleration
 # Slack on the planner's limits for commanded samples: the guard's own rate tolerance.
-RATE_TOLERANCE = VALUES['guard.rate_tolerance']
+RATE_TOLERANCE = SETTINGS.guard.rate_tolerance
 STARTUP_TIMEOUT = 90.0
 TIMEOUT = 60.0
 NODES = ('recorder', 'driver', 'guard', 'kinematics', 'trajectory')

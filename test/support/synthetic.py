@@ -19,7 +19,8 @@ from orthoglide_ros.bag import BagWriter
 from orthoglide_ros.bag.definitions import full_definition
 from orthoglide_ros.bag.qos import QosProfile
 from orthoglide_ros.core.kinematics import actuator_derivatives
-from orthoglide_ros.core.machine import JOINT_NAMES, load_parameters
+from orthoglide_ros.core.machine import JOINT_NAMES
+from orthoglide_ros.core.settings import load_parameters, settings_from_values
 from orthoglide_ros.bag.metadata import METADATA_NAME, run_metadata
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -147,8 +148,8 @@ def write_run(path: Path, spec: RunSpec = RunSpec(), repeat: int = 1) -> Path:
     """Write the run (``repeat`` times back to back) to ``path``; returns ``path``."""
     parameters = dict(load_parameters())
     parameters.update(spec.parameters)
-    leg_length = parameters['machine.leg_length']
-    frame = parameters['machine.frame_id']
+    machine = settings_from_values(parameters, 'the synthetic run').machine
+    leg_length, frame = machine.leg_length, machine.frame_id
     signals = timeline(spec, leg_length)
     messages: list[tuple[int, str, bytes]] = []
     span = int(signals['t_ns'][-1] - signals['t_ns'][0]) + int(spec.rest * 1e9) * 2

@@ -29,7 +29,7 @@ from orthoglide_ros.core.machine import JOINT_NAMES
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.tools.process import BIN_DIR
 from support.running_suite import (A_MAX, FRAME, MACHINE, QUICK_STOP_DECELERATION, SOFT_MAX,
-                                   SOFT_MIN, TIMEOUT, V_MAX, VALUES, RunningSuite,
+                                   SOFT_MIN, TIMEOUT, V_MAX, SETTINGS, RunningSuite,
                                    command_violations, measured_motion, stamp_s)
 from support.ros import wait_until
 
@@ -165,7 +165,7 @@ def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> Non
     # Latest wins: about one re-plan (a chunk replacing buffered samples) per interval, not one
     # per setpoint (30 000); the guard's speed-scale changes in its slow-down band re-plan too
     # (measured: 28-50 re-plans in 3.0-3.6 s).
-    allowed = elapsed / VALUES['trajectory.setpoint_interval'] * 2 + 20
+    allowed = elapsed / SETTINGS.trajectory.setpoint_interval * 2 + 20
     replanned = replacements(running.joint_command.messages)
     print(f'flood: {out.strip()} ({count / elapsed:.0f} Hz), {replanned} re-plans')
     assert 0 < replanned <= allowed, (replanned, allowed)
@@ -209,7 +209,7 @@ def garbage(draw: Any) -> tuple[str, Any]:
         message = PathMsg()
         message.header.frame_id = frame
         kind = draw(st.sampled_from(['empty', 'nan', 'huge', 'pose_frame']))
-        size = {'empty': 0, 'nan': 3, 'huge': VALUES['trajectory.max_path_segments'] + 2,
+        size = {'empty': 0, 'nan': 3, 'huge': SETTINGS.trajectory.max_path_segments + 2,
                 'pose_frame': 2}[kind]
         for index in range(size):
             pose = PoseStamped()

@@ -11,11 +11,12 @@ from orthoglide_ros.drive.servo import (
     AxisParameters, InjectedFaults, ServoAxes, quantise, reflected_mass,
 )
 from orthoglide_ros.core.kinematics import forward_kinematics
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_settings
 
 MACHINE = load_machine()
 L = MACHINE.leg_length
-PARAMETERS = AxisParameters.from_parameters(L, load_parameters())
+PARAMETERS = AxisParameters.from_settings(L, load_settings().driver)
 DT = PARAMETERS.servo_period
 ISOTROPIC = np.full(3, L)
 
@@ -162,10 +163,10 @@ def test_a_reduced_force_scale_caps_the_force() -> None:
     assert np.abs(log['force']).max() == pytest.approx(0.1 * PARAMETERS.force_limit[0])
 
 
-def test_injected_faults_from_parameters() -> None:
-    values = load_parameters(overrides={'driver.fault_injection.stuck_axis': 'actuator_z',
+def test_injected_faults_from_settings() -> None:
+    settings = load_settings(overrides={'driver.fault_injection.stuck_axis': 'actuator_z',
                                         'driver.fault_injection.feedback_delay': 0.0034})
-    faults = InjectedFaults.from_parameters(values, DT)
+    faults = InjectedFaults.from_settings(settings.driver.fault_injection, DT)
     assert faults.stuck.tolist() == [False, False, True]
     assert not faults.encoder_dropout.any()
     assert faults.feedback_delay_steps == 3

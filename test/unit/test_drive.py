@@ -12,7 +12,8 @@ from orthoglide_ros.drive.drive import (
     CommandBuffer, Drive, DriveConfig, DriveRefusal, DriveState, Reference, StopRamp, hermite,
 )
 from orthoglide_ros.core.errors import ConfigError
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_parameters, load_settings
 from support.moves import MS, plan_move, split
 
 MACHINE = load_machine()
@@ -22,8 +23,8 @@ T0 = 1_000 * 1_000_000_000      # an arbitrary clock origin, ns
 
 
 def make_drive(**overrides: Any) -> Drive:
-    values = load_parameters(overrides={f'driver.{key}': value for key, value in overrides.items()})
-    drive = Drive.from_parameters(MACHINE, values)
+    settings = load_settings(overrides={f'driver.{key}': value for key, value in overrides.items()})
+    drive = Drive.from_settings(MACHINE, settings.driver)
     drive.advance(T0)
     return drive
 
@@ -350,11 +351,11 @@ def test_stop_ramp_stops_exactly_at_a_limit() -> None:
 
 
 def test_invalid_drive_parameters_are_refused() -> None:
-    values = load_parameters(overrides={'driver.quick_stop_deceleration': 10.0})
+    settings = load_settings(overrides={'driver.quick_stop_deceleration': 10.0})
     with pytest.raises(ConfigError, match='quick_stop_deceleration'):
-        DriveConfig.from_parameters(MACHINE, values)
-    values = load_parameters(overrides={'driver.min_following_error': 0.01})
+        DriveConfig.from_settings(MACHINE, settings.driver)
+    settings = load_settings(overrides={'driver.min_following_error': 0.01})
     with pytest.raises(ConfigError, match='min_following_error'):
-        DriveConfig.from_parameters(MACHINE, values)
+        DriveConfig.from_settings(MACHINE, settings.driver)
     with pytest.raises(ConfigError, match='publish_rate'):
         load_parameters(overrides={'driver.publish_rate': 0.0})

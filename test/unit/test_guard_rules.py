@@ -19,16 +19,17 @@ from orthoglide_ros.mapping.joint_space import joint_chunk, tool_state
 from orthoglide_ros.core.kinematics import (
     conditioning, forward_kinematics, inverse_jacobian, inverse_kinematics,
 )
-from orthoglide_ros.core.machine import MachineDescription, load_parameters
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.mapping.machine_geometry import machine_geometry
 from orthoglide_ros.safety.stopping import at_rest, stop_trajectory
 from support.streams import PERIOD, PERIOD_NS, cartesian_walk, joint_walk, rest_chunk
 
-VALUES = load_parameters()
-MACHINE = MachineDescription.from_parameters(VALUES)
-LIMITS = GuardLimits.from_parameters(MACHINE, VALUES)
-ACTUATOR_LIMITS = ActuatorLimits.from_parameters(MACHINE, VALUES)
-SETTINGS = MonitorSettings.from_parameters(VALUES)
+LOADED = load_settings()
+MACHINE = MachineDescription.from_settings(LOADED)
+LIMITS = GuardLimits.from_settings(MACHINE, LOADED.guard)
+ACTUATOR_LIMITS = ActuatorLimits.from_settings(MACHINE, LOADED.guard)
+SETTINGS = MonitorSettings.from_settings(LOADED.guard)
 L = MACHINE.leg_length
 DIAGONAL = np.ones(3) / math.sqrt(3.0)
 # Only the singularity rules: psi, kappa and the cube relaxed so that they do not trip first.

@@ -12,7 +12,8 @@ import yaml
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError
-from orthoglide_ros.core.machine import load_machine, load_parameters, read_parameter_file
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_parameters, read_parameter_file
 from orthoglide_ros.core.paths import default_config_path
 
 SHIPPED = default_config_path()

@@ -10,14 +10,15 @@ import pytest
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.tools.jobs import pocket_job
-from orthoglide_ros.core.machine import MachineDescription, load_machine, load_parameters
+from orthoglide_ros.core.machine import MachineDescription, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
 
 MACHINE = load_machine()
-VALUES = load_parameters()
-GUARD = GuardLimits.from_parameters(MACHINE, VALUES)
-SETTINGS = PlannerSettings.from_parameters(VALUES)
+LOADED = load_settings()
+GUARD = GuardLimits.from_settings(MACHINE, LOADED.guard)
+SETTINGS = PlannerSettings.from_settings(LOADED.trajectory)
 DT = SETTINGS.sample_period
 CHUNK = 20
 START = 1_000          # first sample index of every test motion
@@ -139,10 +140,10 @@ def test_a_move_starts_with_a_sample_at_rest_and_ends_with_one() -> None:
 
 
 def test_limits_hold_on_a_machine_with_unequal_actuators() -> None:
-    machine = MachineDescription.from_parameters({
-        **VALUES, 'limits.max_actuator_velocity': [0.3, 1.5, 0.8],
+    machine = MachineDescription.from_settings(load_settings(overrides={
+        'limits.max_actuator_velocity': [0.3, 1.5, 0.8],
         'limits.max_actuator_acceleration': [5.0, 20.0, 9.0],
-        'limits.max_actuator_jerk': [300.0, 2000.0, 700.0]})
+        'limits.max_actuator_jerk': [300.0, 2000.0, 700.0]}))
     rng = np.random.default_rng(8)
     plan = planner(machine)
     for start, target in zip(random_points(rng, 40), random_points(rng, 40)):
@@ -628,13 +629,13 @@ def node_like_run(paths: list[np.ndarray], start: np.ndarray) -> tuple[list[floa
     (bench/planner_calls.py): each path once the previous one has ended, at now + replan
     delay; on each 10 ms tick advance(now), then sample until the reference is lead_time +
     stall_margin ahead. Returns the follow and sample costs and the seconds of motion."""
-    plan = Planner(MACHINE, GuardLimits.from_parameters(MACHINE, VALUES),
-                   PlannerSettings.from_parameters(VALUES))
+    plan = Planner(MACHINE, GUARD, SETTINGS)
     plan.reset(start)
     period = SETTINGS.period_ns
-    tick = int(0.5 * VALUES['trajectory.chunk_duration'] * 1e9)
-    ahead = int((VALUES['trajectory.lead_time'] + VALUES['trajectory.stall_margin']) * 1e9)
-    delay = int(round(VALUES['trajectory.replan_delay'] * 1e9 / period))
+    trajectory = LOADED.trajectory
+    tick = int(0.5 * trajectory.chunk_duration * 1e9)
+    ahead = int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
+    delay = int(round(trajectory.replan_delay * 1e9 / period))
     follows, samples, motion, now = [], [], 0.0, 10 ** 9
     for points in paths:
         began = time.thread_time()

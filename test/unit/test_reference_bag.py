@@ -37,5 +37,5 @@ def test_the_reference_run_holds_one_motion_per_target() -> None:
     with BagReader(BAG) as reader:
         run = load_run(reader)
     stream = run.streams['joint_command']
-    assert len(motion_segments(stream, run.parameters['check.rest_speed'])) == len(TARGETS)
+    assert len(motion_segments(stream, run.settings.check.rest_speed)) == len(TARGETS)
     assert len(run.setpoints) == len(TARGETS)
