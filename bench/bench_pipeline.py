@@ -54,7 +54,8 @@ from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.tools.process import ChildProcess
-from orthoglide_ros.tools.suite import SHUTDOWN_ORDER, Suite, SuiteClient, SuiteError, status_value
+from orthoglide_ros.core.errors import SuiteError
+from orthoglide_ros.tools.suite import SHUTDOWN_ORDER, Suite, SuiteClient, status_value
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
 from support.ros import DomainLease, wait_until  # noqa: E402

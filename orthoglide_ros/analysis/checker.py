@@ -29,6 +29,7 @@ from typing import Any, Callable
 import numpy as np
 
 from orthoglide_ros.core.errors import KinematicsError
+from orthoglide_ros.core.geometry import segment_distance
 from orthoglide_ros.core.kinematics import FloatArray, conditioning, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES
 from orthoglide_ros.analysis.run_data import RunData, Stream
@@ -308,15 +309,6 @@ def _guard_checks(run: RunData, which: str, path: Callable[[RunData], tuple | No
     return [workspace, psi, kappa, margins]
 
 
-def _segment_distances(points: FloatArray, starts: FloatArray, ends: FloatArray) -> np.ndarray:
-    """Distance of points (..., 3) from segments [starts, ends] (..., 3), broadcast."""
-    direction = ends - starts
-    length2 = np.sum(direction ** 2, axis=-1)
-    fraction = np.clip(np.sum((points - starts) * direction, axis=-1) / np.where(length2 > 0, length2, 1.0),
-                       0.0, 1.0)
-    return np.linalg.norm(points - (starts + fraction[..., np.newaxis] * direction), axis=-1)
-
-
 def following_errors(run: RunData) -> tuple[np.ndarray, FloatArray] | None:
     """Stamps (ns) and commanded - measured actuator positions (N, 3), m.
 
@@ -361,8 +353,8 @@ def contour_errors(run: RunData) -> tuple[np.ndarray, np.ndarray] | None:
         # the closest point of the path lies on a segment next to the nearest sample
         before, after = np.maximum(nearest - 1, 0), np.minimum(nearest + 1, last)
         distances[block] = np.minimum(
-            _segment_distances(points[block], reference.positions[before], reference.positions[nearest]),
-            _segment_distances(points[block], reference.positions[nearest], reference.positions[after]))
+            segment_distance(points[block], reference.positions[before], reference.positions[nearest]),
+            segment_distance(points[block], reference.positions[nearest], reference.positions[after]))
     return times, distances
 
 
@@ -432,7 +424,7 @@ def _straightness_check(run: RunData) -> CheckResult:
         points = stream.positions[first:last + 1]
         polyline = _programmed_polyline(run, int(span[0]), points[0], points[-1])
         starts, ends = polyline[:-1], polyline[1:]
-        deviation = np.min(_segment_distances(points[:, np.newaxis, :], starts, ends), axis=1)
+        deviation = np.min(segment_distance(points[:, np.newaxis, :], starts, ends), axis=1)
         allowed = limit if len(polyline) == 2 else max(limit, path_tolerance)
         deviation = deviation * (limit / allowed)     # in units of the straight-line limit
         checked += 1

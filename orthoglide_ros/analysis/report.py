@@ -81,8 +81,7 @@ def _tool_path(report: CheckReport, path: Path) -> bool:
     design = run.machine.workspace
     figure = plt.figure(figsize=(8, 8), constrained_layout=True)
     ax = figure.add_subplot(projection='3d')
-    a, b = design.cube_min * 1e3, design.cube_max * 1e3
-    for start, end in _cube_edges(a, b):
+    for start, end in design.edges * 1e3:
         ax.plot(*zip(start, end), color='gray', linewidth=0.6)
     for found, style, label in ((commanded, '-', 'commanded'), (measured, ':', 'measured')):
         if found is not None:
@@ -96,12 +95,6 @@ def _tool_path(report: CheckReport, path: Path) -> bool:
     figure.savefig(path, dpi=_DPI)
     plt.close(figure)
     return True
-
-
-def _cube_edges(a: float, b: float) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
-    corners = [(x, y, z) for x in (a, b) for y in (a, b) for z in (a, b)]
-    return [(p, q) for i, p in enumerate(corners) for q in corners[i + 1:]
-            if sum(u != v for u, v in zip(p, q)) == 1]
 
 
 def _conditioning(report: CheckReport, path: Path) -> bool:

@@ -21,11 +21,11 @@ import numpy as np
 from orthoglide_ros.core import params
 from orthoglide_ros.bag import BagReader, EmptyBagError, UnknownSchemaError
 from orthoglide_ros.bag.cdr import Batch, StatusMsg, decode_batch, decoder
-from orthoglide_ros.bag.errors import DecodeError
-from orthoglide_ros.core.errors import ConfigError
+from orthoglide_ros.core.chunk import ChunkBuffer
+from orthoglide_ros.core.errors import ConfigError, DecodeError, MessageError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
-from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.machine import MachineDescription, joint_order
 from orthoglide_ros.core.settings import Settings, load_parameters, settings_from_values
 from orthoglide_ros.bag.metadata import parameters_from_metadata
 
@@ -134,7 +134,7 @@ class _Chunks:
     """Accumulates the chunks of one stream and rebuilds it with the replacement rule."""
 
     def __init__(self) -> None:
-        self.segments: list[tuple[np.ndarray, np.ndarray]] = []   # (times ns, rows (n, 9))
+        self.samples = ChunkBuffer()
         self.log_times: list[int] = []
         self.starts: list[int] = []
         self.ends: list[int] = []
@@ -144,24 +144,15 @@ class _Chunks:
         """One chunk: its sample times (ns) and rows [position, velocity, acceleration] (n, 9)."""
         if times.shape[0] == 0:
             return
-        first = int(times[0])
         self.log_times.append(log_time)
-        self.starts.append(first)
+        self.starts.append(int(times[0]))
         self.ends.append(int(times[-1]))
-        if self.segments and self.segments[-1][0][-1] >= first:
-            self.replaced_at.append(first)
-            while self.segments and self.segments[-1][0][0] >= first:
-                self.segments.pop()
-            if self.segments:
-                kept_times, kept = self.segments[-1]
-                keep = kept_times < first
-                self.segments[-1] = (kept_times[keep], kept[keep])
-        self.segments.append((times, table))
+        if self.samples.add(times, table):
+            self.replaced_at.append(int(times[0]))
 
     def stream(self) -> Stream:
-        times = np.concatenate([s[0] for s in self.segments]) if self.segments else np.zeros(0, np.int64)
-        table = np.concatenate([s[1] for s in self.segments]) if self.segments else np.zeros((0, 9))
-        return Stream(times, table[:, 0:3], table[:, 3:6], table[:, 6:9],
+        samples = self.samples
+        return Stream(samples.times_ns, samples.positions, samples.velocities, samples.accelerations,
                       np.array(self.log_times, np.int64), np.array(self.starts, np.int64),
                       np.array(self.ends, np.int64), np.array(self.replaced_at, np.int64))
 
@@ -193,13 +184,6 @@ def _suite_channels(reader: BagReader, namespace: str | None) -> dict[str, int]:
                                      f'has type {type_name or "(no schema)"}, the checker expects '
                                      f'{SUITE_TYPES[name]}')
     return selected
-
-
-def _actuator_order(names: tuple[str, ...]) -> list[int]:
-    """Column of actuator_x, _y, _z in ``names`` (any order; nothing else accepted)."""
-    if sorted(names) != sorted(JOINT_NAMES):
-        raise DecodeError(f'joint names {list(names)} are not {", ".join(JOINT_NAMES)}')
-    return [names.index(name) for name in JOINT_NAMES]
 
 
 def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
@@ -292,8 +276,8 @@ def _batches(run: RunData, name: str, log_times: list[int], messages: list[bytes
                 if batch.layout.frame_id != run.machine.frame_id:
                     raise DecodeError(f'frame {batch.layout.frame_id!r}, expected {run.machine.frame_id!r}')
             else:
-                order = _actuator_order(batch.layout.names)
-        except DecodeError as error:
+                order = joint_order(batch.layout.names)
+        except (DecodeError, MessageError) as error:
             run.decode_errors += [(name, log_times[i], str(error)) for i in batch.indices]
             continue
         usable.append((batch, order))

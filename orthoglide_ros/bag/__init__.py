@@ -1,11 +1,12 @@
 """ROS 2 bags in MCAP, the way rosbag2 writes them; pure Python, no rclpy.
 
-Split like the ``rosbags`` package: :mod:`.errors` (one exception per failure),
+Split like the ``rosbags`` package, except that its exceptions (one per failure, all
+subclasses of BagError) live with every other in :mod:`orthoglide_ros.core.errors`:
 :mod:`.definitions` (full .msg definitions), :mod:`.qos` (offered QoS YAML), :mod:`.records`
 (the MCAP record layer), :mod:`.writer`, :mod:`.reader` and :mod:`.cdr` (decoding the suite's
 message types). docs/bags.md describes the file layout and its guarantees.
 """
-from orthoglide_ros.bag.errors import (
+from orthoglide_ros.core.errors import (
     BagError, CorruptBagError, DecodeError, DefinitionNotFoundError, EmptyBagError, NotMcapError,
     TruncatedBagError, UnknownSchemaError,
 )

@@ -13,7 +13,7 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-from orthoglide_ros.bag.errors import DecodeError, UnknownSchemaError
+from orthoglide_ros.core.errors import DecodeError, UnknownSchemaError
 
 _ORIGIN = 4
 _UINT32 = struct.Struct('<I')

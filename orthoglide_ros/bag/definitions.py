@@ -13,7 +13,7 @@ import re
 from functools import lru_cache
 
 from orthoglide_ros.core.paths import package_share_directory
-from orthoglide_ros.bag.errors import DefinitionNotFoundError
+from orthoglide_ros.core.errors import DefinitionNotFoundError
 
 SEPARATOR = '=' * 80 + '\n'
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from orthoglide_ros.bag.errors import BagError
+from orthoglide_ros.core.errors import BagError
 
 INFINITE_NS = 2 ** 63 - 1   # RMW_DURATION_INFINITE
 # The graph reports publishers' history as unknown with depth 0 (rosbag2 records exactly that);

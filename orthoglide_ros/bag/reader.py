@@ -23,7 +23,7 @@ from typing import BinaryIO, Callable, Collection, Iterator
 
 import zstandard
 
-from orthoglide_ros.bag.errors import (
+from orthoglide_ros.core.errors import (
     CorruptBagError, EmptyBagError, NotMcapError, TruncatedBagError, UnknownSchemaError,
 )
 from orthoglide_ros.bag.qos import QosProfile, parse_offered_qos

@@ -30,7 +30,7 @@ from typing import Mapping
 import yaml
 import zstandard
 
-from orthoglide_ros.bag.errors import BagError
+from orthoglide_ros.core.errors import BagError
 from orthoglide_ros.bag.qos import QosProfile, offered_qos_yaml
 from orthoglide_ros.bag.records import (
     CHUNK_FIELDS, COMPRESSION, MAGIC, MESSAGE_ENCODING, MESSAGE_PREFIX, PROFILE, SCHEMA_ENCODING,

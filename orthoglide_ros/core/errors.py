@@ -1,4 +1,4 @@
-"""Exception types of orthoglide_ros.
+"""Exception types of orthoglide_ros: every one the package defines lives here.
 
 Callers catch these; the command line turns them into exit code 2 and one line on stderr,
 the nodes into a refusal on their status topic. Nothing else in the package raises bare
@@ -43,3 +43,48 @@ class ProgramError(OrthoglideError):
     def __init__(self, file: str, line: int, reason: str) -> None:
         super().__init__(f'{file}:{line}: {reason}')
         self.file, self.line, self.reason = file, line, reason
+
+
+class DriveRefusal(OrthoglideError):
+    """A request or command the drive does not accept in its state; the message says why."""
+
+
+class StopPlanningError(OrthoglideError):
+    """Ruckig found no stop trajectory (only for invalid limits or a non-finite state)."""
+
+
+class SuiteError(OrthoglideError):
+    """The suite did not come up, a service refused, or a job step timed out."""
+
+
+# --- bags (orthoglide_ros.bag): one exception per way a bag can be unusable --------------------
+class BagError(OrthoglideError):
+    """A bag cannot be written or read; the message says which file and why."""
+
+
+class NotMcapError(BagError):
+    """The file does not start with the MCAP magic bytes."""
+
+
+class EmptyBagError(BagError):
+    """The file is empty, or a valid MCAP file holds no messages."""
+
+
+class TruncatedBagError(BagError):
+    """The file ends before anything usable (not even one complete chunk)."""
+
+
+class CorruptBagError(BagError):
+    """A record is malformed: bad length, failed CRC, unknown compression."""
+
+
+class UnknownSchemaError(BagError):
+    """A channel has no schema, an encoding other than ros2msg/cdr, or a type we cannot decode."""
+
+
+class DecodeError(BagError):
+    """A CDR message does not match its type (too short, bad lengths, wrong encapsulation)."""
+
+
+class DefinitionNotFoundError(BagError):
+    """No installed .msg file defines a message type (or one of its dependencies)."""

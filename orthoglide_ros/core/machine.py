@@ -10,16 +10,24 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from orthoglide_ros.core.errors import ConfigError
+from orthoglide_ros.core.errors import ConfigError, MessageError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.settings import Settings, load_settings
 from orthoglide_ros.core.workspace import WorkspaceDesign, design_workspace
 
 JOINT_NAMES: tuple[str, str, str] = ('actuator_x', 'actuator_y', 'actuator_z')
+
+
+def joint_order(names: Sequence[str]) -> list[int]:
+    """Index of actuator_x, _y, _z in ``names``: any order is accepted, nothing else
+    (MessageError). Every message and recorded stream with joint names goes through here."""
+    if sorted(names) != sorted(JOINT_NAMES):
+        raise MessageError(f'joint names must be {", ".join(JOINT_NAMES)}, got {list(names)}')
+    return [list(names).index(name) for name in JOINT_NAMES]
 
 
 @dataclass(frozen=True)

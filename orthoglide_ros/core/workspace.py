@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 
@@ -53,6 +54,14 @@ class WorkspaceDesign:
         """The eight cube corners, shape (8, 3), m."""
         values = (self.cube_min, self.cube_max)
         return np.array([[x, y, z] for x in values for y in values for z in values])
+
+    @property
+    def edges(self) -> FloatArray:
+        """The twelve cube edges as (start, end) corner pairs, shape (12, 2, 3), m: two corners
+        share an edge when they differ in exactly one coordinate."""
+        corners = self.corners
+        return np.array([[corners[i], corners[j]] for i, j in combinations(range(8), 2)
+                         if np.count_nonzero(corners[i] != corners[j]) == 1])
 
     def contains(self, points: FloatArray, tolerance: float = 0.0) -> np.ndarray:
         """True where every coordinate of a point (shape (3,) or (N, 3)) is inside the cube."""

@@ -32,22 +32,16 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
 
 from orthoglide_ros.drive.servo import AxisParameters, InjectedFaults, ServoAxes, ServoSample
-from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import ConfigError, OrthoglideError
+from orthoglide_ros.core.chunk import ChunkBuffer, TrajectoryChunk, at_rest
+from orthoglide_ros.core.errors import ConfigError, DriveRefusal
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
 from orthoglide_ros.core.settings import DriverSettings
 
-# A sample is at rest when its velocity and acceleration are zero to this tolerance (m/s, m/s^2).
-AT_REST = 1e-9
 # A clock jump larger than this (either way) re-anchors the servo grid instead of simulating it.
 # Larger than any stall of a process on a loaded 2-core machine (1.2 s seen at load 17), so that
 # a late wake-up is simulated step by step rather than taken for a jump.
 MAX_CATCH_UP_NS = 5_000_000_000
-
-class DriveRefusal(OrthoglideError):
-    """A request or command the drive does not accept in its state; the message says why."""
-
 
 class DriveState(enum.Enum):
     """States in the manner of CiA 402 (docs/driver.md has the transition table)."""
@@ -145,8 +139,7 @@ class Reference:
 
     @property
     def at_rest(self) -> bool:
-        return bool((np.abs(self.velocity) <= AT_REST).all()
-                    and (np.abs(self.acceleration) <= AT_REST).all())
+        return at_rest(self.velocity, self.acceleration)
 
     def shifted(self, offset: FloatArray) -> 'Reference':
         return Reference(self.position + offset, self.velocity, self.acceleration)
@@ -176,42 +169,40 @@ def hermite(t0_ns: int, left: Reference, t1_ns: int, right: Reference, t_ns: int
 
 
 class CommandBuffer:
-    """Future command samples (absolute times in ns) and the last sample consumed."""
+    """Future command samples (a ChunkBuffer, absolute times in ns) and the last one consumed."""
 
     def __init__(self) -> None:
+        self._samples = ChunkBuffer()
         self.reset(0, Reference.rest(np.zeros(3)))
 
     def reset(self, time_ns: int, hold: Reference) -> None:
         """Empty the buffer; the axes hold ``hold`` (the last 'sample') from ``time_ns``."""
-        self._times = np.zeros(0, dtype=np.int64)
-        self._samples = np.zeros((0, 9))
+        self._samples.clear()
         self.last_time_ns = time_ns
         self.last = hold
 
     def __len__(self) -> int:
-        return int(self._times.shape[0])
+        return len(self._samples)
 
     @property
     def end_ns(self) -> int:
         """Time of the last buffered sample (or of the last consumed one when empty)."""
-        return int(self._times[-1]) if len(self) else self.last_time_ns
+        end = self._samples.end_ns
+        return self.last_time_ns if end is None else end
 
     def submit(self, chunk: TrajectoryChunk, now_ns: int) -> int:
         """Buffer ``chunk``: it replaces buffered samples from its first sample on.
 
         Samples at or before ``now_ns`` (the last simulated step) can no longer be executed:
-        they are dropped and their number returned (late samples).
+        they are dropped and their number returned (late samples). The buffer holds no sample
+        at or before ``now_ns`` before the chunk comes (consumed ones are dropped).
         """
-        times = chunk.times_ns
-        keep = self._times < times[0]
-        table = np.hstack([chunk.positions, chunk.velocities, chunk.accelerations])
-        future = times > now_ns
-        self._times = np.concatenate([self._times[keep], times[future]])
-        self._samples = np.concatenate([self._samples[keep], table[future]])
-        return int(np.count_nonzero(~future))
+        self._samples.add_chunk(chunk)
+        self._samples.drop_before(now_ns + 1)
+        return int(np.count_nonzero(chunk.times_ns <= now_ns))
 
-    def _sample(self, index: int) -> Reference:
-        row = self._samples[index]
+    def _sample(self, rows: FloatArray, index: int) -> Reference:
+        row = rows[index]
         return Reference(row[0:3], row[3:6], row[6:9])
 
     def reference(self, time_ns: int, current_ns: int, current: Reference) -> tuple[Reference, bool]:
@@ -221,22 +212,22 @@ class CommandBuffer:
         current reference) to the first one after. Past the end: hold the last sample if it is
         at rest, else run on at its velocity. Consumed samples are dropped.
         """
-        index = int(np.searchsorted(self._times, time_ns, side='left'))
+        times, rows = self._samples.times_ns, self._samples.rows
+        index = int(np.searchsorted(times, time_ns, side='left'))
         if index > 0:
-            self.last_time_ns, self.last = int(self._times[index - 1]), self._sample(index - 1)
-        if index < len(self):
-            right_ns, right = int(self._times[index]), self._sample(index)
+            self.last_time_ns, self.last = int(times[index - 1]), self._sample(rows, index - 1)
+        if index < times.shape[0]:
+            right_ns, right = int(times[index]), self._sample(rows, index)
             if right_ns == time_ns:
                 reference = right
                 self.last_time_ns, self.last = right_ns, right
-                index += 1
             elif index > 0:
                 reference = hermite(self.last_time_ns, self.last, right_ns, right, time_ns)
             else:
                 reference = hermite(current_ns, current, right_ns, right, time_ns)
-            self._times, self._samples = self._times[index:], self._samples[index:]
+            self._samples.drop_before(time_ns + 1 if right_ns == time_ns else time_ns)
             return reference, True
-        self._times, self._samples = self._times[index:], self._samples[index:]
+        self._samples.drop_before(time_ns)
         if self.last.at_rest:
             return Reference.rest(self.last.position), True
         elapsed = (time_ns - self.last_time_ns) * 1e-9

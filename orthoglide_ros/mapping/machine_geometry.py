@@ -7,7 +7,6 @@ edges frame it all. Positions in m, frame ``orthoglide_base``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import combinations
 
 import numpy as np
 
@@ -34,10 +33,5 @@ def machine_geometry(machine: MachineDescription, actuators: FloatArray) -> Mach
     sliders = np.asarray(actuators, dtype=np.float64)[:, np.newaxis] * axes
     rails = np.stack([workspace.actuator_min * axes, workspace.actuator_max * axes], axis=1)
     legs = np.stack([sliders, np.broadcast_to(platform, (3, 3))], axis=1)
-    corners = workspace.corners
-    # Two corners share an edge when they differ in exactly one coordinate.
-    edges = [(a, b) for a, b in combinations(range(8), 2)
-             if np.count_nonzero(corners[a] != corners[b]) == 1]
-    cube_edges = np.array([[corners[a], corners[b]] for a, b in edges])
     return MachineGeometry(rails=rails, sliders=sliders, legs=legs, platform=platform,
-                           cube_edges=cube_edges)
+                           cube_edges=workspace.edges)

@@ -23,6 +23,7 @@ from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigErro
                     Trajectory)
 
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.geometry import segment_distance as distance_to_segment  # noqa: F401
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 
@@ -355,12 +356,3 @@ def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: Cartesia
     if result not in (Result.Working, Result.Finished):
         raise PlanningError(f'Ruckig found no trajectory ({result.name})')
     return trajectory
-
-
-def distance_to_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
-    """Distance of each point (N, 3) to the segment start-end, m."""
-    span = end - start
-    length2 = float(span @ span)
-    fraction = np.clip((points - start) @ span / length2, 0.0, 1.0) if length2 > 0 else 0.0
-    closest = start + np.multiply.outer(fraction, span)
-    return np.linalg.norm(points - closest, axis=-1)

@@ -39,7 +39,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import AT_REST as _AT_REST, TrajectoryChunk
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits, check_positions
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
@@ -69,7 +69,6 @@ _CUT_PER_CALL = 12            # most pieces cut per planner call (beyond the two
 _CHORD_CHECK_POINTS = 17      # points where a merged chord is checked with the guard rules
 _CUT_BATCH = 4                # segments cut between two checks of the window (limits batched)
 _OVERSHOOT = 1e-9             # m a piece's profile may pass its end (rounding)
-_AT_REST = 1e-9               # m/s and m/s^2: below this a state is at rest
 _COLLINEAR = 1e-9             # relative perpendicular part of v, a for a line re-plan
 _JUNCTION_TRIES = 3           # later junctions a path re-plan may take effect at instead
 

@@ -5,7 +5,6 @@ on its status topic and keeps running.
 """
 from __future__ import annotations
 
-from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -16,7 +15,7 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
 
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import MessageError
-from orthoglide_ros.core.machine import JOINT_NAMES
+from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
 
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
 
@@ -55,16 +54,9 @@ def joint_chunk_to_msg(chunk: TrajectoryChunk) -> JointTrajectory:
     return msg
 
 
-def _column_order(names: Sequence[str]) -> list[int]:
-    """Index of actuator_x, _y, _z in ``names`` (any order accepted, nothing else)."""
-    if sorted(names) != sorted(JOINT_NAMES):
-        raise MessageError(f'joint names must be {", ".join(JOINT_NAMES)}, got {list(names)}')
-    return [list(names).index(name) for name in JOINT_NAMES]
-
-
 def joint_chunk_from_msg(msg: JointTrajectory) -> TrajectoryChunk:
     """Check and convert a JointTrajectory; velocities and accelerations are required."""
-    order = _column_order(msg.joint_names)
+    order = joint_order(msg.joint_names)
     if not msg.points:
         raise MessageError('the trajectory has no points')
     for index, point in enumerate(msg.points):
@@ -127,7 +119,7 @@ def cartesian_chunk_from_msg(msg: MultiDOFJointTrajectory, frame_id: str) -> Tra
 def joint_state_from_msg(msg: JointState) -> tuple[int, np.ndarray, np.ndarray | None]:
     """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s (None if not sent) of a
     sensor_msgs/JointState with the three actuators in any order."""
-    order = _column_order(msg.name)
+    order = joint_order(msg.name)
     if len(msg.position) != 3:
         raise MessageError(f'position has {len(msg.position)} values, expected 3')
     if len(msg.velocity) not in (0, 3):

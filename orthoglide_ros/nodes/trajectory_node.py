@@ -25,14 +25,14 @@ from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
-from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
     declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, time_to_ns
+from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_state_from_msg, time_to_ns
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
 _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
@@ -188,11 +188,7 @@ class TrajectoryNode(SuiteNode):
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
-            if sorted(msg.name) != sorted(JOINT_NAMES) or len(msg.position) != len(msg.name):
-                raise MessageError(f'joint_states must name {", ".join(JOINT_NAMES)} with one '
-                                   f'position each, got {list(msg.name)} / {len(msg.position)}')
-            names = list(msg.name)
-            rho = np.array([msg.position[names.index(name)] for name in JOINT_NAMES])
+            _, rho, _ = joint_state_from_msg(msg)
             self._measured = forward_kinematics(rho, self._machine.leg_length)
         except (MessageError, KinematicsError) as error:
             reason = f'joint_states: {error}'

@@ -17,19 +17,18 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import ChunkBuffer, TrajectoryChunk, at_rest
 from orthoglide_ros.safety.rules import (
     ActuatorLimits, GuardLimits, check_actuator_samples, slow_down_margin, speed_scale,
 )
-from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import GuardSettings
-from orthoglide_ros.safety.stopping import at_rest, stop_trajectory
+from orthoglide_ros.safety.stopping import stop_trajectory
 
 
 class GuardState(enum.Enum):
@@ -94,41 +93,22 @@ class Decision:
     status_changed: bool = False       # state, rule or refusal changed: publish the status now
 
 
-@dataclass
-class _Horizon:
+class _Horizon(ChunkBuffer):
     """The forwarded samples the driver may still be executing (absolute times, ns)."""
-
-    times_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    positions: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-    velocities: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-    accelerations: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-
-    def empty(self) -> bool:
-        return self.times_ns.size == 0
-
-    def end_ns(self) -> int:
-        return int(self.times_ns[-1])
-
-    def end_at_rest(self) -> bool:
-        return self.empty() or at_rest(self.velocities[-1], self.accelerations[-1])
 
     def last_due_ns(self, now_ns: int) -> int | None:
         """Time of the newest forwarded sample due at or before ``now_ns``."""
-        due = self.times_ns[self.times_ns <= now_ns]
-        return int(due[-1]) if due.size else None
+        times = self.times_ns
+        index = int(np.searchsorted(times, now_ns, side='right'))
+        return int(times[index - 1]) if index else None
 
     def extend(self, chunk: TrajectoryChunk, now_ns: int) -> None:
-        """Replace the samples from the chunk's first time on by the chunk; forget those
-        executed before the newest one due (the driver is past them)."""
-        times = chunk.times_ns
+        """Forget the samples executed before the newest one due (the driver is past them),
+        then buffer the chunk: it replaces the samples from its first time on."""
         due_ns = self.last_due_ns(now_ns)
-        keep = self.times_ns < times[0]
         if due_ns is not None:
-            keep &= self.times_ns >= due_ns
-        self.times_ns = np.concatenate([self.times_ns[keep], times])
-        self.positions = np.concatenate([self.positions[keep], chunk.positions])
-        self.velocities = np.concatenate([self.velocities[keep], chunk.velocities])
-        self.accelerations = np.concatenate([self.accelerations[keep], chunk.accelerations])
+            self.drop_before(due_ns)
+        self.add_chunk(chunk)
 
 
 class GuardMonitor:
@@ -186,7 +166,8 @@ class GuardMonitor:
                                   f'at stop sample {verdict.index - count}: {verdict.reason}',
                                   now_ns)
             return self._halt(verdict.rule, verdict.index, verdict.reason, now_ns)
-        replacing = not self._horizon.empty() and chunk.times_ns[0] <= self._horizon.end_ns()
+        end_ns = self._horizon.end_ns
+        replacing = end_ns is not None and chunk.times_ns[0] <= end_ns
         margin = slow_down_margin(self._limits, indices)[:count]
         scale, slowest = speed_scale(margin, None if replacing else self._last_margin,
                                      self._settings.min_speed_scale)
@@ -223,7 +204,7 @@ class GuardMonitor:
             return Decision()
         timeout_ns = self._settings.watchdog_timeout_ns
         silence = now_ns - self._last_arrival_ns
-        ahead = self._horizon.end_ns() - now_ns
+        ahead = self._horizon.end_ns - now_ns
         if silence <= timeout_ns or ahead >= timeout_ns:
             return Decision()
         return self._halt('watchdog', None,
@@ -236,8 +217,8 @@ class GuardMonitor:
         """Clear a latched halt once the stop has run out and the machine rests at a safe place."""
         if not self.halted:
             return True, 'not halted'
-        if not self._horizon.empty():
-            remaining = self._horizon.end_ns() - now_ns
+        if len(self._horizon):
+            remaining = self._horizon.end_ns - now_ns
             if remaining > 0:
                 return False, (f'still stopping: the forwarded samples run for another '
                                f'{remaining * 1e-9:.3f} s')

@@ -16,23 +16,9 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import OrthoglideError
+from orthoglide_ros.core.errors import StopPlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
-
-# Velocity and acceleration below which an actuator counts as at rest (m/s, m/s^2): the
-# kinematics maps a Cartesian rest sample to exact zeros, so this only absorbs rounding.
-REST_TOLERANCE = 1e-9
-
-
-class StopPlanningError(OrthoglideError):
-    """Ruckig found no stop trajectory (only for invalid limits or a non-finite state)."""
-
-
-def at_rest(velocity: FloatArray, acceleration: FloatArray) -> bool:
-    """True when every actuator's velocity and acceleration are zero (within rounding)."""
-    return bool(np.all(np.abs(velocity) <= REST_TOLERANCE)
-                and np.all(np.abs(acceleration) <= REST_TOLERANCE))
 
 
 def stop_trajectory(machine: MachineDescription, position: FloatArray, velocity: FloatArray,

@@ -27,7 +27,7 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
-from orthoglide_ros.core.errors import OrthoglideError
+from orthoglide_ros.core.errors import SuiteError
 from orthoglide_ros.core.paths import DDS_PROFILE_VARIABLE, default_dds_profile_path
 from orthoglide_ros.nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.tools.process import ChildProcess
@@ -51,10 +51,6 @@ INPUTS: dict[str, tuple[str, ...]] = {
     'kinematics': ('cartesian_reference', 'joint_states'),
     'trajectory': ('setpoint', 'path', 'speed_scale', 'joint_states'),
 }
-
-
-class SuiteError(OrthoglideError):
-    """The suite did not come up, a service refused, or a job step timed out."""
 
 
 @dataclass

@@ -15,11 +15,11 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits, check_actuator_samples
+from orthoglide_ros.core.chunk import at_rest
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_msg, time_to_ns
-from orthoglide_ros.safety.stopping import at_rest
 from support.pipeline import prime, status_values
 from support.ros import wait_until
 from support.streams import PERIOD, PERIOD_NS, joint_walk, rest_chunk

@@ -315,7 +315,7 @@ REFUSALS = [
     (lambda rig: rig.speed_scale.publish(Float64(data=1.5)), 'speed_scale must be in [0, 1]'),
     (lambda rig: rig.speed_scale.publish(Float64(data=float('nan'))), 'speed_scale must be in [0, 1]'),
     (lambda rig: rig.joints.publish(JointState(name=['a', 'b', 'c'], position=[0.3] * 3)),
-     'joint_states must name'),
+     'joint_states: joint names must be'),
 ]
 
 

@@ -8,19 +8,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import ChunkBuffer, TrajectoryChunk
 from orthoglide_ros.core.kinematics import actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 
 
 class ReferenceStream:
-    """Samples by absolute index n (time n * period_ns); later chunks replace from their start."""
+    """Samples by absolute index n (time n * period_ns), held in the receivers' ChunkBuffer."""
 
     def __init__(self, period_ns: int) -> None:
         self.period_ns = period_ns
-        self.p: dict[int, np.ndarray] = {}
-        self.v: dict[int, np.ndarray] = {}
-        self.a: dict[int, np.ndarray] = {}
+        self.buffer = ChunkBuffer()
         self.chunks: list[TrajectoryChunk] = []
         self.replacements = 0
 
@@ -28,33 +26,30 @@ class ReferenceStream:
         first = chunk.stamp_ns // self.period_ns
         assert chunk.stamp_ns == first * self.period_ns, 'stamp off the sample grid'
         assert np.all(np.diff(chunk.times_ns) == self.period_ns), 'samples not at exact times'
-        if self.p:
-            last = max(self.p)
-            at_rest = not np.any(self.v[last]) and not np.any(self.a[last])
-            assert first <= last + 1 or at_rest, 'gap between chunks during a motion'
-            if first <= last:
-                self.replacements += 1
-            for table in (self.p, self.v, self.a):
-                for index in [i for i in table if i >= first]:
-                    del table[index]
-        for offset in range(len(chunk)):
-            self.p[first + offset] = chunk.positions[offset]
-            self.v[first + offset] = chunk.velocities[offset]
-            self.a[first + offset] = chunk.accelerations[offset]
+        end_ns = self.buffer.end_ns
+        if end_ns is not None:
+            assert chunk.stamp_ns <= end_ns + self.period_ns or self.buffer.end_at_rest(), \
+                'gap between chunks during a motion'
+        if self.buffer.add_chunk(chunk):
+            self.replacements += 1
         self.chunks.append(chunk)
 
     @property
+    def last_index(self) -> int | None:
+        end_ns = self.buffer.end_ns
+        return None if end_ns is None else end_ns // self.period_ns
+
+    @property
     def last(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        if not self.p:
+        if not len(self.buffer):
             return None
-        index = max(self.p)
-        return self.p[index], self.v[index], self.a[index]
+        return self.buffer.positions[-1], self.buffer.velocities[-1], self.buffer.accelerations[-1]
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Sample indices and p, v, a in time order (pauses at rest are closed up)."""
-        indices = np.array(sorted(self.p))
-        return (indices, np.array([self.p[i] for i in indices]),
-                np.array([self.v[i] for i in indices]), np.array([self.a[i] for i in indices]))
+        buffer = self.buffer
+        return (buffer.times_ns // self.period_ns, buffer.positions, buffer.velocities,
+                buffer.accelerations)
 
 
 def actuator_ratios(machine: MachineDescription, p: np.ndarray, v: np.ndarray, a: np.ndarray,

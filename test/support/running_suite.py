@@ -27,7 +27,8 @@ from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
-from orthoglide_ros.tools.suite import Suite, SuiteClient, SuiteError
+from orthoglide_ros.core.errors import SuiteError
+from orthoglide_ros.tools.suite import Suite, SuiteClient
 from support.pipeline import newest_status_where, status_values
 from support.ros import DomainLease, wait_until
 

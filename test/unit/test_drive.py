@@ -9,9 +9,9 @@ import pytest
 from orthoglide_ros.drive.servo import InjectedFaults
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.drive.drive import (
-    CommandBuffer, Drive, DriveConfig, DriveRefusal, DriveState, Reference, StopRamp, hermite,
+    CommandBuffer, Drive, DriveConfig, DriveState, Reference, StopRamp, hermite,
 )
-from orthoglide_ros.core.errors import ConfigError
+from orthoglide_ros.core.errors import ConfigError, DriveRefusal
 from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.core.settings import load_parameters, load_settings
 from support.moves import MS, plan_move, split

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import TrajectoryChunk, at_rest
 from orthoglide_ros.core.errors import ConfigError, KinematicsError
 from orthoglide_ros.safety.rules import (
     ActuatorLimits, GuardLimits, check_actuator_samples, check_positions, slow_down_margin,
@@ -22,7 +22,7 @@ from orthoglide_ros.core.kinematics import (
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.mapping.machine_geometry import machine_geometry
-from orthoglide_ros.safety.stopping import at_rest, stop_trajectory
+from orthoglide_ros.safety.stopping import stop_trajectory
 from support.streams import PERIOD, PERIOD_NS, cartesian_walk, joint_walk, rest_chunk
 
 LOADED = load_settings()

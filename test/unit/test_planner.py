@@ -528,7 +528,7 @@ def test_a_hold_at_rest_replaces_the_rest_of_the_stream_with_one_sample_at_rest(
     plan.hold(corner)
     _, p, v, a = drain(plan, stream).arrays()
     assert np.allclose(p[-1], vertices[0]) and not np.any(v[-1]) and not np.any(a[-1])
-    assert max(stream.p) == corner, 'the samples after the corner were not replaced'
+    assert stream.last_index == corner, 'the samples after the corner were not replaced'
     plan.resume(plan.next_index)
     _, p, v, a = drain(plan, stream).arrays()
     assert_at_rest(p, v, a, vertices[-1])
