@@ -12,14 +12,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-# (executable, node name): the same set as orthoglide_ros.bringup.SUITE.
-NODES = (
-    ('driver_node', 'driver'),
-    ('guard_node', 'guard'),
-    ('kinematics_node', 'kinematics'),
-    ('trajectory_node', 'trajectory'),
-    ('recorder_node', 'recorder'),
-)
+from orthoglide_ros.nodes import SUITE    # the node set of `orthoglide bringup` (no rclpy)
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -33,5 +26,5 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('namespace', default_value='', description='namespace of the suite'),
         *[Node(package='orthoglide_ros', executable=executable, name=name, namespace=namespace,
                parameters=[config], output='screen', emulate_tty=True)
-          for executable, name in NODES],
+          for executable, name in SUITE],
     ])

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from orthoglide_ros.core.settings import read_parameter_file
-from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit
+from orthoglide_ros.cli.common import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_overrides
 
 _PROGRESS_MIN_BYTES = 8 << 20   # bags smaller than this check too fast for a bar to matter
 
@@ -36,10 +36,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     overrides: dict[str, Any] = {}
     if args.config is not None:
         overrides.update(read_parameter_file(args.config))
-    if args.leg_length is not None:
-        overrides['machine.leg_length'] = args.leg_length
-    if args.psi_bounds is not None:
-        overrides['machine.psi_min'], overrides['machine.psi_max'] = args.psi_bounds
+    overrides.update(machine_overrides(args))
     return overrides
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import conditioning, forward_kinematics, inverse_kinematics
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.cli import Handler, emit, machine_from_args, settings_from_args
+from orthoglide_ros.cli.common import Handler, emit, machine_from_args, settings_from_args
 
 
 def _finite(text: str) -> float:

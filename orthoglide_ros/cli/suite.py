@@ -17,20 +17,17 @@ from typing import Any
 
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.paths import default_config_path
-from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+from orthoglide_ros.cli.common import (
+    EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args, machine_overrides,
+)
 
 STARTUP_TIMEOUT_S = 60.0
 
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
     """The command-line machine overrides as -p arguments for every node."""
-    overrides = []
-    if args.leg_length is not None:
-        overrides += ['-p', f'machine.leg_length:={args.leg_length}']
-    if args.psi_bounds is not None:
-        overrides += ['-p', f'machine.psi_min:={args.psi_bounds[0]}',
-                      '-p', f'machine.psi_max:={args.psi_bounds[1]}']
-    return overrides
+    return [word for name, value in machine_overrides(args).items()
+            for word in ('-p', f'{name}:={value}')]
 
 
 def _start(args: argparse.Namespace, bag: Path | None, record: bool, log_dir: Path):

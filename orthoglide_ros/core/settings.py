@@ -103,17 +103,12 @@ class Undeclared:
 
 Settings = _group_class('', list(params.ALL))
 
-# The group classes, for annotations (a new group gets its class without a line here).
-MachineSettings = Settings.__dataclass_fields__['machine'].type
-LimitsSettings = Settings.__dataclass_fields__['limits'].type
+# The group classes the code annotates with (every group has one without a line here:
+# Settings.__dataclass_fields__[group].type).
 TrajectorySettings = Settings.__dataclass_fields__['trajectory'].type
-KinematicsSettings = Settings.__dataclass_fields__['kinematics'].type
 GuardSettings = Settings.__dataclass_fields__['guard'].type
 DriverSettings = Settings.__dataclass_fields__['driver'].type
 FaultInjectionSettings = DriverSettings.__dataclass_fields__['fault_injection'].type
-RecorderSettings = Settings.__dataclass_fields__['recorder'].type
-ReplaySettings = Settings.__dataclass_fields__['replay'].type
-CheckSettings = Settings.__dataclass_fields__['check'].type
 
 GROUPS: tuple[str, ...] = tuple(field.name for field in dataclasses.fields(Settings))
 

@@ -132,17 +132,6 @@ def _first_failure(rules: Sequence[_Rule], indices: Conditioning) -> Verdict:
     return Verdict(False, rule, index, message(index), *worst)
 
 
-def check_segment(machine: MachineDescription, limits: GuardLimits, start: FloatArray,
-                  end: FloatArray) -> Verdict:
-    """Check a straight segment at points no farther apart than ``segment_check_step``."""
-    start, end = np.asarray(start, dtype=np.float64), np.asarray(end, dtype=np.float64)
-    if not (np.all(np.isfinite(start)) and np.all(np.isfinite(end))):
-        return check_positions(machine, limits, np.stack([start, end]))
-    count = max(2, int(math.ceil(np.linalg.norm(end - start) / limits.segment_check_step)) + 1)
-    fractions = np.linspace(0.0, 1.0, count)[:, np.newaxis]
-    return check_positions(machine, limits, start + fractions * (end - start))
-
-
 def _mm(point: FloatArray) -> str:
     return '(' + ', '.join(f'{value * 1e3:.2f}' for value in point) + ') mm'
 

@@ -29,19 +29,12 @@ from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.core.errors import SuiteError
 from orthoglide_ros.core.paths import DDS_PROFILE_VARIABLE, default_dds_profile_path
+from orthoglide_ros.nodes import SUITE
 from orthoglide_ros.nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.tools.process import ChildProcess
 
 T = TypeVar('T')
 
-# (executable, node name), in start-up order; shutdown runs upstream first, the recorder last.
-SUITE: tuple[tuple[str, str], ...] = (
-    ('recorder_node', 'recorder'),
-    ('driver_node', 'driver'),
-    ('guard_node', 'guard'),
-    ('kinematics_node', 'kinematics'),
-    ('trajectory_node', 'trajectory'),
-)
 SHUTDOWN_ORDER = ('trajectory', 'kinematics', 'guard', 'driver', 'recorder')
 # The subscriptions a node has once it is ready (docs/interfaces.md; the recorder subscribes to
 # whatever it discovers): a node is in the graph before its constructor has created them.

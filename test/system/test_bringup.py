@@ -11,7 +11,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from orthoglide_ros.core.paths import share_directory
-from orthoglide_ros.tools.suite import SUITE
+from orthoglide_ros.nodes import SUITE
 from support.ros import wait_until
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -49,14 +49,18 @@ def test_bringup_refuses_a_bad_configuration_before_starting_anything(launcher, 
 
 
 def test_the_launch_file_starts_the_suite_node_set() -> None:
-    """Parsed, not run (launch_ros is not installable here): the same executables and names."""
+    """Parsed, not run (launch_ros is not installable here): it starts one Node per entry of
+    SUITE, the list `orthoglide bringup` starts, and every executable is an entry point."""
     source = (REPOSITORY / 'launch' / 'orthoglide.launch.py').read_text()
     tree = ast.parse(source)
-    nodes = next(ast.literal_eval(node.value) for node in tree.body
-                 if isinstance(node, ast.Assign) and node.targets[0].id == 'NODES')
-    assert sorted(nodes) == sorted(SUITE)
+    imported = [alias.name for node in tree.body if isinstance(node, ast.ImportFrom)
+                and node.module == 'orthoglide_ros.nodes' for alias in node.names]
+    assert imported == ['SUITE']
+    loops = [node for node in ast.walk(tree) if isinstance(node, ast.comprehension)]
+    assert [ast.unparse(loop.iter) for loop in loops] == ['SUITE']
+    assert ast.unparse(loops[0].target) == '(executable, name)'
     entry_points = (REPOSITORY / 'setup.py').read_text()
-    for executable, _ in nodes:
+    for executable, _ in SUITE:
         assert f"'{executable} = orthoglide_ros.nodes." in entry_points
     assert (share_directory() / 'launch' / 'orthoglide.launch.py').is_file() or \
         (REPOSITORY / 'launch' / 'orthoglide.launch.py').is_file()
