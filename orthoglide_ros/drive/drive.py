@@ -1,4 +1,7 @@
-"""The drive (pure): CiA 402-like state machine, command buffer, homing, limits and faults.
+"""The drive (pure): the CiA 402-like state machine, its limits and faults.
+
+Its parts live beside it: the command buffer (:mod:`.buffer`), homing (:mod:`.homing`), the
+quick-stop ramp (:mod:`.ramp`) and the configuration derived from the settings (:mod:`.config`).
 
 A ``Drive`` owns the simulated axes (:mod:`orthoglide_ros.drive.servo`) and runs them on a fixed
 servo grid (t_k = k * servo_period, ns) that follows whatever clock the caller passes to
@@ -29,14 +32,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
 
-from orthoglide_ros.drive.servo import AxisParameters, InjectedFaults, ServoAxes, ServoSample
-from orthoglide_ros.core.chunk import ChunkBuffer, TrajectoryChunk, at_rest
-from orthoglide_ros.core.errors import ConfigError, DriveRefusal
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.errors import DriveRefusal
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
 from orthoglide_ros.core.settings import DriverSettings
+from orthoglide_ros.drive.buffer import CommandBuffer, Reference
+from orthoglide_ros.drive.config import DriveConfig
+from orthoglide_ros.drive.homing import Homing
+from orthoglide_ros.drive.ramp import StopRamp
+from orthoglide_ros.drive.servo import AxisParameters, InjectedFaults, ServoAxes, ServoSample
 
 # A clock jump larger than this (either way) re-anchors the servo grid instead of simulating it.
 # Larger than any stall of a process on a loaded 2-core machine (1.2 s seen at load 17), so that
@@ -56,95 +62,6 @@ class DriveState(enum.Enum):
 
 POWERED = (DriveState.ENABLED, DriveState.HOMING, DriveState.OPERATION, DriveState.QUICK_STOP)
 
-
-@dataclass(frozen=True)
-class DriveConfig:
-    """Timing, limits and homing of the drive, derived once from the parameters (SI, ns)."""
-
-    servo_period_ns: int
-    publish_every: int                 # servo steps between published states
-    soft_min: FloatArray               # m, per axis
-    soft_max: FloatArray
-    hard_min: FloatArray
-    hard_max: FloatArray
-    home_switch: FloatArray            # m: the switch is active above this position
-    home_position: FloatArray          # m: rho = L, where homing leaves the axes
-    homing_speed: float                # m/s
-    max_acceleration: FloatArray       # m/s^2, homing ramps (limits.max_actuator_acceleration)
-    max_jerk: FloatArray               # m/s^3
-    max_velocity: FloatArray           # m/s, scales the following-error limit
-    quick_stop_deceleration: float     # m/s^2
-    min_following_error: float         # m, the limit at rest
-    max_following_error: float         # m, the limit at max_velocity
-    force_saturation_timeout: float    # s
-    watchdog_timeout_ns: int
-    require_homing: bool
-
-    @classmethod
-    def from_settings(cls, machine: MachineDescription, driver: DriverSettings) -> 'DriveConfig':
-        """Soft limits = the workspace's actuator range widened by the margin; hard beyond."""
-        workspace = machine.workspace
-        soft_margin = driver.soft_limit_margin
-        hard_margin = driver.hard_limit_margin
-        servo_period = driver.servo_period
-        publish_every = round(1.0 / (driver.publish_rate * servo_period))
-        if publish_every < 1:
-            raise ConfigError('driver.publish_rate: must not exceed the servo rate '
-                              f'{1.0 / servo_period:g} Hz')
-        deceleration = driver.quick_stop_deceleration
-        if deceleration < float(np.max(machine.max_actuator_acceleration)):
-            raise ConfigError('driver.quick_stop_deceleration: must be at least '
-                              'limits.max_actuator_acceleration, or planned stops near a soft '
-                              'limit would trip the limit governor')
-        if driver.min_following_error > driver.max_following_error:
-            raise ConfigError('driver.min_following_error must not exceed driver.max_following_error')
-        ones = np.ones(3)
-        soft_min = (workspace.actuator_min - soft_margin) * ones
-        soft_max = (workspace.actuator_max + soft_margin) * ones
-        return cls(
-            servo_period_ns=int(round(servo_period * 1e9)), publish_every=publish_every,
-            soft_min=soft_min, soft_max=soft_max,
-            hard_min=soft_min - hard_margin, hard_max=soft_max + hard_margin,
-            home_switch=workspace.actuator_max * ones,
-            home_position=machine.leg_length * ones,
-            homing_speed=driver.homing_speed,
-            max_acceleration=machine.max_actuator_acceleration,
-            max_jerk=machine.max_actuator_jerk,
-            max_velocity=machine.max_actuator_velocity,
-            quick_stop_deceleration=deceleration,
-            min_following_error=driver.min_following_error,
-            max_following_error=driver.max_following_error,
-            force_saturation_timeout=driver.force_saturation_timeout,
-            watchdog_timeout_ns=int(round(driver.watchdog_timeout * 1e9)),
-            require_homing=driver.require_homing,
-        )
-
-    def following_error_limit(self, reference_velocity: FloatArray) -> FloatArray:
-        """max(MIN_FERROR, FERROR |v| / v_max) per axis (m), as LinuxCNC scales it."""
-        return np.maximum(self.min_following_error,
-                          self.max_following_error * np.abs(reference_velocity) / self.max_velocity)
-
-
-@dataclass(frozen=True)
-class Reference:
-    """Reference position, velocity and acceleration of the three axes (m, m/s, m/s^2)."""
-
-    position: FloatArray
-    velocity: FloatArray
-    acceleration: FloatArray
-
-    @classmethod
-    def rest(cls, position: FloatArray) -> 'Reference':
-        return cls(np.array(position, dtype=np.float64), np.zeros(3), np.zeros(3))
-
-    @property
-    def at_rest(self) -> bool:
-        return at_rest(self.velocity, self.acceleration)
-
-    def shifted(self, offset: FloatArray) -> 'Reference':
-        return Reference(self.position + offset, self.velocity, self.acceleration)
-
-
 @dataclass(frozen=True)
 class JointSample:
     """One published joint state: the encoder's view at a servo sample time."""
@@ -153,206 +70,6 @@ class JointSample:
     position: FloatArray      # m
     velocity: FloatArray      # m/s
     effort: FloatArray        # N
-
-
-def hermite(t0_ns: int, left: Reference, t1_ns: int, right: Reference, t_ns: int) -> Reference:
-    """Cubic Hermite on (position, velocity) between two samples, linear in acceleration."""
-    h = (t1_ns - t0_ns) * 1e-9
-    s = (t_ns - t0_ns) / (t1_ns - t0_ns)
-    s2, s3 = s * s, s * s * s
-    position = ((2 * s3 - 3 * s2 + 1) * left.position + (s3 - 2 * s2 + s) * h * left.velocity
-                + (3 * s2 - 2 * s3) * right.position + (s3 - s2) * h * right.velocity)
-    velocity = ((6 * s2 - 6 * s) * (left.position - right.position) / h
-                + (3 * s2 - 4 * s + 1) * left.velocity + (3 * s2 - 2 * s) * right.velocity)
-    acceleration = left.acceleration + s * (right.acceleration - left.acceleration)
-    return Reference(position, velocity, acceleration)
-
-
-class CommandBuffer:
-    """Future command samples (a ChunkBuffer, absolute times in ns) and the last one consumed."""
-
-    def __init__(self) -> None:
-        self._samples = ChunkBuffer()
-        self.reset(0, Reference.rest(np.zeros(3)))
-
-    def reset(self, time_ns: int, hold: Reference) -> None:
-        """Empty the buffer; the axes hold ``hold`` (the last 'sample') from ``time_ns``."""
-        self._samples.clear()
-        self.last_time_ns = time_ns
-        self.last = hold
-
-    def __len__(self) -> int:
-        return len(self._samples)
-
-    @property
-    def end_ns(self) -> int:
-        """Time of the last buffered sample (or of the last consumed one when empty)."""
-        end = self._samples.end_ns
-        return self.last_time_ns if end is None else end
-
-    def submit(self, chunk: TrajectoryChunk, now_ns: int) -> int:
-        """Buffer ``chunk``: it replaces buffered samples from its first sample on.
-
-        Samples at or before ``now_ns`` (the last simulated step) can no longer be executed:
-        they are dropped and their number returned (late samples). The buffer holds no sample
-        at or before ``now_ns`` before the chunk comes (consumed ones are dropped).
-        """
-        self._samples.add_chunk(chunk)
-        self._samples.drop_before(now_ns + 1)
-        return int(np.count_nonzero(chunk.times_ns <= now_ns))
-
-    def _sample(self, rows: FloatArray, index: int) -> Reference:
-        row = rows[index]
-        return Reference(row[0:3], row[3:6], row[6:9])
-
-    def reference(self, time_ns: int, current_ns: int, current: Reference) -> tuple[Reference, bool]:
-        """The reference at ``time_ns`` and whether it came from samples (False: extrapolated).
-
-        Between samples: Hermite from the latest sample at or before ``time_ns`` (or from the
-        current reference) to the first one after. Past the end: hold the last sample if it is
-        at rest, else run on at its velocity. Consumed samples are dropped.
-        """
-        times, rows = self._samples.times_ns, self._samples.rows
-        index = int(np.searchsorted(times, time_ns, side='left'))
-        if index > 0:
-            self.last_time_ns, self.last = int(times[index - 1]), self._sample(rows, index - 1)
-        if index < times.shape[0]:
-            right_ns, right = int(times[index]), self._sample(rows, index)
-            if right_ns == time_ns:
-                reference = right
-                self.last_time_ns, self.last = right_ns, right
-            elif index > 0:
-                reference = hermite(self.last_time_ns, self.last, right_ns, right, time_ns)
-            else:
-                reference = hermite(current_ns, current, right_ns, right, time_ns)
-            self._samples.drop_before(time_ns + 1 if right_ns == time_ns else time_ns)
-            return reference, True
-        self._samples.drop_before(time_ns)
-        if self.last.at_rest:
-            return Reference.rest(self.last.position), True
-        elapsed = (time_ns - self.last_time_ns) * 1e-9
-        return Reference(self.last.position + self.last.velocity * elapsed, self.last.velocity,
-                         np.zeros(3)), False
-
-
-@dataclass(frozen=True)
-class StopRamp:
-    """A ramp to rest from (position, velocity) at ``start_ns``: constant deceleration per axis.
-
-    All axes stop together after the time the fastest needs at the quick-stop deceleration d;
-    an axis that would pass a soft limit on the way stops exactly at it instead (it needs at
-    most d when the ramp starts where the governor allowed the previous reference).
-    """
-
-    start_ns: int
-    position: FloatArray
-    velocity: FloatArray
-    duration: FloatArray     # s, per axis
-
-    @classmethod
-    def plan(cls, start_ns: int, start: Reference, deceleration: float,
-             soft_min: FloatArray | None = None, soft_max: FloatArray | None = None,
-             limit_axis: int | None = None) -> 'StopRamp':
-        """Plan from ``start``; with soft limits, no axis passes one; ``limit_axis`` (the one
-        the governor caught) uses all its room, so that it stops exactly at its limit."""
-        speed = np.abs(start.velocity)
-        duration = np.full(3, float(np.max(speed)) / deceleration)
-        if soft_min is not None and soft_max is not None:
-            room = np.where(start.velocity > 0.0, soft_max - start.position,
-                            start.position - soft_min)
-            moving = speed > 0.0
-            to_limit = np.where(moving, 2.0 * np.maximum(room, 0.0) / np.where(moving, speed, 1.0),
-                                np.inf)
-            if limit_axis is not None and moving[limit_axis]:
-                duration = np.maximum(duration, to_limit[limit_axis])
-            duration = np.minimum(duration, to_limit)
-        return cls(start_ns, start.position, start.velocity, duration)
-
-    def at(self, time_ns: int) -> Reference:
-        since_start = (time_ns - self.start_ns) * 1e-9
-        ramps = self.duration > 0.0
-        deceleration = np.where(ramps, self.velocity / np.where(ramps, self.duration, 1.0), 0.0)
-        elapsed = np.clip(since_start, 0.0, self.duration)
-        return Reference(self.position + self.velocity * elapsed - 0.5 * deceleration * elapsed ** 2,
-                         np.where(ramps, self.velocity - deceleration * elapsed, 0.0),
-                         np.where(since_start < self.duration, -deceleration, 0.0))
-
-    def done(self, time_ns: int) -> bool:
-        return bool((time_ns - self.start_ns) * 1e-9 >= np.max(self.duration))
-
-
-class Homing:
-    """Axis after axis: seek the home switch, latch the reference on its edge, go to rho = L.
-
-    The switch is active above ``home_switch``; an axis that starts on it seeks downward and
-    latches where it releases. The highest axis goes first, so that the platform stays away
-    from the workspace edges where the reflected mass soars. Motion is jerk-limited (Ruckig
-    online, one step per servo period).
-    """
-
-    def __init__(self, config: DriveConfig, start: Reference, switch_active: np.ndarray) -> None:
-        self._config = config
-        self._generator = Ruckig(3, config.servo_period_ns * 1e-9)
-        self._input = InputParameter(3)
-        self._output = OutputParameter(3)
-        self._input.current_position = start.position.tolist()
-        self._input.current_velocity = [0.0] * 3
-        self._input.current_acceleration = [0.0] * 3
-        self._input.max_velocity = [config.homing_speed] * 3
-        self._input.max_acceleration = config.max_acceleration.tolist()
-        self._input.max_jerk = config.max_jerk.tolist()
-        self._order = [int(i) for i in np.argsort(-start.position, kind='stable')]
-        self._seek(switch_active)
-
-    @property
-    def done(self) -> bool:
-        return not self._order
-
-    @property
-    def axis(self) -> int:
-        """The axis being homed."""
-        return self._order[0]
-
-    def _seek(self, switch_active: np.ndarray) -> None:
-        """Run the current axis toward the switch edge (the others hold)."""
-        self._start_switch = switch_active.copy()
-        direction = -1.0 if switch_active[self.axis] else 1.0
-        velocity = [0.0] * 3
-        velocity[self.axis] = direction * self._config.homing_speed
-        self._input.control_interface = ControlInterface.Velocity
-        self._input.target_velocity = velocity
-        self._input.target_acceleration = [0.0] * 3
-        self._returning = False
-
-    def _go_home(self) -> None:
-        self._input.control_interface = ControlInterface.Position
-        target = list(self._input.current_position)
-        target[self.axis] = float(self._config.home_position[self.axis])
-        self._input.target_position = target
-        self._input.target_velocity = [0.0] * 3
-        self._input.target_acceleration = [0.0] * 3
-        self._returning = True
-
-    def latch_edge(self, switch_active: np.ndarray) -> bool:
-        """True when the current axis' switch has just changed state (the edge to latch on)."""
-        return (not self.done and not self._returning
-                and bool(switch_active[self.axis] != self._start_switch[self.axis]))
-
-    def latched(self, correction: FloatArray) -> None:
-        """The encoder reference moved by ``correction``: shift the plan, then return home."""
-        self._input.current_position = (np.array(self._input.current_position) + correction).tolist()
-        self._go_home()
-
-    def step(self, switch_active: np.ndarray) -> Reference:
-        """The reference for the next servo step."""
-        result = self._generator.update(self._input, self._output)
-        self._output.pass_to_input(self._input)
-        if self._returning and result == Result.Finished:
-            self._order.pop(0)
-            if not self.done:
-                self._seek(switch_active)
-        return Reference(np.array(self._output.new_position), np.array(self._output.new_velocity),
-                         np.array(self._output.new_acceleration))
 
 
 class Drive:

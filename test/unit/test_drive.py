@@ -8,9 +8,10 @@ import pytest
 
 from orthoglide_ros.drive.servo import InjectedFaults
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.drive.drive import (
-    CommandBuffer, Drive, DriveConfig, DriveState, Reference, StopRamp, hermite,
-)
+from orthoglide_ros.drive.buffer import CommandBuffer, Reference, hermite
+from orthoglide_ros.drive.config import DriveConfig
+from orthoglide_ros.drive.drive import Drive, DriveState
+from orthoglide_ros.drive.ramp import StopRamp
 from orthoglide_ros.core.errors import ConfigError, DriveRefusal
 from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.core.settings import load_parameters, load_settings

@@ -1,0 +1,111 @@
+"""The drive's command buffer (pure): buffered joint_command samples and the reference
+between them (cubic Hermite on position and velocity, linear in acceleration); past the last
+sample the axes hold it if it is at rest, else run on at its velocity."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from orthoglide_ros.core.chunk import ChunkBuffer, TrajectoryChunk, at_rest
+from orthoglide_ros.core.kinematics import FloatArray
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference position, velocity and acceleration of the three axes (m, m/s, m/s^2)."""
+
+    position: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+
+    @classmethod
+    def rest(cls, position: FloatArray) -> 'Reference':
+        return cls(np.array(position, dtype=np.float64), np.zeros(3), np.zeros(3))
+
+    @property
+    def at_rest(self) -> bool:
+        return at_rest(self.velocity, self.acceleration)
+
+    def shifted(self, offset: FloatArray) -> 'Reference':
+        return Reference(self.position + offset, self.velocity, self.acceleration)
+
+
+def hermite(t0_ns: int, left: Reference, t1_ns: int, right: Reference, t_ns: int) -> Reference:
+    """Cubic Hermite on (position, velocity) between two samples, linear in acceleration."""
+    h = (t1_ns - t0_ns) * 1e-9
+    s = (t_ns - t0_ns) / (t1_ns - t0_ns)
+    s2, s3 = s * s, s * s * s
+    position = ((2 * s3 - 3 * s2 + 1) * left.position + (s3 - 2 * s2 + s) * h * left.velocity
+                + (3 * s2 - 2 * s3) * right.position + (s3 - s2) * h * right.velocity)
+    velocity = ((6 * s2 - 6 * s) * (left.position - right.position) / h
+                + (3 * s2 - 4 * s + 1) * left.velocity + (3 * s2 - 2 * s) * right.velocity)
+    acceleration = left.acceleration + s * (right.acceleration - left.acceleration)
+    return Reference(position, velocity, acceleration)
+
+
+class CommandBuffer:
+    """Future command samples (a ChunkBuffer, absolute times in ns) and the last one consumed."""
+
+    def __init__(self) -> None:
+        self._samples = ChunkBuffer()
+        self.reset(0, Reference.rest(np.zeros(3)))
+
+    def reset(self, time_ns: int, hold: Reference) -> None:
+        """Empty the buffer; the axes hold ``hold`` (the last 'sample') from ``time_ns``."""
+        self._samples.clear()
+        self.last_time_ns = time_ns
+        self.last = hold
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    @property
+    def end_ns(self) -> int:
+        """Time of the last buffered sample (or of the last consumed one when empty)."""
+        end = self._samples.end_ns
+        return self.last_time_ns if end is None else end
+
+    def submit(self, chunk: TrajectoryChunk, now_ns: int) -> int:
+        """Buffer ``chunk``: it replaces buffered samples from its first sample on.
+
+        Samples at or before ``now_ns`` (the last simulated step) can no longer be executed:
+        they are dropped and their number returned (late samples). The buffer holds no sample
+        at or before ``now_ns`` before the chunk comes (consumed ones are dropped).
+        """
+        self._samples.add_chunk(chunk)
+        self._samples.drop_before(now_ns + 1)
+        return int(np.count_nonzero(chunk.times_ns <= now_ns))
+
+    def _sample(self, rows: FloatArray, index: int) -> Reference:
+        row = rows[index]
+        return Reference(row[0:3], row[3:6], row[6:9])
+
+    def reference(self, time_ns: int, current_ns: int, current: Reference) -> tuple[Reference, bool]:
+        """The reference at ``time_ns`` and whether it came from samples (False: extrapolated).
+
+        Between samples: Hermite from the latest sample at or before ``time_ns`` (or from the
+        current reference) to the first one after. Past the end: hold the last sample if it is
+        at rest, else run on at its velocity. Consumed samples are dropped.
+        """
+        times, rows = self._samples.times_ns, self._samples.rows
+        index = int(np.searchsorted(times, time_ns, side='left'))
+        if index > 0:
+            self.last_time_ns, self.last = int(times[index - 1]), self._sample(rows, index - 1)
+        if index < times.shape[0]:
+            right_ns, right = int(times[index]), self._sample(rows, index)
+            if right_ns == time_ns:
+                reference = right
+                self.last_time_ns, self.last = right_ns, right
+            elif index > 0:
+                reference = hermite(self.last_time_ns, self.last, right_ns, right, time_ns)
+            else:
+                reference = hermite(current_ns, current, right_ns, right, time_ns)
+            self._samples.drop_before(time_ns + 1 if right_ns == time_ns else time_ns)
+            return reference, True
+        self._samples.drop_before(time_ns)
+        if self.last.at_rest:
+            return Reference.rest(self.last.position), True
+        elapsed = (time_ns - self.last_time_ns) * 1e-9
+        return Reference(self.last.position + self.last.velocity * elapsed, self.last.velocity,
+                         np.zeros(3)), False
