@@ -55,6 +55,14 @@ def machine_from_args(args: argparse.Namespace) -> MachineDescription:
     return MachineDescription.from_settings(settings_from_args(args))
 
 
+def add_command(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser,
+                name: str, handler: Handler, help: str, description: str) -> argparse.ArgumentParser:
+    """A subcommand with the common options that runs ``handler``."""
+    command = subparsers.add_parser(name, parents=[parent], help=help, description=description)
+    command.set_defaults(handler=handler)
+    return command
+
+
 def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
     """Print ``data`` as JSON with --json, else the human-readable ``text``."""
     print(json.dumps(data, indent=2) if args.json else text)

@@ -18,7 +18,7 @@ from typing import Any
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.cli.common import (
-    EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args, machine_overrides,
+    EXIT_CHECK_FAILED, EXIT_OK, add_command, emit, machine_from_args, machine_overrides,
 )
 
 STARTUP_TIMEOUT_S = 60.0
@@ -121,20 +121,19 @@ def _demo(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
     """Add ``bringup`` and ``demo`` to the ``orthoglide`` parser."""
-    bringup = subparsers.add_parser(
-        'bringup', parents=[parent], help='start the node suite until Ctrl-C',
+    bringup = add_command(
+        subparsers, parent, 'bringup', _bringup, help='start the node suite until Ctrl-C',
         description='Start trajectory, kinematics, guard, driver and recorder as separate '
                     'processes with one parameter file, wait until they are up, enable and home '
                     'the driver, and shut everything down cleanly on Ctrl-C or SIGTERM.')
     bringup.add_argument('--bag', metavar='PATH', help='recorder output (default bags/<prefix>_<time>.mcap)')
     bringup.add_argument('--no-record', action='store_true', help='do not start the recorder')
     bringup.add_argument('--log-dir', metavar='DIR', help='node logs (default a temporary directory)')
-    bringup.set_defaults(handler=_bringup)
 
-    demo = subparsers.add_parser(
-        'demo', parents=[parent], help='run the pocket job through the suite, record and check it',
+    demo = add_command(
+        subparsers, parent, 'demo', _demo,
+        help='run the pocket job through the suite, record and check it',
         description='Bring the suite up, run a rectangular pocket with a helical entry and a 3D '
                     'contour of many short segments, record it, and check the bag.')
     demo.add_argument('--bag', default='bags/demo.mcap', metavar='PATH', help='the recording')
     demo.add_argument('--report', default='out/demo', metavar='DIR', help='report and plots')
-    demo.set_defaults(handler=_demo)

@@ -12,11 +12,10 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy as np
 
 from orthoglide_ros.core.errors import ConfigError, MessageError
 from orthoglide_ros.core.kinematics import FloatArray
-from orthoglide_ros.core.settings import Settings, load_settings
+from orthoglide_ros.core.settings import Settings, build_from, load_settings
 from orthoglide_ros.core.workspace import WorkspaceDesign, design_workspace
 
 JOINT_NAMES: tuple[str, str, str] = ('actuator_x', 'actuator_y', 'actuator_z')
@@ -48,22 +47,10 @@ class MachineDescription:
     @classmethod
     def from_settings(cls, settings: Settings) -> 'MachineDescription':
         """From the ``machine`` and ``limits`` groups; checks the cross-key constraints."""
-        machine, limits = settings.machine, settings.limits
-        if not machine.psi_min < 1.0 < machine.psi_max:
+        if not settings.machine.psi_min < 1.0 < settings.machine.psi_max:
             raise ConfigError('machine.psi_min must be below 1 and machine.psi_max above 1 '
                               '(the isotropic point has psi = 1)')
-        return cls(
-            leg_length=machine.leg_length,
-            psi_min=machine.psi_min,
-            psi_max=machine.psi_max,
-            frame_id=machine.frame_id,
-            max_actuator_velocity=np.array(limits.max_actuator_velocity),
-            max_actuator_acceleration=np.array(limits.max_actuator_acceleration),
-            max_actuator_jerk=np.array(limits.max_actuator_jerk),
-            max_feed_velocity=limits.max_feed_velocity,
-            max_feed_acceleration=limits.max_feed_acceleration,
-            max_feed_jerk=limits.max_feed_jerk,
-        )
+        return build_from(cls, settings.machine, settings.limits)
 
     @cached_property
     def workspace(self) -> WorkspaceDesign:

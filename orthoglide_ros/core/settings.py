@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, TypeVar
 
+import numpy as np
 import yaml
 
 from orthoglide_ros.core import params
@@ -33,6 +34,7 @@ _FIELD_TYPES: dict[Kind, Any] = {
     Kind.BOOL: bool, Kind.INTEGER: int, Kind.DOUBLE: float, Kind.STRING: str,
     Kind.DOUBLE_ARRAY: tuple[float, ...], Kind.STRING_ARRAY: tuple[str, ...],
 }
+T = TypeVar('T')
 _SPEC = 'spec'        # field metadata: the ParameterSpec of a value field
 _GROUP = 'group'      # field metadata: the dotted path of a nested group
 
@@ -123,6 +125,22 @@ def _build(cls: type, values: Mapping[str, ParameterValue]) -> Any:
             value = values[field.metadata[_SPEC].name]
             kwargs[field.name] = tuple(value) if isinstance(value, list) else value
     return cls(**kwargs)
+
+
+def build_from(cls: type[T], *groups: Any, **given: Any) -> T:
+    """An instance of the dataclass ``cls`` whose fields are named like settings: each field not
+    in ``given`` is read from the first of ``groups`` that has it (number arrays as numpy
+    arrays, for the pure core's vector maths). A field no group has is a TypeError."""
+    values = dict(given)
+    for field in dataclasses.fields(cls):
+        if field.name in values or not field.init:
+            continue
+        for group in groups:
+            if field.name in group.__dataclass_fields__:
+                value = getattr(group, field.name)
+                values[field.name] = np.array(value) if isinstance(value, tuple) else value
+                break
+    return cls(**values)
 
 
 def group_of(name: str) -> str:

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from orthoglide_ros.core.errors import ConfigError, KinematicsError
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics, jacobian
 from orthoglide_ros.core.machine import JOINT_NAMES
-from orthoglide_ros.core.settings import DriverSettings, FaultInjectionSettings
+from orthoglide_ros.core.settings import DriverSettings, FaultInjectionSettings, build_from
 
 # The reflected mass changes with the pose; refreshing it every 10 ms is plenty at 1.2 m/s.
 MASS_UPDATE_STEPS = 10
@@ -66,23 +66,8 @@ class AxisParameters:
 
     @classmethod
     def from_settings(cls, leg_length: float, driver: DriverSettings) -> 'AxisParameters':
-        """From the ``driver.*`` settings."""
-        return cls(
-            servo_period=driver.servo_period,
-            leg_length=leg_length,
-            slider_mass=np.array(driver.slider_mass),
-            platform_mass=driver.platform_mass,
-            viscous_friction=np.array(driver.viscous_friction),
-            coulomb_friction=np.array(driver.coulomb_friction),
-            force_limit=np.array(driver.force_limit),
-            position_gain=driver.position_gain,
-            velocity_gain=driver.velocity_gain,
-            velocity_integral_gain=driver.velocity_integral_gain,
-            velocity_feedforward=driver.velocity_feedforward,
-            acceleration_feedforward=driver.acceleration_feedforward,
-            encoder_resolution=driver.encoder_resolution,
-            measurement_noise=driver.measurement_noise,
-        )
+        """From the ``driver.*`` settings of the same names."""
+        return build_from(cls, driver, leg_length=leg_length)
 
     @property
     def nominal_mass(self) -> FloatArray:

@@ -39,8 +39,7 @@ class KinematicsNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__('kinematics')
         self._machine, settings = declare_machine(self, params.KINEMATICS, self._on_settings)
-        kinematics = settings.kinematics
-        self.use_realtime_priority(kinematics.realtime_priority)
+        self.use_realtime_priority(settings.kinematics.realtime_priority)
         self._status = StatusReporter(self, 'kinematics_status')
         self._joint_reference = self.create_publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)
@@ -49,10 +48,10 @@ class KinematicsNode(SuiteNode):
         self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference', self._on_reference,
                                  COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, STATE_QOS)
-        self._marker_timer = self.create_timer(1.0 / kinematics.marker_rate,
+        self._marker_timer = self.create_timer(1.0 / settings.kinematics.marker_rate,
                                                self._publish_markers)
         self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
-        self._decimation = kinematics.tool_state_decimation
+        self._decimation = settings.kinematics.tool_state_decimation
         self._joint_states_seen = 0
         self._mapped = 0
         self._refused = 0
