@@ -20,8 +20,33 @@ EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 Handler = Callable[[argparse.Namespace], int]
 
 
+class _NegativeNumber:
+    """Matches an argument that is a negative number in any notation ``float`` accepts.
+
+    argparse decides whether ``-x`` is an option or a value with its private
+    ``_negative_number_matcher`` (Python < 3.13: ``-1`` and ``-1.5`` only), so ``-1e-3`` or
+    ``-.5E+2`` were taken for unknown options and the positional went missing. No subcommand has
+    an option that looks like a number, so every such argument is a value; ``-inf`` and ``-nan``
+    too, so that the argument's type refuses them with its own reason.
+    """
+
+    @staticmethod
+    def match(text: str) -> bool:
+        if not text.startswith('-'):
+            return False
+        try:
+            float(text)
+        except ValueError:
+            return False
+        return True
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error and exit code 2 (no usage dump)."""
+    """argparse with a one-line error and exit code 2 (no usage dump), negative numbers as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NegativeNumber()
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f'{self.prog}: {message}\n')

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -29,13 +30,42 @@ def _vector(values: np.ndarray) -> list[float]:
     return [float(v) for v in values]
 
 
-def _mapping(function: Callable[[np.ndarray, float], np.ndarray], key: str) -> Handler:
-    """A handler printing ``function(vector, L)`` (IK or FK) as text or as ``{key: [...]}``."""
+def stroke_warning(rho: np.ndarray, machine: MachineDescription) -> str:
+    """'' when every actuator position is within the stroke, else the one-line warning.
+
+    The stroke is the workspace's actuator range [actuator_min, actuator_max] (the IK range over
+    the cube, docs/kinematics.md): the driver's soft limits and the guard refuse positions
+    outside it, so such a configuration is a solution of the equations the machine never takes.
+    """
+    design = machine.workspace
+    outside = [f'rho_{index} = {value * 1e3:.3f} mm' for index, value in enumerate(rho, 1)
+               if not design.actuator_min <= value <= design.actuator_max]
+    if not outside:
+        return ''
+    return (f'{", ".join(outside)} outside the actuator stroke '
+            f'[{design.actuator_min * 1e3:.3f}, {design.actuator_max * 1e3:.3f}] mm: '
+            'the machine cannot take this configuration')
+
+
+def _mapping(function: Callable[[np.ndarray, float], np.ndarray], key: str,
+             result_is_rho: bool) -> Handler:
+    """A handler printing ``function(vector, L)`` (IK or FK) as text or as ``{key: [...]}``.
+
+    Both also say whether the actuator positions (the IK result, ``result_is_rho``, or the FK
+    input) are within the stroke: ``in_stroke`` and ``warning`` in JSON, the warning on stderr for the text output.
+    """
     def handler(args: argparse.Namespace) -> int:
         _collect_vector(args)
         machine = machine_from_args(args)
-        result = function(np.array(args.vector_values), machine.leg_length)
-        emit(args, {key: _vector(result)}, ' '.join(f'{value:.9f}' for value in result))
+        given = np.array(args.vector_values)
+        result = function(given, machine.leg_length)
+        warning = stroke_warning(result if result_is_rho else given, machine)
+        design = machine.workspace
+        data = {key: _vector(result), 'in_stroke': not warning,
+                'stroke': [design.actuator_min, design.actuator_max], 'warning': warning}
+        emit(args, data, ' '.join(f'{value:.9f}' for value in result))
+        if warning and not args.json:
+            print(f'orthoglide {args.command}: warning: {warning}', file=sys.stderr)
         return 0
     return handler
 
@@ -132,12 +162,12 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     ik = subparsers.add_parser('ik', parents=[parent], help='tool point -> actuator positions',
                                description='Inverse kinematics (working mode): p (m) -> rho (m).')
     _add_vector(ik, 'point', ('X', 'Y', 'Z'), 'tool point coordinate, m')
-    ik.set_defaults(handler=_mapping(inverse_kinematics, 'rho'))
+    ik.set_defaults(handler=_mapping(inverse_kinematics, 'rho', result_is_rho=True))
 
     fk = subparsers.add_parser('fk', parents=[parent], help='actuator positions -> tool point',
                                description='Forward kinematics (assembly mode): rho (m) -> p (m).')
     _add_vector(fk, 'actuators', ('R1', 'R2', 'R3'), 'actuator position, m')
-    fk.set_defaults(handler=_mapping(forward_kinematics, 'p'))
+    fk.set_defaults(handler=_mapping(forward_kinematics, 'p', result_is_rho=False))
 
     analyze = subparsers.add_parser('analyze', parents=[parent], help='psi, kappa, singularity '
                                     'distances at a point',

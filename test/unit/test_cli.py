@@ -90,6 +90,78 @@ def test_bad_input_exits_2_with_one_line(args: tuple[str, ...], reason: str) -> 
     assert_bad_input(run(*args), reason)
 
 
+LAUNCHERS = [[ORTHOGLIDE], [sys.executable, '-m', 'orthoglide_ros.cli']]
+
+
+@pytest.mark.parametrize('index, text', list(enumerate(['-1e-3', '-.5e-2', '-1E-2', '-0.01', '-1.e-2', '-2E+0'])))
+def test_negative_numbers_in_any_notation_are_values(index: int, text: str) -> None:
+    """Each notation float() reads is a value, in each position of ik and analyze (console
+    script and ``python -m``), not taken for an unknown option."""
+    launcher, command, position = LAUNCHERS[index % 2], ('ik', 'analyze')[index // 3], index % 3
+    coordinates = ['0', '0', '0']
+    coordinates[position] = text
+    result = subprocess.run([*launcher, command, *coordinates, '--json'], capture_output=True,
+                            text=True, timeout=60)
+    if float(text) < -1.0:      # -2 m is out of reach: refused by the kinematics, not argparse
+        assert_bad_input(result, 'out of reach')
+        return
+    assert result.returncode == 0, (text, result.stderr)
+    data = json.loads(result.stdout)
+    expected = [0.0, 0.0, 0.0]
+    expected[position] = float(text)
+    rho = inverse_kinematics(expected, L).tolist()
+    assert data['rho'] == pytest.approx(rho, abs=1e-12)
+    if command == 'analyze':
+        assert data['p'] == expected
+
+
+@pytest.mark.parametrize('args, reason', [
+    (('fk', '-1E+2', '0.3', '0.3'), 'positive'),
+    (('fk', '0.3', '-1e-3', '0.3'), 'positive'),
+    (('fk', '0.3', '0.3', '-.5'), 'positive'),
+    (('ik', '-inf', '0', '0'), 'not a finite number'),
+    (('analyze', '0', '-Infinity', '0'), 'not a finite number'),
+    (('ik', '0', '0', '-nan'), 'not a finite number'),
+    (('workspace', '--L', '-1e-3'), 'machine.leg_length'),
+    (('replay', 'bags/demo.mcap', '--rate', '-1e-3'), 'positive'),
+])
+def test_negative_numbers_reach_their_check(args: tuple[str, ...], reason: str) -> None:
+    assert_bad_input(run(*args), reason)
+
+
+def test_ik_of_the_brief_example() -> None:
+    """``orthoglide ik -1e-3 0 0`` as typed: the point 1 mm along -x."""
+    result = run('ik', '-1e-3', '0', '0')
+    assert result.returncode == 0, result.stderr
+    assert [float(v) for v in result.stdout.split()] == pytest.approx(
+        inverse_kinematics([-1e-3, 0, 0], L).tolist(), abs=1e-9)
+
+
+def test_fk_outside_the_stroke_warns() -> None:
+    """Actuator positions outside [actuator_min, actuator_max]: the point, and a warning."""
+    workspace = run_json('workspace')
+    stroke = [workspace['actuator_min'], workspace['actuator_max']]
+    data = run_json('fk', '0.01', '0.01', '0.01')
+    assert data['in_stroke'] is False and data['stroke'] == stroke
+    assert 'rho_1 = 10.000 mm' in data['warning'] and 'stroke' in data['warning']
+    text = run('fk', '0.01', '0.01', '0.01')
+    assert text.returncode == 0 and len(text.stdout.split()) == 3
+    assert text.stderr.count('\n') == 1 and 'orthoglide fk: warning: rho_1 = 10.000 mm, rho_2' in text.stderr
+    inside = run_json('fk', '0.36', '0.31', '0.31')
+    assert inside['in_stroke'] is True and inside['warning'] == ''
+    assert run('fk', '0.36', '0.31', '0.31').stderr == ''
+    edge = run_json('ik', repr(workspace['cube_max']), '0', '0')['rho']   # rho_1 = actuator_max
+    assert edge[0] == stroke[1] and run_json('fk', *map(repr, edge))['in_stroke'] is True
+    only_one = run_json('fk', repr(stroke[1] + 1e-6), '0.31', '0.31')
+    assert only_one['in_stroke'] is False and 'rho_2' not in only_one['warning']
+
+
+def test_ik_says_when_its_result_leaves_the_stroke() -> None:
+    data = run_json('ik', '0.2', '0', '0')     # outside the cube: rho_1 = 0.2 + L
+    assert data['in_stroke'] is False and data['warning'].startswith('rho_1 = 510.250 mm outside')
+    assert run_json('ik', '0', '0', '0')['in_stroke'] is True
+
+
 @pytest.mark.parametrize('command', [(), ('ik',), ('fk',), ('analyze',), ('workspace',)])
 def test_help_everywhere(command: tuple[str, ...]) -> None:
     result = run(*command, '--help')
