@@ -92,6 +92,7 @@
       clock: false
       clock_rate: 100.0            # Hz
       start_paused: false
+      restamp: true                # header stamps onto the live clock (false: as recorded)
       delay: 1.0                   # s
     check:
       limit_tolerance: 1.0e-3      # relative

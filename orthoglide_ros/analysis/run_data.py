@@ -26,7 +26,7 @@ from orthoglide_ros.core.errors import ConfigError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription, load_parameters
-from orthoglide_ros.bag.metadata import parameters_from_metadata
+from orthoglide_ros.bag.metadata import parameters_from_metadata, recovered_truncation
 
 # Suite topic (relative name) -> the type the checker expects on it.
 SUITE_TYPES: dict[str, str] = {
@@ -219,7 +219,9 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     source = 'the bag' if stored is not None else 'the command line / shipped config'
     if stored is not None and overrides:
         source = 'the bag, with command-line overrides'
-    run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
+    # A recovered bag is a complete file of a run that was cut off: still incomplete here.
+    truncation = info.truncation or recovered_truncation(info.metadata)
+    run = RunData(str(reader.path), bool(truncation), truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_parameters(machine, values), values, source)
     names = {channel_id: name for name, channel_id in channels.items()}
     batched: dict[str, tuple[list[int], list[bytes]]] = {

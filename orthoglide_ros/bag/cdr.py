@@ -157,6 +157,53 @@ def decode_path(data: bytes) -> PathMsg:
     return PathMsg(stamp, frame_id, np.array(points, dtype=np.float64).reshape(count, 3))
 
 
+# --- header stamps: where they are, to move them (replay onto the live clock) ----------------
+def starts_with_header(definition: str) -> bool:
+    """True when a type's first field is a ``std_msgs/Header`` (its full .msg definition text).
+
+    Its stamp is then the message's first 8 bytes after the encapsulation header.
+    """
+    for line in definition.splitlines():
+        field = line.split('#', 1)[0].split()
+        if field:
+            return field[0] in ('std_msgs/Header', 'Header') and len(field) == 2
+    return False
+
+
+def stamp_offsets(type_name: str, data: bytes) -> list[int]:
+    """Byte offsets of the header stamps of one message whose type starts with a header.
+
+    The top-level header always; for nav_msgs/msg/Path also every pose's header. DecodeError
+    when the message is too short for them.
+    """
+    offsets = [_ORIGIN]
+    try:
+        _, _, position = _header(data)
+        if type_name == 'nav_msgs/msg/Path':
+            count, position = _count(data, position)
+            for _ in range(count):
+                position = _align(position, 4)
+                offsets.append(position)
+                _, _, position = _header(data, position)
+                position = _align(position, 8) + _POSE.size
+            if position > len(data):
+                raise DecodeError('nav_msgs/msg/Path: the poses run past the end of the message')
+    except struct.error:
+        raise DecodeError(f'{type_name}: too short for its header stamps') from None
+    return offsets
+
+
+def shift_stamps(data: bytes, offsets: list[int], shift_ns: int) -> bytes:
+    """``data`` with each stamp at ``offsets`` moved by ``shift_ns``; a zero stamp (unset) stays 0."""
+    out = bytearray(data)
+    for offset in offsets:
+        sec, nanosec = _TIME.unpack_from(out, offset)
+        stamp = sec * 1_000_000_000 + nanosec
+        if stamp != 0:
+            _TIME.pack_into(out, offset, *divmod(stamp + shift_ns, 1_000_000_000))
+    return bytes(out)
+
+
 # --- batch decoding: many messages of one type at numpy speed ---------------------------------
 class Layout(NamedTuple):
     """Where one message keeps its values: byte offsets of the float64 values (in output order)

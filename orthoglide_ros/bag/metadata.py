@@ -5,6 +5,10 @@ The bag carries the run's parameters in an MCAP metadata record named ``orthogli
 nothing but the bag. The values are those every node of the run sees: the shipped
 config/orthoglide.yaml, then the ``--params-file`` files the recorder was started with, then the
 recorder's own declared values (which include ``-p`` overrides).
+
+A bag made by ``orthoglide bag recover`` from a truncated one carries an ``orthoglide_recovery``
+record (the source file and its truncation), so that the checker still reports the run as cut
+off although the file itself is complete.
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ from orthoglide_ros.core.machine import read_parameter_file
 
 METADATA_NAME = 'orthoglide'
 PARAMETERS_KEY = 'parameters'
+RECOVERY_NAME = 'orthoglide_recovery'
 
 
 def bag_path(output: str, directory: str, prefix: str, now: datetime) -> Path:
@@ -74,3 +79,13 @@ def parameters_from_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[
     if not isinstance(values, dict):
         raise ConfigError(f'the bag\'s {METADATA_NAME} record holds no parameter map')
     return values
+
+
+def recovery_metadata(source: str, truncation: str) -> dict[str, str]:
+    """The ``orthoglide_recovery`` record: the bag it was recovered from and that bag's truncation."""
+    return {'source': source, 'truncation': truncation}
+
+
+def recovered_truncation(metadata: Mapping[str, Mapping[str, str]]) -> str:
+    """The truncation of the bag this one was recovered from; '' for a bag never cut off."""
+    return metadata.get(RECOVERY_NAME, {}).get('truncation', '')

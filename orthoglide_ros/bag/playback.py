@@ -2,13 +2,16 @@
 
 Bag time is the recorded receive time (MCAP log time, ns). A :class:`PlaybackClock` maps it to
 the monotonic clock: while playing, bag time advances ``rate`` times as fast as wall time;
-while paused it stands still; resuming continues from where it stopped.
+while paused it stands still; resuming continues from where it stopped. A :class:`Restamper`
+moves header stamps onto the live clock with the same timing.
 """
 from __future__ import annotations
 
 import threading
-from typing import Callable
+from typing import Callable, Mapping
 
+from orthoglide_ros.bag.cdr import shift_stamps, stamp_offsets, starts_with_header
+from orthoglide_ros.bag.reader import Channel, Schema
 from orthoglide_ros.core.errors import ConfigError
 
 
@@ -109,3 +112,32 @@ class PlaybackClock:
                 else:
                     self._condition.wait()
             return False
+
+
+class Restamper:
+    """Moves a replayed message's header stamps by the replay's timing, onto the live clock.
+
+    A message recorded (received) at log time ``t`` and published again at live time ``now``
+    gets every non-zero header stamp shifted by ``now - t`` (the top-level header of every type
+    that starts with one, and each pose's header of a nav_msgs/Path), so the stamp keeps the
+    offset from its arrival it had when recorded: a replayed setpoint or path is as current for
+    the live trajectory node (``trajectory.stamp_tolerance``) as the original was. Disabled
+    (``enabled`` False), messages go out as recorded, as with ``ros2 bag play``.
+    """
+
+    def __init__(self, channels: Mapping[int, Channel], schemas: Mapping[int, Schema],
+                 enabled: bool) -> None:
+        self._types = {channel_id: channel.type_name for channel_id, channel in channels.items()
+                       if enabled and channel.schema_id in schemas
+                       and starts_with_header(schemas[channel.schema_id].data)}
+
+    def stamped(self, channel_id: int) -> bool:
+        """True when this channel's messages are restamped."""
+        return channel_id in self._types
+
+    def __call__(self, channel_id: int, data: bytes, log_time: int, now_ns: int) -> bytes:
+        """The bytes to publish; DecodeError when a stamped message is too short for its stamps."""
+        type_name = self._types.get(channel_id)
+        if type_name is None:
+            return data
+        return shift_stamps(data, stamp_offsets(type_name, data), now_ns - log_time)

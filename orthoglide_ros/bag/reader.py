@@ -58,6 +58,17 @@ class Channel:
         return parse_offered_qos(self.metadata.get('offered_qos_profiles', ''))
 
 
+@dataclass(frozen=True)
+class Attachment:
+    """An MCAP attachment: a file stored with the bag (times in ns)."""
+
+    name: str
+    media_type: str
+    log_time: int
+    create_time: int
+    data: bytes
+
+
 @dataclass
 class BagInfo:
     """What a bag holds; counts and times cover what is readable (ns since the epoch)."""
@@ -68,6 +79,7 @@ class BagInfo:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: list[Attachment] = field(default_factory=list)
     channel_message_counts: dict[int, int] = field(default_factory=dict)
     start_time: int = 0
     end_time: int = 0
@@ -75,6 +87,7 @@ class BagInfo:
     has_summary: bool = False
     truncated: bool = False
     truncation: str = ''
+    readable_size: int = 0      # bytes up to the end of the last complete record, when truncated
 
     @property
     def message_count(self) -> int:
@@ -182,13 +195,13 @@ class BagReader:
             if opcode == Op.STATISTICS:
                 statistics_seen = True
                 self._parse_statistics(content)
-            elif opcode == Op.METADATA_INDEX:
+            elif opcode in (Op.METADATA_INDEX, Op.ATTACHMENT_INDEX):
                 metadata_offsets.append(struct.unpack_from('<QQ', content, 0))
             else:
                 self._definition(opcode, content)
         if not statistics_seen:
             return False
-        for offset, length in metadata_offsets:
+        for offset, length in sorted(metadata_offsets):
             block = self._read_at(offset, length)
             for opcode, content, _ in self._records(block, 0, len(block), offset):
                 self._definition(opcode, content)
@@ -230,7 +243,7 @@ class BagReader:
             position = body + length
 
     def _definition(self, opcode: int, content: bytes) -> None:
-        """Schema, channel and metadata records, wherever they appear."""
+        """Schema, channel, metadata and attachment records, wherever they appear."""
         try:
             if opcode == Op.SCHEMA:
                 (schema_id,) = struct.unpack_from('<H', content, 0)
@@ -250,11 +263,22 @@ class BagReader:
             elif opcode == Op.METADATA:
                 name, position = read_string(content, 0)
                 self.info.metadata[name], _ = read_string_map(content, position)
+            elif opcode == Op.ATTACHMENT:
+                log_time, create_time = struct.unpack_from('<QQ', content, 0)
+                name, position = read_string(content, 16)
+                media_type, position = read_string(content, position)
+                (length,) = struct.unpack_from('<Q', content, position)
+                data = content[position + 8:position + 8 + length]
+                (crc,) = struct.unpack_from('<I', content, position + 8 + length)
+                if crc and zlib.crc32(content[:position + 8 + length]) != crc:
+                    raise CorruptBagError(f'{self.path}: attachment {name!r} fails its CRC check')
+                self.info.attachments.append(Attachment(name, media_type, log_time, create_time, data))
         except (struct.error, UnicodeDecodeError) as error:
             raise CorruptBagError(f'{self.path}: malformed record (opcode {opcode:#04x}: {error})') from None
 
     def _truncated(self, offset: int, what: str) -> None:
         self.info.truncated = True
+        self.info.readable_size = offset
         self.info.truncation = (f'truncated at byte {offset} of {self.info.size} ({what}); '
                                 'read up to the last complete record')
 
@@ -275,8 +299,8 @@ class BagReader:
             if position + RECORD_PREFIX.size + length > self.info.size:
                 self._truncated(position, f'record {opcode:#04x} of {length} bytes is cut off')
                 return
-            if opcode in (Op.CHUNK, Op.MESSAGE) or (definitions and opcode in
-                                                     (Op.SCHEMA, Op.CHANNEL, Op.METADATA)):
+            if opcode in (Op.CHUNK, Op.MESSAGE) or (definitions and opcode in (
+                    Op.SCHEMA, Op.CHANNEL, Op.METADATA, Op.ATTACHMENT)):
                 content = file.read(length)
                 if opcode == Op.CHUNK:
                     yield from self._chunk_messages(content, position, channel_ids, definitions)

@@ -3,10 +3,11 @@
 Layout (all of it readable by ``ros2 bag``, Foxglove, ``rosbags`` and the ``mcap`` library):
 header (profile ``ros2``); schema and channel records in the data section as topics appear
 (schema encoding ``ros2msg`` with the full definition, channel message encoding ``cdr`` and
-metadata ``offered_qos_profiles`` / ``topic_type_hash``); metadata records; zstd chunks of
-message records, each followed by its message indexes; on close the ``rosbag2`` metadata record
-(``serialized_metadata``: the bag's YAML description), the data end record and a summary
-(schemas, channels, chunk indexes, metadata indexes, statistics, summary offsets) and footer.
+metadata ``offered_qos_profiles`` / ``topic_type_hash``); metadata and attachment records; zstd
+chunks of message records, each followed by its message indexes; on close the ``rosbag2``
+metadata record (``serialized_metadata``: the bag's YAML description), the data end record and
+a summary (schemas, channels, chunk indexes, attachment indexes, metadata indexes, statistics,
+summary offsets) and footer.
 
 Why a thread: callers (a ROS subscription callback) only enqueue raw bytes; framing, zstd and
 file I/O happen in the writer thread. A chunk is closed when it holds ``chunk_size`` bytes or
@@ -23,7 +24,7 @@ import time
 import zlib
 from array import array
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -41,7 +42,7 @@ ROSBAG2_METADATA_VERSION = 9        # Jazzy
 ROS_DISTRO = 'jazzy'
 LIBRARY = 'orthoglide_ros bag writer (rosbag2_storage_mcap layout)'
 
-_MESSAGE, _SCHEMA, _CHANNEL, _METADATA, _CLOSE = range(5)
+_MESSAGE, _SCHEMA, _CHANNEL, _METADATA, _ATTACHMENT, _CLOSE = range(6)
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,7 @@ class ChannelInfo:
     type_name: str
     offered_qos: tuple[QosProfile, ...]
     type_hash: str = ''
+    metadata: Mapping[str, str] = field(default_factory=dict)   # further channel metadata
 
 
 @dataclass
@@ -99,6 +101,7 @@ class BagWriter:
         self._schema_records: list[bytes] = []
         self._channel_records: list[bytes] = []
         self._metadata_index: list[bytes] = []
+        self._attachment_index: list[bytes] = []
         self._chunk_indexes: list[_ChunkIndex] = []
         self._start_time: int | None = None
         self._end_time = 0
@@ -111,15 +114,19 @@ class BagWriter:
     # --- the caller's side ----------------------------------------------------------------
     def add_channel(self, topic: str, type_name: str, definition: str,
                     offered_qos: list[QosProfile] | tuple[QosProfile, ...] = (),
-                    type_hash: str = '') -> ChannelInfo:
-        """Register a topic (its schema once per type); returns its channel for :meth:`write`."""
+                    type_hash: str = '', metadata: Mapping[str, str] | None = None) -> ChannelInfo:
+        """Register a topic (its schema once per type); returns its channel for :meth:`write`.
+
+        ``metadata`` adds channel metadata keys, or replaces the written ones (a recovered bag
+        keeps its channels' metadata as recorded).
+        """
         with self._lock:
             if type_name not in self._schema_ids:
                 schema_id = len(self._schema_ids) + 1
                 self._schema_ids[type_name] = schema_id
                 self._put((_SCHEMA, schema_id, type_name, definition))
             channel = ChannelInfo(len(self.channels) + 1, topic, type_name, tuple(offered_qos),
-                                  type_hash)
+                                  type_hash, dict(metadata or {}))
             self.channels[channel.id] = channel
             self._put((_CHANNEL, channel, self._schema_ids[type_name]))
             return channel
@@ -127,6 +134,11 @@ class BagWriter:
     def add_metadata(self, name: str, values: Mapping[str, str]) -> None:
         """Write an MCAP metadata record (string keys and values) into the data section."""
         self._put((_METADATA, name, dict(values)))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int,
+                       create_time_ns: int) -> None:
+        """Write an MCAP attachment record (a file stored with the bag) into the data section."""
+        self._put((_ATTACHMENT, name, media_type, bytes(data), log_time_ns, create_time_ns))
 
     def write(self, channel_id: int, log_time_ns: int, data: bytes,
               publish_time_ns: int | None = None, sequence: int = 0) -> None:
@@ -249,7 +261,7 @@ class BagWriter:
         self._file.flush()
 
     def _write_definition(self, item: tuple) -> None:
-        """Schema, channel and metadata records go straight into the data section."""
+        """Schema, channel, metadata and attachment records go straight into the data section."""
         kind = item[0]
         if kind == _SCHEMA:
             _, schema_id, type_name, definition = item
@@ -260,10 +272,18 @@ class BagWriter:
         elif kind == _CHANNEL:
             _, channel, schema_id = item
             metadata = {'offered_qos_profiles': offered_qos_yaml(list(channel.offered_qos)),
-                        'topic_type_hash': channel.type_hash}
+                        'topic_type_hash': channel.type_hash, **channel.metadata}
             body = record(Op.CHANNEL, struct.pack('<HH', channel.id, schema_id)
                           + string(channel.topic) + string(MESSAGE_ENCODING) + string_map(metadata))
             self._channel_records.append(body)
+        elif kind == _ATTACHMENT:
+            _, name, media_type, data, log_time, create_time = item
+            fields = (struct.pack('<QQ', log_time, create_time) + string(name) + string(media_type)
+                      + struct.pack('<Q', len(data)) + data)
+            body = record(Op.ATTACHMENT, fields + struct.pack('<I', zlib.crc32(fields)))
+            self._attachment_index.append(record(Op.ATTACHMENT_INDEX, struct.pack(
+                '<QQQQQ', self._offset, len(body), log_time, create_time, len(data))
+                + string(name) + string(media_type)))
         else:
             _, name, values = item
             body = record(Op.METADATA, string(name) + string_map(values))
@@ -319,12 +339,13 @@ class BagWriter:
         group(Op.SCHEMA, self._schema_records)
         group(Op.CHANNEL, self._channel_records)
         group(Op.CHUNK_INDEX, [self._chunk_index_record(c) for c in self._chunk_indexes])
+        group(Op.ATTACHMENT_INDEX, self._attachment_index)
         group(Op.METADATA_INDEX, self._metadata_index)
         counts = b''.join(struct.pack('<HQ', channel_id, self.message_counts.get(channel_id, 0))
                           for channel_id in sorted(self.channels))
         group(Op.STATISTICS, [record(Op.STATISTICS, struct.pack(
-            '<QHIIIIQQ', self.message_count, len(self._schema_records), len(self.channels), 0,
-            len(self._metadata_index), len(self._chunk_indexes), self._start_time or 0,
+            '<QHIIIIQQ', self.message_count, len(self._schema_records), len(self.channels),
+            len(self._attachment_index), len(self._metadata_index), len(self._chunk_indexes), self._start_time or 0,
             self._end_time) + struct.pack('<I', len(counts)) + counts)])
         summary_offset_start = summary_start + len(summary)
         for opcode, start, length in groups:

@@ -1,4 +1,5 @@
-"""Subcommands ``check`` (the offline run checker) and ``replay`` (play a bag into live nodes)."""
+"""Subcommands ``check`` (the offline run checker), ``replay`` (play a bag into live nodes) and
+``bag recover`` (a complete copy of a cut-off bag)."""
 from __future__ import annotations
 
 import argparse
@@ -78,6 +79,7 @@ def replay_arguments(args: argparse.Namespace) -> list[str]:
         'replay.start_offset': repr(float(args.start_offset)),
         'replay.clock': 'true' if args.clock else 'false',
         'replay.start_paused': 'true' if args.paused else 'false',
+        'replay.restamp': 'false' if args.keep_stamps else 'true',
         'replay.delay': repr(float(args.delay)),
     }
     ros_args = ['--ros-args']
@@ -96,6 +98,17 @@ def _replay(args: argparse.Namespace) -> int:
     return replay_main(replay_arguments(args))
 
 
+def _recover(args: argparse.Namespace) -> int:
+    from orthoglide_ros.bag.recovery import recover
+    result = recover(args.input, args.output)
+    data = {'output': str(result.destination), 'messages': result.messages,
+            'channels': result.channels, 'metadata': result.metadata,
+            'attachments': result.attachments, 'lost_bytes': result.lost_bytes,
+            'truncation': result.truncation}
+    emit(args, data, result.summary())
+    return EXIT_OK
+
+
 def _positive(text: str) -> float:
     value = float(text)
     if not value > 0.0:
@@ -111,7 +124,7 @@ def _non_negative(text: str) -> float:
 
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
-    """Add ``check`` and ``replay`` to the ``orthoglide`` parser."""
+    """Add ``check``, ``replay`` and ``bag recover`` to the ``orthoglide`` parser."""
     check = subparsers.add_parser(
         'check', parents=[parent], help='verify a recorded run (exit 1 when a check fails)',
         description='Check a recorded bag against the machine description it holds: actuator '
@@ -134,6 +147,22 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     replay.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO', help='rename topics')
     replay.add_argument('--clock', action='store_true', help='publish /clock (for use_sim_time)')
     replay.add_argument('--paused', action='store_true', help='start paused; call ~/resume')
+    replay.add_argument('--keep-stamps', action='store_true',
+                        help='publish the recorded header stamps (default: moved onto the live '
+                             'clock, so that replayed commands drive a live suite)')
     replay.add_argument('--delay', type=_non_negative, default=1.0, metavar='SECONDS',
                         help='wait for subscribers before playing (default 1 s)')
     replay.set_defaults(handler=_replay)
+
+    bag = subparsers.add_parser('bag', help='bag tools: recover', description='Bag tools.')
+    tools = bag.add_subparsers(dest='bag_command', required=True, metavar='TOOL',
+                               parser_class=type(bag))
+    recover = tools.add_parser(
+        'recover', parents=[parent], help='a complete, indexed copy of a cut-off bag',
+        description='Copy everything readable of a bag (e.g. one a killed recorder left, which '
+                    'rosbags and the mcap library refuse) into a new, complete MCAP file: '
+                    'schemas, channels, messages of every complete chunk, metadata (the machine '
+                    'description), attachments, then indexes, statistics, summary and footer.')
+    recover.add_argument('input', metavar='IN', help='the bag to recover')
+    recover.add_argument('output', metavar='OUT', help='the new bag (must not exist)')
+    recover.set_defaults(handler=_recover, command='bag recover')

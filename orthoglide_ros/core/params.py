@@ -355,6 +355,10 @@ REPLAY: tuple[ParameterSpec, ...] = (
     ParameterSpec('replay.clock_rate', Kind.DOUBLE, 'Rate of /clock messages', 'Hz', minimum=1.0,
                   maximum=1000.0),
     ParameterSpec('replay.start_paused', Kind.BOOL, 'Wait for ~/resume before the first message'),
+    ParameterSpec('replay.restamp', Kind.BOOL, 'Move header stamps onto the live clock: each '
+                  'non-zero stamp shifted by (publication time - recorded log time), so that '
+                  'replayed commands are current for live nodes; false keeps the recorded '
+                  'stamps (as ros2 bag play). Stamps are kept with replay.clock'),
     ParameterSpec('replay.delay', Kind.DOUBLE, 'Wait after creating the publishers before playing '
                   '(lets subscribers discover them)', 's', minimum=0.0, maximum=60.0),
 )

@@ -3,8 +3,9 @@
 Shell only: publishers, the ~/pause and ~/resume services, the optional /clock timer and the
 playing thread. Timing and topic selection are :mod:`orthoglide_ros.bag.playback`; messages are
 published as the recorded CDR bytes (no deserialization). Messages play in file order (the
-recorder's arrival order), each at its recorded receive time scaled by ``replay.rate``. The node
-exits when the bag has played (unless ``replay.loop``).
+recorder's arrival order), each at its recorded receive time scaled by ``replay.rate``, header
+stamps moved onto the node's clock by that timing (``replay.restamp``, :class:`Restamper`). The
+node exits when the bag has played (unless ``replay.loop``).
 """
 from __future__ import annotations
 
@@ -18,10 +19,12 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from orthoglide_ros.core import params
-from orthoglide_ros.bag import BagReader
+from orthoglide_ros.bag import BagReader, DecodeError
 from orthoglide_ros.bag.qos import INFINITE_NS, QosProfile, replay_offer
 from orthoglide_ros.core.errors import ConfigError
-from orthoglide_ros.bag.playback import PlaybackClock, parse_remaps, parse_topics, remapped
+from orthoglide_ros.bag.playback import (
+    PlaybackClock, Restamper, parse_remaps, parse_topics, remapped,
+)
 from orthoglide_ros.nodes.common import SuiteNode, declare_machine, run
 from orthoglide_ros.nodes.recorder_node import message_class
 
@@ -68,6 +71,9 @@ class ReplayNode(SuiteNode):
                                               ros_qos(replay_offer(channel.offered_qos)))
             for channel_id, channel in self._channels.items()}
         self._playback = PlaybackClock(values['replay.rate'], values['replay.start_paused'])
+        # With /clock from the bag the receivers live in bag time: the recorded stamps are right.
+        self._restamp = Restamper(self._channels, self._reader.info.schemas,
+                                  values['replay.restamp'] and not values['replay.clock'])
         self._playing = False
         self._stopping = threading.Event()
         if values['replay.clock']:
@@ -78,7 +84,9 @@ class ReplayNode(SuiteNode):
         self.get_logger().info(
             f'replaying {self._reader.path} ({self._reader.info.duration:.3f} s) at rate '
             f'{values["replay.rate"]:g}: {", ".join(sorted(remapped(t, remaps) for t in self._topics))}'
-            + (' (paused; call ~/resume)' if values['replay.start_paused'] else ''))
+            + (' (paused; call ~/resume)' if values['replay.start_paused'] else '')
+            + ('; header stamps moved onto the live clock' if any(
+                map(self._restamp.stamped, self._channels)) else ''))
         self._thread = threading.Thread(target=self._play, daemon=True)
         self._thread.start()
 
@@ -110,6 +118,12 @@ class ReplayNode(SuiteNode):
                     continue
                 if not self._playback.wait_until(log_time, time.monotonic):
                     return
+                try:
+                    data = self._restamp(channel_id, data, log_time,
+                                         self.get_clock().now().nanoseconds)
+                except DecodeError as error:
+                    self.get_logger().warning(f'{self._channels[channel_id].topic}: published as '
+                                              f'recorded, not restamped ({error})')
                 self._outputs[channel_id].publish(data)
                 count += 1
             if not self._values['replay.loop']:
