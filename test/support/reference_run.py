@@ -31,12 +31,11 @@ PIPELINE = ('driver_node', 'guard_node', 'kinematics_node', 'trajectory_node')
 TARGETS = ((0.02, 0.01, -0.01), (-0.015, 0.02, 0.01), (0.0, 0.0, 0.0))   # m, a short run
 
 
-def start_pipeline(launcher, ros_client, output: Path, trajectory_args: tuple[str, ...] = ()) -> object:
+def start_pipeline(launcher, ros_client, output: Path) -> object:
     """The four nodes and the recorder; returns the recorder process once the driver is ready."""
     recorder = launcher.start('recorder_node', ros_args=['-p', f'recorder.output:={output}'])
     for executable in PIPELINE:
-        launcher.start(executable, ros_args=list(trajectory_args) if executable == 'trajectory_node'
-                       and trajectory_args else None)
+        launcher.start(executable)
     assert ros_client.call(SetBool, '/driver/enable', SetBool.Request(data=True), timeout=60.0).success
     assert ros_client.call(Trigger, '/driver/home', Trigger.Request(), timeout=60.0).success
     driver = ros_client.subscribe(DiagnosticStatus, 'driver_status', STATUS_QOS)
@@ -90,12 +89,11 @@ def record_reference_run(launcher, ros_client, output: Path) -> Path:
 def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) -> Path:
     """Replay bag A's setpoints with replay_node into a new pipeline while recording run B.
 
-    The replayed setpoints keep their recorded stamps (as ``ros2 bag play`` does), which the
-    trajectory node refuses as stale by default (trajectory.stamp_tolerance): run B accepts them.
+    With the default stamp rule (replay.restamp): the replayed setpoints' stamps move onto the
+    live clock, so run B's trajectory node takes them with its default stamp_tolerance.
     """
     joint_states = watch_joint_states(ros_client)
-    recorder = start_pipeline(launcher, ros_client, output,
-                              ('-p', 'trajectory.stamp_tolerance:=3600.0'))
+    recorder = start_pipeline(launcher, ros_client, output)
     replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
                                                      '-p', 'replay.topics:=setpoint'])
     wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
