@@ -162,7 +162,8 @@ def test_ik_says_when_its_result_leaves_the_stroke() -> None:
     assert run_json('ik', '0', '0', '0')['in_stroke'] is True
 
 
-@pytest.mark.parametrize('command', [(), ('ik',), ('fk',), ('analyze',), ('workspace',)])
+@pytest.mark.parametrize('command', [(), ('ik',), ('fk',), ('analyze',), ('workspace',), ('bag',),
+                                     ('bag', 'recover'), ('replay',)])
 def test_help_everywhere(command: tuple[str, ...]) -> None:
     result = run(*command, '--help')
     assert result.returncode == 0 and 'usage: orthoglide' in result.stdout
