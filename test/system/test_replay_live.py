@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.tools.process import BIN_DIR
-from support.running_suite import FRAME, TIMEOUT, VALUES, RunningSuite
+from support.running_suite import FRAME, SETTINGS, TIMEOUT, RunningSuite
 
 README = Path(__file__).resolve().parents[2] / 'README.md'
 PATH = np.array([[0.02, 0.0, 0.0], [0.02, 0.02, 0.0], [0.0, 0.02, 0.01]])   # m, from the origin
@@ -52,7 +52,7 @@ def demo_directory(running: RunningSuite, tmp_path_factory: pytest.TempPathFacto
     (directory / 'bags').mkdir()
     shutil.copy(running.bag, directory / 'bags' / 'demo.mcap')
     # A bag of yesterday: wait until the recorded stamp is beyond the trajectory node's tolerance.
-    stale = 2.0 * VALUES['trajectory.stamp_tolerance']
+    stale = 2.0 * SETTINGS.trajectory.stamp_tolerance
     time.sleep(max(0.0, recorded_at + stale - time.time()))
     return directory
 
