@@ -177,10 +177,18 @@ def test_the_command_line_summary_and_check_agree(tmp_path: Path) -> None:
     assert reports[1]['complete'] is False and f'byte {chunks[-3]}' in reports[1]['truncation']
 
 
+def corrupted_chunk() -> bytes:
+    """The reference bag with one byte of its third chunk's compressed payload flipped."""
+    offset, _, size = [r for r in records(DATA) if r[1] == Op.CHUNK][2]
+    middle = offset + size // 2
+    return DATA[:middle] + bytes([DATA[middle] ^ 0xFF]) + DATA[middle + 1:]
+
+
 @pytest.mark.parametrize('content, reason', [
     (b'', 'empty'),
     (b'not an mcap file at all', 'not an MCAP file'),
     (DATA[:12], 'truncated inside the MCAP header'),
+    (corrupted_chunk(), 'chunk at offset'),
 ])
 def test_unreadable_input_exits_2_with_one_line(tmp_path: Path, content: bytes, reason: str) -> None:
     source, out = tmp_path / 'bad.mcap', tmp_path / 'out.mcap'
