@@ -19,7 +19,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from orthoglide_ros.bag.errors import BagError
+from orthoglide_ros.core.errors import BagError
 from orthoglide_ros.bag.metadata import RECOVERY_NAME, recovery_metadata
 from orthoglide_ros.bag.reader import BagReader
 from orthoglide_ros.bag.writer import BagWriter
