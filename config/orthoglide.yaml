@@ -113,6 +113,7 @@
       setpoint_interval: 0.1       # s between re-plans by setpoints (latest wins in between)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
+      rapid_override: 1.0          # [0, 1], dynamic: G0 moves of a part program
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners
       max_path_segments: 10000
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample

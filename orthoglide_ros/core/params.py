@@ -161,7 +161,9 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
     ParameterSpec('trajectory.exact_stop', Kind.BOOL, 'Stop at every corner of a path instead of '
                   'blending it within junction_tolerance'),
     ParameterSpec('trajectory.feed_override', Kind.DOUBLE, 'Feed override: scales the speed '
-                  '(above 1 only up to the actuator limits)', minimum=0.0, maximum=2.0),
+                  'of feed moves and setpoints (above 1 only up to the machine limits)', minimum=0.0, maximum=2.0),
+    ParameterSpec('trajectory.rapid_override', Kind.DOUBLE, 'Rapid override: scales the speed '
+                  'of rapid moves (G0) of a part program', minimum=0.0, maximum=1.0),
     ParameterSpec('trajectory.junction_tolerance', Kind.DOUBLE, 'Largest distance of the '
                   'reference from a programmed path (merged vertices and corner blends)', 'm',
                   minimum=0.0, above=True, maximum=0.01),

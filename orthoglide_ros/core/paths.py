@@ -21,7 +21,7 @@ def _prefixes() -> list[Path]:
 
 def share_directory() -> Path:
     """share/orthoglide_ros of the installed package; the clone itself when imported from one."""
-    source_tree = Path(__file__).resolve().parent.parent
+    source_tree = Path(__file__).resolve().parents[2]     # core/ -> orthoglide_ros/ -> clone
     if (source_tree / 'package.xml').is_file():
         return source_tree
     return package_share_directory(PACKAGE)

@@ -105,13 +105,16 @@ class PathPiece:
 
     ``target`` is the programmed vertex the tool heads for on it (what a re-plan re-queues);
     ``stops`` means the tool must be at rest at its end (exact stop, a reversal, the path's
-    end). ``limits`` caches the Cartesian limits along sigma per speed factor.
+    end). ``cap`` (m/s) is the programmed speed along it at a speed factor of 1 (a feed; inf
+    when none): the factor scales it. ``limits`` caches the Cartesian limits along sigma per
+    speed factor.
     """
 
     geometry: Geometry
     target: FloatArray
     stops: bool
     begin: float = 0.0
+    cap: float = math.inf
     limits: dict[float, CartesianLimits] = field(default_factory=dict, compare=False, repr=False)
     # Backward-pass speed at the end of the piece per speed factor (see :class:`BackwardPass`).
     ends: dict[float, float] = field(default_factory=dict, compare=False, repr=False)
@@ -130,7 +133,7 @@ class PathPiece:
 
     def cut(self, begin: float) -> 'PathPiece':
         """The same piece from sigma = ``begin`` on (limits are recomputed for the rest)."""
-        return PathPiece(self.geometry, self.target, self.stops, begin)
+        return PathPiece(self.geometry, self.target, self.stops, begin, self.cap)
 
 
 def blend_half_length(incoming: FloatArray, outgoing: FloatArray, tolerance: float,

@@ -84,6 +84,7 @@ class PlannerSettings:
     max_path_segments: int
     jerk_tolerance: float         # allowed relative excess of actuator jerk on a sample
     feed_override: float          # initial feed override, [0, 2]
+    rapid_override: float = 1.0   # initial rapid override, [0, 1]
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> 'PlannerSettings':
@@ -93,7 +94,8 @@ class PlannerSettings:
                    junction_tolerance=values['trajectory.junction_tolerance'],
                    max_path_segments=values['trajectory.max_path_segments'],
                    jerk_tolerance=values['trajectory.jerk_tolerance'],
-                   feed_override=values['trajectory.feed_override'])
+                   feed_override=values['trajectory.feed_override'],
+                   rapid_override=values['trajectory.rapid_override'])
 
     @property
     def period_ns(self) -> int:
@@ -118,10 +120,14 @@ class Planner:
         self._position: FloatArray | None = None   # reference position while idle
         self._moves: list[Move] = []
         self._queue: deque[FloatArray] = deque()     # path vertices not yet cut into pieces
+        # The speed cap of the segment ending at each queued vertex (m/s at a speed factor of
+        # 1; inf: none), kept in step with the queue.
+        self._caps: deque[float] = deque()
         self._ahead: deque[PathPiece] = deque()       # path pieces not yet timed
         # The segment being cut into pieces: (where its straight part starts, its end vertex,
-        # the room it leaves for the blend at that vertex, m); None when the path is all cut.
-        self._open: tuple[FloatArray, FloatArray, float] | None = None
+        # the room it leaves for the blend at that vertex, m, its speed cap, m/s); None when the
+        # path is all cut.
+        self._open: tuple[FloatArray, FloatArray, float, float] | None = None
         self._exit = (0.0, 0.0)         # sigma_dot, sigma_ddot at the end of the last move
         self._holding = False
         self._hold_by_user = False      # held by hold() rather than by a speed factor of 0
@@ -130,9 +136,13 @@ class Planner:
         self._merge_hint = 0            # vertices the last chord took in
         # While a batch of segments is cut: the vertices taken off the queue and the merged
         # chords whose guard check is deferred to the end of the batch (else None).
-        self._popped: list[FloatArray] | None = None
+        self._popped: list[tuple[FloatArray, float]] | None = None
         self._chords: list[tuple[FloatArray, FloatArray]] | None = None
         self._feed_override = settings.feed_override
+        self._rapid_override = settings.rapid_override
+        self._rapid = False             # the motion is a rapid: the rapid override scales it
+        self._free_cap = math.inf       # speed cap of the target of the last 3-DoF move, m/s
+        self._tolerance = settings.junction_tolerance   # m, of the path being followed
         self._speed_scale = 1.0
         self._ended = False             # the last sample (at rest) of the moves has been produced
         self.fault: str | None = None   # why a queued path was abandoned (cleared by a command)
@@ -146,14 +156,15 @@ class Planner:
                   settings: PlannerSettings) -> None:
         """New limits, guard thresholds and settings for the moves planned from now on.
 
-        The sample period cannot change; a new feed override is applied with
-        :meth:`set_feed_override`, not here.
+        The sample period cannot change; new overrides are applied with
+        :meth:`set_feed_override` and :meth:`set_rapid_override`, not here.
         """
         if settings.period_ns != self._settings.period_ns:
             raise PlanningError('the sample period cannot change while the planner runs')
         self._machine = machine
         self._guard = guard
-        self._settings = replace(settings, feed_override=self._feed_override)
+        self._settings = replace(settings, feed_override=self._feed_override,
+                                 rapid_override=self._rapid_override)
 
     def reset(self, position: FloatArray) -> None:
         """Re-initialise the reference at rest at a measured ``position`` (m).
@@ -221,19 +232,41 @@ class Planner:
 
     @property
     def speed_factor(self) -> float:
-        return self._feed_override * self._speed_scale
+        """The override of the motion (rapid or feed) times the guard's speed scale."""
+        override = self._rapid_override if self._rapid else self._feed_override
+        return override * self._speed_scale
+
+    def position_at(self, index: int) -> FloatArray:
+        """The reference position at sample ``index`` (m): where the planned motion is then (the
+        rest position when idle). For progress along a path, not for control."""
+        return self._state_at(index).p[0].copy()
 
     def remaining_time(self, now: int) -> float:
         """Time from sample ``now`` until the planned moves end, s (queued segments not counted)."""
         return max(0, self._moves[-1].end - now) * self._dt if self._moves else 0.0
 
     # --- commands -----------------------------------------------------------------------------
-    def move_to(self, target: FloatArray, at: int) -> None:
-        """A single straight move (a re-plan if moving); raises PlanningError when refused."""
-        self.follow([target], at)
+    def move_to(self, target: FloatArray, at: int, speed: float | None = None,
+                rapid: bool = False) -> None:
+        """A single straight move (a re-plan if moving); raises PlanningError when refused.
 
-    def follow(self, points: Iterable[FloatArray], at: int) -> None:
-        """Move through ``points`` in order (a queue of straight segments)."""
+        ``speed`` and ``rapid`` as in :meth:`follow`."""
+        self.follow([target], at, None if speed is None else [speed], rapid)
+
+    def follow(self, points: Iterable[FloatArray], at: int,
+               speeds: Iterable[float] | None = None, rapid: bool = False,
+               tolerance: float | None = None) -> None:
+        """Move through ``points`` in order (a queue of straight segments).
+
+        ``speeds[i]`` (m/s, > 0, inf for none) caps the tool's Cartesian speed on the segment
+        ending at ``points[i]`` (a programmed feed): the feed override scales the caps (up to
+        2), the machine's limits (the feed limit limits.max_feed_velocity, the actuators') always
+        win, and a blend at a vertex keeps the lower cap of its two segments. ``rapid``: the
+        motion is scaled by the rapid override instead of the feed override (a G0). Without
+        either, the motion runs as fast as the machine allows times the feed override.
+        ``tolerance`` (m, > 0): the junction tolerance of this path (a program's G64 P; None:
+        the settings' junction_tolerance).
+        """
         if self._position is None:
             raise PlanningError('no measured state yet (waiting for joint_states)')
         targets = np.asarray(list(points), dtype=np.float64)
@@ -244,13 +277,31 @@ class Planner:
         if len(targets) > self._settings.max_path_segments:
             raise PlanningError(f'the path has {len(targets)} segments, more than '
                                 f'max_path_segments = {self._settings.max_path_segments}')
+        caps = [math.inf] * len(targets) if speeds is None else [float(v) for v in speeds]
+        if len(caps) != len(targets):
+            raise PlanningError(f'{len(caps)} speeds for {len(targets)} points')
+        if not all(cap > 0.0 and not math.isnan(cap) for cap in caps):
+            raise PlanningError('every speed cap must be > 0 (inf for none)')
+        if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0.0):
+            raise PlanningError(f'the path tolerance must be > 0, got {tolerance}')
         start = self._start_index(at)
         origin = self._state_at(start).p[0]
         self._validate_polyline(np.vstack([origin, targets]))
+        kept = self._rapid
+        self._rapid = rapid
         if self.speed_factor <= _MIN_SPEED_FACTOR:
-            raise PlanningError('the speed factor (feed override x speed scale) is 0')
+            self._rapid = kept
+            raise PlanningError(f'the speed factor ({"rapid" if rapid else "feed"} override x '
+                                f'speed scale) is 0')
         self._cut_budget = _CUT_PER_CALL
-        self._replan(start, list(targets))
+        self._free_cap = math.inf
+        kept_tolerance = self._tolerance
+        self._tolerance = self._settings.junction_tolerance if tolerance is None else tolerance
+        try:
+            self._replan(start, list(targets), caps)
+        except PlanningError:
+            self._rapid, self._tolerance = kept, kept_tolerance
+            raise
         self._holding = self._hold_by_user = False
         self.fault = None
 
@@ -280,14 +331,20 @@ class Planner:
         self._holding = self._hold_by_user = False
 
     def set_feed_override(self, value: float, at: int) -> None:
-        """The dynamic feed override in [0, 2]: re-plans the motion smoothly."""
-        self._set_factors(value, self._speed_scale, at)
+        """The dynamic feed override in [0, 2]: re-plans a feed motion smoothly."""
+        self._set_factors(value, self._rapid_override, self._speed_scale, at)
+
+    def set_rapid_override(self, value: float, at: int) -> None:
+        """The dynamic rapid override in [0, 1]: re-plans a rapid motion smoothly."""
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            raise PlanningError(f'rapid_override must be in [0, 1], got {value}')
+        self._set_factors(self._feed_override, value, self._speed_scale, at)
 
     def set_speed_scale(self, value: float, at: int) -> None:
         """The guard's speed scale in [0, 1]: 0 holds, a larger value resumes."""
         if not (math.isfinite(value) and 0.0 <= value <= 1.0):
             raise PlanningError(f'speed_scale must be in [0, 1], got {value}')
-        self._set_factors(self._feed_override, value, at)
+        self._set_factors(self._feed_override, self._rapid_override, value, at)
 
     # --- sampling -----------------------------------------------------------------------------
     def sample(self, count: int) -> TrajectoryChunk | None:
@@ -365,18 +422,26 @@ class Planner:
             return States(self._position[np.newaxis, :].copy(), zero, zero, zero)
         return self._sum_states(np.array([index]))
 
-    def _pending_targets(self, index: int) -> list[FloatArray]:
-        """Vertices not reached at ``index``: the current move's target, later moves', the
-        pieces not yet timed, the segment being cut, the queue (each once)."""
+    def _pending_targets(self, index: int) -> tuple[list[FloatArray], list[float]]:
+        """Vertices not reached at ``index`` and their speed caps: the current move's target,
+        later moves', the pieces not yet timed, the segment being cut, the queue (each once,
+        with the lowest cap it came with)."""
+        def cap_of(move: Move) -> float:
+            return move.piece.cap if move.piece is not None else self._free_cap
         started = [move for move in self._moves if move.start <= index]
-        later = [move.target for move in self._moves if move.start > index]
-        current = [started[-1].target] if started else []
-        cutting = [self._open[1]] if self._open is not None else []
+        later = [(move.target, cap_of(move)) for move in self._moves if move.start > index]
+        current = [(started[-1].target, cap_of(started[-1]))] if started else []
+        ahead = [(piece.target, piece.cap) for piece in self._ahead]
+        cutting = [(self._open[1], self._open[3])] if self._open is not None else []
         targets: list[FloatArray] = []
-        for target in current + later + [piece.target for piece in self._ahead] + cutting + list(self._queue):
+        caps: list[float] = []
+        for target, cap in current + later + ahead + cutting + list(zip(self._queue, self._caps)):
             if not targets or np.linalg.norm(target - targets[-1]) >= _MIN_SEGMENT:
                 targets.append(target)
-        return targets
+                caps.append(cap)
+            else:
+                caps[-1] = min(caps[-1], cap)
+        return targets, caps
 
     def _active_move(self, index: int) -> Move | None:
         """The move the reference is on at ``index`` (the last one begun by then)."""
@@ -390,6 +455,7 @@ class Planner:
 
     def _drop_path(self) -> None:
         self._queue.clear()
+        self._caps.clear()
         self._ahead.clear()
         self._open = None
         self._exit = (0.0, 0.0)
@@ -442,11 +508,13 @@ class Planner:
             self._holding = True    # refused: still held, the braking as planned
             raise
 
-    def _set_factors(self, feed_override: float, speed_scale: float, at: int) -> None:
+    def _set_factors(self, feed_override: float, rapid_override: float, speed_scale: float,
+                     at: int) -> None:
         """A new speed factor: hold at 0, resume from a 0 hold, else re-plan what is left."""
         before = self.speed_factor
-        kept = (self._feed_override, self._speed_scale)
-        self._feed_override, self._speed_scale = feed_override, speed_scale
+        kept = (self._feed_override, self._rapid_override, self._speed_scale)
+        self._feed_override, self._rapid_override, self._speed_scale = (
+            feed_override, rapid_override, speed_scale)
         after = self.speed_factor
         try:
             if after <= _MIN_SPEED_FACTOR:
@@ -459,7 +527,7 @@ class Planner:
                 self._replan_remaining(self._start_index(at))
         except PlanningError:
             # Refused: the motion goes on as planned, at the factors it was planned with.
-            self._feed_override, self._speed_scale = kept
+            self._feed_override, self._rapid_override, self._speed_scale = kept
             raise
 
     def _replan_remaining(self, start: int, patient: bool = False) -> None:
@@ -476,7 +544,7 @@ class Planner:
             self._next = start
             self._ended = False
         else:
-            self._replan(start, self._pending_targets(start))
+            self._replan(start, *self._pending_targets(start))
 
     def _pieces_from(self, start: int, active: Move) -> tuple[list[PathPiece], float, float]:
         """The path pieces left from ``start`` on the path move ``active`` (the rest of its
@@ -495,15 +563,18 @@ class Planner:
             ahead = ahead[1:]       # the rest of a piece a braking stopped inside
         return [piece for piece in pieces + ahead if piece.length >= _MIN_SEGMENT]
 
-    def _replan(self, start: int, targets: list[FloatArray]) -> None:
-        """From the reference state at ``start`` through ``targets`` (a new path).
+    def _replan(self, start: int, targets: list[FloatArray], caps: list[float]) -> None:
+        """From the reference state at ``start`` through ``targets`` (a new path, the segments
+        capped at ``caps``).
 
         Straight along the first segment when the state is collinear with it (or at rest),
         else a 3-DoF move to the first target at rest; refused (PlanningError), the current
         motion and its path go on unchanged.
         """
         state = self._state_at(start)
+        reached = len(targets)
         targets = self._drop_reached(state.p[0], targets)
+        caps = caps[reached - len(targets):]
         at_rest = (np.linalg.norm(state.v) <= _AT_REST and np.linalg.norm(state.a) <= _AT_REST)
         if not targets and at_rest:
             self._finish_at(start, state.p[0])
@@ -515,7 +586,7 @@ class Planner:
                 self._drop_path()
                 move = self._free_move(start, state, None)
             else:
-                move = self._move_from_state(start, state, targets)
+                move = self._move_from_state(start, state, targets, caps)
         except PlanningError:
             # Refused: the current motion and its path go on.
             self._restore_path(kept)
@@ -597,17 +668,28 @@ class Planner:
         self._next = min(self._next, start) if before else start
         self._ended = False
 
-    def _path_snapshot(self) -> tuple[list[FloatArray], list[PathPiece],
-                                      tuple[FloatArray, FloatArray, float] | None, tuple[float, float]]:
-        """What a refused re-plan puts back: the queue, the pieces ahead, the open segment and
-        the exit state."""
-        return list(self._queue), list(self._ahead), self._open, self._exit
+    def _path_snapshot(self) -> tuple[list[FloatArray], list[float], list[PathPiece],
+                                      tuple[FloatArray, FloatArray, float, float] | None,
+                                      tuple[float, float]]:
+        """What a refused re-plan puts back: the queue and its caps, the pieces ahead, the open
+        segment and the exit state."""
+        return list(self._queue), list(self._caps), list(self._ahead), self._open, self._exit
 
-    def _restore_path(self, kept: tuple[list[FloatArray], list[PathPiece],
-                                        tuple[FloatArray, FloatArray, float] | None,
+    def _restore_path(self, kept: tuple[list[FloatArray], list[float], list[PathPiece],
+                                        tuple[FloatArray, FloatArray, float, float] | None,
                                         tuple[float, float]]) -> None:
-        queue, ahead, self._open, self._exit = kept
-        self._queue, self._ahead = deque(queue), deque(ahead)
+        queue, caps, ahead, self._open, self._exit = kept
+        self._set_queue(queue, caps)
+        self._ahead = deque(ahead)
+
+    def _set_queue(self, targets: list[FloatArray], caps: list[float]) -> None:
+        """The queue becomes ``targets`` with their speed caps."""
+        self._queue, self._caps = deque(targets), deque(caps)
+
+    def _cap_velocity(self, cap: float, factor: float) -> float:
+        """The speed a cap allows at speed ``factor``, m/s: cap x factor, never past the feed
+        limit (inf without a cap)."""
+        return min(cap * factor, self._machine.max_feed_velocity) if math.isfinite(cap) else math.inf
 
     def _finish_at(self, start: int, position: FloatArray) -> None:
         """At rest at ``start`` with nothing to do: the stream ends with a sample there.
@@ -638,13 +720,14 @@ class Planner:
             targets = targets[1:]
         return targets
 
-    def _move_from_state(self, start: int, state: States, targets: list[FloatArray]) -> Move:
+    def _move_from_state(self, start: int, state: States, targets: list[FloatArray],
+                         caps: list[float]) -> Move:
         """The first move of a new path: along its first segment when the state allows it,
         else a 3-DoF move to its first target at rest (the path goes on from there)."""
         origin, velocity, acceleration = state.p[0], state.v[0], state.a[0]
         self._drop_path()
-        self._queue = deque(targets)
-        first = self._next_chord(origin)
+        self._set_queue(targets, caps)
+        first, cap = self._next_chord(origin)
         displacement = first - origin
         direction = displacement / float(np.linalg.norm(displacement))
         speed, accel = float(velocity @ direction), float(acceleration @ direction)
@@ -652,10 +735,10 @@ class Planner:
         perpendicular = (np.linalg.norm(velocity - speed * direction)
                          + np.linalg.norm(acceleration - accel * direction))
         if perpendicular > _COLLINEAR * scale:
-            move = self._free_move(start, state, first)
+            move = self._free_move(start, state, first, cap=cap)
             self._open = self._opening(first)
             return move
-        self._open = (origin, first, 0.5 * float(np.linalg.norm(displacement)))
+        self._open = (origin, first, 0.5 * float(np.linalg.norm(displacement)), cap)
         self._exit = (speed, accel)
         try:
             return self._commit_piece(start, 0.0)[0]
@@ -663,9 +746,10 @@ class Planner:
             if speed == 0.0 and accel == 0.0:
                 raise
         # No junction speed fits from this state: straight to the first vertex, stopping there.
-        self._queue = deque(targets)
-        first = self._next_chord(origin)
-        piece = PathPiece(Line(origin, direction, float(np.linalg.norm(first - origin))), first, True)
+        self._set_queue(targets, caps)
+        first, cap = self._next_chord(origin)
+        piece = PathPiece(Line(origin, direction, float(np.linalg.norm(first - origin))), first, True,
+                          cap=cap)
         move = self._line_move(start, origin, first, speed, accel, piece=piece)
         self._ahead.clear()
         self._open = self._opening(first)
@@ -673,13 +757,13 @@ class Planner:
         return move
 
     def _free_move(self, start: int, state: States, target: FloatArray | None,
-                   lead: float = 0.0) -> Move:
+                   lead: float = 0.0, cap: float = math.inf) -> Move:
         """3-DoF Ruckig from (p, v, a) to ``target`` at rest, or braking to rest when None.
 
         The per-axis limits are the line limits of the chord (or of the first centimetre along
-        the velocity when braking) divided by sqrt(3), so that the Cartesian norms stay within
-        them; the path is continuous but not straight. ``lead`` places it between samples
-        (see :class:`Move`).
+        the velocity when braking), the velocity within the speed ``cap`` of the target's
+        segment, divided by sqrt(3), so that the Cartesian norms stay within them; the path is
+        continuous but not straight. ``lead`` places it between samples (see :class:`Move`).
         """
         origin, velocity = state.p[0], state.v[0]
         speed = float(np.linalg.norm(velocity))
@@ -688,10 +772,13 @@ class Planner:
         else:
             heading = velocity if speed > _AT_REST else state.a[0]
             chord_end = origin + 0.01 * heading / np.linalg.norm(heading)
-        line = line_limits(self._machine, origin, chord_end, max(self.speed_factor, _MIN_SPEED_FACTOR),
-                           speed)
+        factor = max(self.speed_factor, _MIN_SPEED_FACTOR)
+        line = line_limits(self._machine, origin, chord_end, factor, speed)
+        if target is not None:
+            self._free_cap = cap
+        velocity = min(line.velocity, self._cap_velocity(cap, factor))
         root3 = math.sqrt(3.0)
-        limits = CartesianLimits(line.velocity / root3, line.acceleration / root3, line.jerk / root3)
+        limits = CartesianLimits(velocity / root3, line.acceleration / root3, line.jerk / root3)
         goal = None if target is None else target - origin
 
         def build(scaled: CartesianLimits) -> Move:
@@ -751,6 +838,7 @@ class Planner:
         factor = self.speed_factor
         machine = self._machine
         begin = 0.0 if piece is None else piece.begin
+        cap = math.inf if piece is None else piece.cap
 
         def build(scaled: CartesianLimits) -> Move:
             trajectory = ruckig_trajectory(1, ([0.0], [speed], [accel]), scaled, np.array([length]))
@@ -759,9 +847,10 @@ class Planner:
                         scaled, self._dt, lead=lead, piece=piece, curve_from=begin)
         at_rest = speed == 0.0 and accel == 0.0
         full = max(factor, 1.0)
-        caps = CartesianLimits(full * machine.max_feed_velocity, machine.max_feed_acceleration,
-                               machine.max_feed_jerk)
+        fastest_speed = min(full * machine.max_feed_velocity, self._cap_velocity(cap, full))
+        caps = CartesianLimits(fastest_speed, machine.max_feed_acceleration, machine.max_feed_jerk)
         derived = line_limits(machine, origin, target, full, abs(speed))
+        derived = replace(derived, velocity=min(derived.velocity, fastest_speed))
         fastest = self._verified(build, derived, guard=not at_rest, caps=caps)
         if factor >= 1.0:
             return fastest
@@ -793,7 +882,7 @@ class Planner:
     def _brake(self, start: int, keep_queue: bool) -> None:
         """Replace the plan from ``start`` on with a jerk-limited stop on the path."""
         state = self._state_at(start)
-        targets = self._pending_targets(start)
+        targets, caps = self._pending_targets(start)
         velocity, acceleration = state.v[0], state.a[0]
         speed = float(np.linalg.norm(velocity))
         active = self._active_move(start)
@@ -801,10 +890,12 @@ class Planner:
         if speed <= _AT_REST and np.linalg.norm(acceleration) <= _AT_REST:
             # At rest: on a path, the rest of it stays as pieces (the blend the tool is on).
             pieces = self._pieces_from(start, active)[0] if on_path and keep_queue else []
-            queue, opened = (list(self._queue), self._open) if pieces else (targets, None)
+            queue, queue_caps, opened = ((list(self._queue), list(self._caps), self._open)
+                                         if pieces else (targets, caps, None))
             self._finish_at(start, state.p[0])
             self._ahead = deque(pieces)
-            self._queue, self._open = deque(queue if keep_queue else []), opened
+            self._set_queue(queue if keep_queue else [], queue_caps if keep_queue else [])
+            self._open = opened
             return
         if on_path:
             try:
@@ -824,12 +915,12 @@ class Planner:
             except PlanningError:
                 # Fall back to the verified plan: stop at the end of the moves already started.
                 self._moves = [m for m in self._moves if m.start <= start]
-                self._queue = deque(targets[1:] if keep_queue else [])
+                self._set_queue(targets[1:] if keep_queue else [], caps[1:] if keep_queue else [])
                 self._next = min(self._next, start)
                 self._ended = False
                 return
         self._moves = [move]
-        self._queue = deque(targets if keep_queue else [])
+        self._set_queue(targets if keep_queue else [], caps if keep_queue else [])
         self._next = start
         self._ended = False
 
@@ -937,41 +1028,45 @@ class Planner:
         self._exit = exit_before
         return False
 
-    def _opening(self, vertex: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
+    def _opening(self, vertex: FloatArray) -> tuple[FloatArray, FloatArray, float, float] | None:
         """The segment from ``vertex`` (at rest there) to the next chord, or None at the end."""
-        following = self._next_chord(vertex)
-        if following is None:
+        chord = self._next_chord(vertex)
+        if chord is None:
             return None
-        return vertex, following, 0.5 * float(np.linalg.norm(following - vertex))
+        following, cap = chord
+        return vertex, following, 0.5 * float(np.linalg.norm(following - vertex)), cap
 
     def _cut_segment(self) -> None:
         """Cut the open segment into pieces: its straight part and the blend at its end vertex
         (or a stop there), and open the next segment."""
-        begin, vertex, room = self._open
+        begin, vertex, room, cap = self._open
         incoming = vertex - begin
         length = float(np.linalg.norm(incoming))
         direction = incoming / length
-        following = self._next_chord(vertex)
-        if following is None:
-            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True))
+        chord = self._next_chord(vertex)
+        if chord is None:
+            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True, cap=cap))
             self._open = None
             return
+        following, out_cap = chord
         outgoing = following - vertex
         out_length = float(np.linalg.norm(outgoing))
         out_direction = outgoing / out_length
         half = 0.0 if self._settings.exact_stop else blend_half_length(
-            direction, out_direction, 0.5 * self._settings.junction_tolerance, room,
+            direction, out_direction, 0.5 * self._tolerance, room,
             0.5 * out_length)
         if half == 0.0:
-            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True))
-            self._open = (vertex, following, 0.5 * out_length)
+            self._ahead.append(PathPiece(Line(begin, direction, length), vertex, True, cap=cap))
+            self._open = (vertex, following, 0.5 * out_length, out_cap)
             return
         straight = length - half
         if straight >= _MIN_SEGMENT:
-            self._ahead.append(PathPiece(Line(begin, direction, straight), vertex, False))
+            self._ahead.append(PathPiece(Line(begin, direction, straight), vertex, False, cap=cap))
+        # The blend lies on both segments: the lower cap.
         self._ahead.append(PathPiece(Blend(vertex - half * direction, direction,
-                                           out_direction - direction, half), following, False))
-        self._open = (vertex + half * out_direction, following, 0.5 * out_length)
+                                           out_direction - direction, half), following, False,
+                                     cap=min(cap, out_cap)))
+        self._open = (vertex + half * out_direction, following, 0.5 * out_length, out_cap)
 
     def _fill_window(self) -> None:
         """Cut segments until the pieces after the first are long enough to stop in from the
@@ -1009,7 +1104,7 @@ class Planner:
             return
         while len(self._ahead) > count:
             self._ahead.pop()
-        self._queue.extendleft(reversed(popped))
+        self._requeue(popped)
         self._open, self._merge_hint = opened, hint
         for _ in range(_CUT_BATCH):
             if self._open is None:
@@ -1072,7 +1167,8 @@ class Planner:
         limits = limits_from_frames(self._machine, frames, offsets, full, floors)
         if factor < 1.0:
             limits = [replace(limit, velocity=limit.velocity * factor) for limit in limits]
-        return limits
+        return [replace(limit, velocity=min(limit.velocity, self._cap_velocity(piece.cap, factor)))
+                if math.isfinite(piece.cap) else limit for limit, piece in zip(limits, pieces)]
 
     def _piece_limits(self, piece: PathPiece, speed_floor: float = 0.0,
                       full_speed: bool = False) -> CartesianLimits:
@@ -1255,7 +1351,7 @@ class Planner:
         first m for which the chord origin -> queue[m - 1] keeps every vertex before it (from
         ``end`` on) within half the junction tolerance and moving forward along it, all the
         earlier chords passing too (candidates checked in growing blocks, vectorised)."""
-        half_tolerance = 0.5 * self._settings.junction_tolerance
+        half_tolerance = 0.5 * self._tolerance
         limit = min(len(self._queue), _MERGE_LOOKAHEAD)
         points = [end]
         # The first block: a little more than the previous chord took in (dense paths repeat).
@@ -1288,32 +1384,40 @@ class Planner:
         self._merge_hint = taken
         return taken
 
-    def _pop_vertex(self) -> FloatArray:
-        vertex = self._queue.popleft()
+    def _pop_vertex(self) -> tuple[FloatArray, float]:
+        """The next queued vertex and its speed cap."""
+        vertex = (self._queue.popleft(), self._caps.popleft())
         if self._popped is not None:
             self._popped.append(vertex)
         return vertex
 
-    def _next_chord(self, origin: FloatArray) -> FloatArray | None:
-        """Pop the next target, merging following vertices that stay within half the junction
-        tolerance of the chord (and keep moving forward along it)."""
+    def _requeue(self, vertices: list[tuple[FloatArray, float]]) -> None:
+        """Put popped (vertex, cap) pairs back at the front of the queue, in order."""
+        for vertex, cap in reversed(vertices):
+            self._queue.appendleft(vertex)
+            self._caps.appendleft(cap)
+
+    def _next_chord(self, origin: FloatArray) -> tuple[FloatArray, float] | None:
+        """Pop the next target and its speed cap, merging following vertices that stay within
+        half the junction tolerance of the chord (and keep moving forward along it); a merged
+        chord keeps the lowest cap of the segments it replaces."""
         while self._queue and np.linalg.norm(self._queue[0] - origin) < _MIN_SEGMENT:
             self._pop_vertex()
         if not self._queue:
             return None
-        end = self._pop_vertex()
+        end, cap = self._pop_vertex()
         merged = 0 if self._settings.exact_stop else self._mergeable(origin, end)
-        passed: list[FloatArray] = []
-        if merged:
-            passed = [end] + [self._pop_vertex() for _ in range(merged - 1)]
-            end = self._pop_vertex()
-            if self._chords is not None:
-                self._chords.append((origin, end))      # checked with its batch
-                return end
-        if passed and not check_positions(self._machine, self._guard, origin + np.linspace(
-                0, 1, _CHORD_CHECK_POINTS)[:, np.newaxis] * (end - origin)).ok:
+        if not merged:
+            return end, cap
+        passed = [(end, cap)] + [self._pop_vertex() for _ in range(merged - 1)]
+        last = self._pop_vertex()
+        chord = (last[0], min(cap for _, cap in passed + [last]))
+        if self._chords is not None:
+            self._chords.append((origin, last[0]))      # checked with its batch
+            return chord
+        if not check_positions(self._machine, self._guard, origin + np.linspace(
+                0, 1, _CHORD_CHECK_POINTS)[:, np.newaxis] * (last[0] - origin)).ok:
             # The chord would cut outside the allowed region: take the programmed vertex instead.
-            for vertex in reversed(passed[1:] + [end]):
-                self._queue.appendleft(vertex)
-            end = passed[0]
-        return end
+            self._requeue(passed[1:] + [last])
+            return passed[0]
+        return chord

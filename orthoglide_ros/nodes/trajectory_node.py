@@ -201,6 +201,9 @@ class TrajectoryNode(SuiteNode):
         if name == 'trajectory.feed_override':
             self._act('feed_override', lambda: self._planner.set_feed_override(
                 value, self._command_index()))
+        elif name == 'trajectory.rapid_override':
+            self._act('rapid_override', lambda: self._planner.set_rapid_override(
+                value, self._command_index()))
         else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
             if name.startswith('limits.'):
                 self._machine = MachineDescription.from_parameters(self._values)
