@@ -118,3 +118,12 @@
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
+    program:
+      g54: [0.0, 0.0, 0.0]         # m, program origin of G54 in orthoglide_base (the isotropic point)
+      g55: [0.0, 0.0, 0.0]
+      g56: [0.0, 0.0, 0.0]
+      g57: [0.0, 0.0, 0.0]
+      g58: [0.0, 0.0, 0.0]
+      g59: [0.0, 0.0, 0.0]
+      g28_position: [0.0, 0.0, 0.0]  # m, G28 goes here (the isotropic point, where homing ends)
+      path_tolerance: 1.0e-4       # m from the programmed toolpath without G64 P

@@ -384,8 +384,23 @@ CHECK: tuple[ParameterSpec, ...] = (
                   'commanded motion', 's', minimum=0.0, above=True),
 )
 
+# --- part programs (orthoglide_ros.program): the interpreter's offsets, the check, the runner --
+def _work_offset(code: int) -> ParameterSpec:
+    return ParameterSpec(f'program.g{code}', Kind.DOUBLE_ARRAY, f'Origin of work coordinate system '
+                         f'G{code}: where the program\'s X0 Y0 Z0 lies in the machine frame',
+                         'm', minimum=-1.0, maximum=1.0, length=3)
+
+
+PROGRAM: tuple[ParameterSpec, ...] = tuple(_work_offset(code) for code in range(54, 60)) + (
+    ParameterSpec('program.g28_position', Kind.DOUBLE_ARRAY, 'Where G28 sends the tool, in the '
+                  'machine frame', 'm', minimum=-1.0, maximum=1.0, length=3),
+    ParameterSpec('program.path_tolerance', Kind.DOUBLE, 'Largest distance of the commanded path '
+                  'from the programmed toolpath where a program gives no G64 P (blends of '
+                  'consecutive moves)', 'm', minimum=0.0, above=True, maximum=0.01),
+)
+
 ALL: tuple[ParameterSpec, ...] = (MACHINE + TRAJECTORY + KINEMATICS + GUARD + DRIVER + RECORDER
-                                  + REPLAY + CHECK)
+                                  + REPLAY + CHECK + PROGRAM)
 
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in ALL}
 

@@ -65,7 +65,10 @@ class ArcMove:
     ``center`` lies in the plane of ``start``; ``normal`` is the unit normal of the plane (+Z for
     G17, +Y for G18, +X for G19); ``sweep`` is the signed angle, rad, positive counter-clockwise
     seen from the normal's tip (G3), negative for G2, and may exceed 2 pi (full turns). The
-    coordinate along ``normal`` moves linearly with the angle (a helix); ``end`` is exact.
+    coordinate along ``normal`` moves linearly with the angle (a helix); ``end`` is exact. When
+    the end radius differs from the start radius (within the interpreter's tolerance) the
+    radius changes linearly with the angle too (a spiral, as LinuxCNC does), so the path is
+    continuous at ``end``.
     """
 
     source: Source
@@ -82,6 +85,11 @@ class ArcMove:
     @property
     def radius(self) -> float:
         return float(np.linalg.norm(self._radial(self.start)))
+
+    @property
+    def end_radius(self) -> float:
+        """Distance of ``end`` from the axis through ``center`` along ``normal``, m."""
+        return float(np.linalg.norm(self._radial(self.end)))
 
     @property
     def rise(self) -> float:
@@ -102,14 +110,39 @@ class ArcMove:
         u = self._radial(self.start)
         v = np.cross(self.normal, u)
         angle = self.sweep * fraction
-        points = (self.center + np.outer(np.cos(angle), u) + np.outer(np.sin(angle), v)
-                  + np.outer(fraction * self.rise, self.normal))
+        growth = 1.0 + fraction * (self.end_radius / self.radius - 1.0)
+        points = (self.center + np.outer(growth * np.cos(angle), u)
+                  + np.outer(growth * np.sin(angle), v) + np.outer(fraction * self.rise, self.normal))
         points[fraction == 1.0] = self.end
         return points
 
+    def extreme_fractions(self) -> FloatArray:
+        """Fractions of the sweep (strictly inside it) where a coordinate is extreme.
+
+        An in-plane coordinate c(t) = c0 + r (u_c cos t + v_c sin t) is extreme where
+        tan t = v_c / u_c (every half turn); the normal coordinate is linear. A spiral's
+        radius changes slowly (the interpreter's tolerance), its extrema stay near these.
+        """
+        if self.sweep == 0.0:
+            return np.zeros(0)
+        u = self._radial(self.start)
+        v = np.cross(self.normal, u)
+        half_turns = math.ceil(abs(self.sweep) / math.pi)
+        k = np.arange(-half_turns - 2, half_turns + 3)
+        angles = np.arctan2(v, u)[:, np.newaxis] + k[np.newaxis, :] * math.pi
+        fractions = (angles / self.sweep).ravel()
+        return np.unique(fractions[(fractions > 0.0) & (fractions < 1.0)])
+
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        """The arc's exact axis-aligned extent (lowest, highest corner), m: its ends and its
+        extrema; a spiral's by the difference of its radii more."""
+        points = self.at(np.concatenate([[0.0, 1.0], self.extreme_fractions()]))
+        slack = abs(self.end_radius - self.radius)
+        return points.min(axis=0) - slack, points.max(axis=0) + slack
+
     def points(self, tolerance: float) -> FloatArray:
         """Chords within ``tolerance`` (m) of the arc, end point included, start excluded."""
-        radius = self.radius
+        radius = max(self.radius, self.end_radius)
         if radius <= tolerance:
             step = abs(self.sweep)
         else:
