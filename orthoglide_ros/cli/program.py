@@ -1,15 +1,22 @@
-"""Subcommand ``program check``: the whole-program check of a G-code file, before any motion.
+"""Subcommands ``program check`` (the whole-program check of a G-code file, before any motion)
+and ``program run`` (run it through a running suite, with live progress).
 
-Exit 0: runnable. 1: a valid program that fails a machine check (the first offending line and
-where). 2: unreadable or refused by the interpreter (``file:line: reason``).
+check: exit 0 runnable, 1 a valid program that fails a machine check (the first offending line
+and where), 2 unreadable or refused by the interpreter (``file:line: reason``).
+run: exit 0 done, 1 refused by the machine check or aborted, 2 unreadable or refused by the
+interpreter. Ctrl-C = feed hold (Enter resumes), a second Ctrl-C = abort; at M0/M1 or a
+single-block stop, Enter resumes.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import select
+import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -31,6 +38,18 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     check.add_argument('--offset', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'),
                        help='where the program origin lies in orthoglide_base, m (sets G54)')
     check.set_defaults(handler=_check)
+    run = actions.add_parser('run', parents=[parent], help='run a program through a running '
+                             'suite (orthoglide bringup): live line, %%, time left; Ctrl-C holds, '
+                             'a second Ctrl-C aborts')
+    run.add_argument('file', metavar='FILE', help='the G-code program')
+    run.add_argument('--offset', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'),
+                     help='where the program origin lies in orthoglide_base, m (sets G54 of the '
+                          'trajectory node)')
+    run.add_argument('--from', dest='from_line', type=int, default=0, metavar='N',
+                     help='start at line N (the machine first retracts, crosses, goes down)')
+    run.add_argument('--timeout', type=float, default=3600.0, metavar='S',
+                     help='give up after this many seconds (default 3600)')
+    run.set_defaults(handler=_run)
 
 
 def read_program(path: str) -> str:
@@ -122,3 +141,82 @@ def _text(report: CheckReport, machine_feed: float) -> str:
                      f'{report.dwell_time:.2f} s, {report.stops} program stop(s) not counted')
     lines.extend(f'  warning    {warning}' for warning in report.warnings)
     return '\n'.join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    machine = machine_from_args(args)
+    text = read_program(args.file)
+    settings = ProgramSettings.from_parameters(machine.parameters)
+    if args.offset is not None:
+        settings = settings.with_offset(np.array(args.offset))
+    interpret(text, args.file, settings)      # unreadable or refused: exit 2 before any motion
+    from orthoglide_ros.tools.suite import SuiteClient
+    client = SuiteClient()
+    control = _Control()
+    try:
+        if args.offset is not None:
+            client.set_work_offset(args.offset)
+        loaded = client.load_program(args.file, text, timeout=120.0)
+        if loaded.get('state') == 'refused':
+            emit(args, {'file': args.file, 'state': 'refused', 'reason': loaded.get('reason', '')},
+                 f'{args.file}: refused: {loaded.get("reason", "")}')
+            return EXIT_CHECK_FAILED
+        print(f'{args.file}: loaded, estimated cycle time {float(loaded["estimate"]):.1f} s',
+              file=sys.stderr)
+        with control.installed():
+            final = client.run_program(args.from_line, args.timeout, control.watch)
+    finally:
+        client.close()
+    print(file=sys.stderr)
+    data = {'file': args.file, **{key: final.get(key, '') for key in (
+        'state', 'reason', 'line', 'text', 'elapsed', 'estimate', 'warning')}}
+    emit(args, data, f'{args.file}: {final.get("state")} at line {final.get("line")} after '
+         f'{float(final.get("elapsed", 0.0)):.2f} s (estimate {float(final.get("estimate", 0.0)):.2f} s)'
+         + (f': {final["reason"]}' if final.get('reason') else ''))
+    return EXIT_OK if final.get('state') == 'done' else EXIT_CHECK_FAILED
+
+
+class _Control:
+    """What the user asks while a program runs: Ctrl-C (hold, then abort), Enter (resume); and
+    the live progress line on stderr."""
+
+    def __init__(self) -> None:
+        self._interrupts = 0
+        self._acted = 0
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[None]:
+        """Ctrl-C counted instead of raising KeyboardInterrupt, while the program runs."""
+        previous = signal.signal(signal.SIGINT, self._interrupt)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def _interrupt(self, *_: Any) -> None:
+        self._interrupts += 1
+
+    def watch(self, values: dict[str, str]) -> str | None:
+        state = values.get('state', '')
+        if 'progress' in values:
+            progress = 100.0 * float(values['progress'])
+            line = (f'\r{state:8s} line {values.get("line", ""):>5s}  {progress:5.1f} %  time left '
+                    f'{float(values.get("remaining", 0.0)):7.1f} s  {values.get("reason", "")[:40]:40s}')
+            print(line, end='', file=sys.stderr, flush=True)
+        if self._interrupts > self._acted:
+            self._acted = self._interrupts
+            return 'abort' if self._interrupts >= 2 else 'hold'
+        if state in ('held', 'stopped') and _enter_pressed():
+            return 'resume'
+        return None
+
+
+def _enter_pressed() -> bool:
+    """A line typed on an interactive stdin (no wait)."""
+    if not sys.stdin.isatty():
+        return False
+    ready, _, _ = select.select([sys.stdin], [], [], 0.0)
+    if ready:
+        sys.stdin.readline()
+        return True
+    return False

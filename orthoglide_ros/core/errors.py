@@ -43,3 +43,7 @@ class ProgramError(OrthoglideError):
     def __init__(self, file: str, line: int, reason: str) -> None:
         super().__init__(f'{file}:{line}: {reason}')
         self.file, self.line, self.reason = file, line, reason
+
+
+class JobError(OrthoglideError):
+    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""

@@ -1,4 +1,4 @@
-"""Where the installed package keeps its shared files (config/, launch/).
+"""Where the installed package keeps its shared files (config/, launch/, programs/).
 
 Under colcon, ``share/orthoglide_ros`` is found through the ament index on AMENT_PREFIX_PATH.
 A pip install writes the same index marker into the virtual environment, but nothing sets
@@ -45,6 +45,11 @@ def package_share_directory(package: str) -> Path:
 def default_config_path() -> Path:
     """The shipped machine description, config/orthoglide.yaml."""
     return share_directory() / 'config' / 'orthoglide.yaml'
+
+
+def demo_program_path() -> Path:
+    """The shipped demo part program, programs/demo.ngc (the pocket job as G-code)."""
+    return share_directory() / 'programs' / 'demo.ngc'
 
 
 def default_dds_profile_path() -> Path:

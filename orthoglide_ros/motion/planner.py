@@ -776,9 +776,9 @@ class Planner:
         line = line_limits(self._machine, origin, chord_end, factor, speed)
         if target is not None:
             self._free_cap = cap
-        velocity = min(line.velocity, self._cap_velocity(cap, factor))
+        top_speed = min(line.velocity, self._cap_velocity(cap, factor))
         root3 = math.sqrt(3.0)
-        limits = CartesianLimits(velocity / root3, line.acceleration / root3, line.jerk / root3)
+        limits = CartesianLimits(top_speed / root3, line.acceleration / root3, line.jerk / root3)
         goal = None if target is None else target - origin
 
         def build(scaled: CartesianLimits) -> Move:

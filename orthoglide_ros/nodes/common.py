@@ -205,15 +205,17 @@ def _format(value: Any) -> str:
 class StatusReporter:
     """Publishes a node's DiagnosticStatus on its status topic and on /diagnostics."""
 
-    def __init__(self, node: Node, topic: str) -> None:
+    def __init__(self, node: Node, topic: str, name: str | None = None) -> None:
+        """``name``: the status name (default the node's fully qualified name)."""
         self._node = node
+        self._name = name
         self._status = node.create_publisher(DiagnosticStatus, topic, STATUS_QOS)
         self._diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
 
     def publish(self, level: Level, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
         """Send one status; ``values`` become key/value pairs (floats to 6 significant digits)."""
         status = DiagnosticStatus(
-            level=bytes([int(level)]), name=self._node.get_fully_qualified_name(),
+            level=bytes([int(level)]), name=self._name or self._node.get_fully_qualified_name(),
             message=message, hardware_id='orthoglide',
             values=[KeyValue(key=key, value=_format(value)) for key, value in values.items()])
         self._status.publish(status)

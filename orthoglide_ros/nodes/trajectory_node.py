@@ -1,8 +1,11 @@
-"""trajectory_node (node ``trajectory``): setpoints and paths in, cartesian_reference out.
+"""trajectory_node (node ``trajectory``): setpoints, paths and part programs in,
+cartesian_reference out.
 
 A thin shell around :class:`orthoglide_ros.motion.planner.Planner`: it turns messages into planner
 commands at the sample index ``now + replan_delay``, publishes the planner's chunks until the
 reference is ``lead_time + stall_margin`` ahead of the clock, and reports the planner's state.
+Part programs (G-code jobs) run through the same planner:
+:class:`orthoglide_ros.nodes.program_interface.ProgramInterface` wires the job runner.
 The timer only decides how far ahead to fill; every sample comes from the planner at its exact
 time on the grid n * sample_period.
 """
@@ -22,7 +25,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningError
+from orthoglide_ros.core.errors import JobError, KinematicsError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
@@ -32,6 +35,7 @@ from orthoglide_ros.nodes.common import (
     declare_machine, run,
 )
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, time_to_ns
+from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
 _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
@@ -47,8 +51,8 @@ class TrajectoryNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('trajectory')
-        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
-                                                      on_change=self._on_parameter)
+        self._machine, self._values = declare_machine(
+            self, params.TRAJECTORY + params.GUARD + params.PROGRAM, on_change=self._on_parameter)
         self.use_realtime_priority(self._values['trajectory.realtime_priority'])
         settings = PlannerSettings.from_parameters(self._values)
         self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
@@ -73,9 +77,13 @@ class TrajectoryNode(SuiteNode):
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
-        self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
-        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
+        self._program = ProgramInterface(
+            self, self._planner, self._machine, self._values,
+            clock=lambda: (self._now_ns() // self._period_ns, self._command_index()),
+            prepare=self._resync_if_settled, started=self._motion_started)
+        self.create_service(Trigger, '~/hold', self._service(self._hold, 'holding'))
+        self.create_service(Trigger, '~/resume', self._service(self._resume, 'resumed'))
+        self.create_service(Trigger, '~/stop', self._service(self._stop, 'stopping'))
         self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
@@ -166,6 +174,8 @@ class TrajectoryNode(SuiteNode):
         self._planner.set_speed_scale(0.0, self._command_index())
         if not self._guard_halted:
             self._guard_halted = True
+            if self._program.active:
+                self._program.abort(self._command_index(), 'guard halt (speed_scale 0)')
             if self._planner.state != 'idle':
                 self._planner.abandon()
                 self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
@@ -210,6 +220,7 @@ class TrajectoryNode(SuiteNode):
             self._planner.configure(self._machine,
                                     GuardLimits.from_parameters(self._machine, self._values),
                                     PlannerSettings.from_parameters(self._values))
+            self._program.configure(self._machine, self._values)
 
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -219,12 +230,32 @@ class TrajectoryNode(SuiteNode):
             try:
                 action(self._command_index())
                 response.success, response.message = True, done
-            except PlanningError as error:
+            except (PlanningError, JobError) as error:
                 response.success, response.message = False, str(error)
             self._fill()
             self._report()
+            self._program.publish(force=True)
             return response
         return serve
+
+    def _hold(self, at: int) -> None:
+        """Feed hold of the job when one is active, else of the planner's motion."""
+        if self._program.active:
+            self._program.hold(at)
+        else:
+            self._planner.hold(at)
+
+    def _resume(self, at: int) -> None:
+        if self._program.active:
+            self._program.resume(self._now_ns() // self._period_ns, at)
+        else:
+            self._planner.resume(at)
+
+    def _stop(self, at: int) -> None:
+        if self._program.active:
+            self._program.abort(at, 'stopped (~/stop)')
+        else:
+            self._planner.stop(at)
 
     # --- acting on commands -------------------------------------------------------------------
     def _check_header(self, header: Header) -> None:
@@ -245,6 +276,8 @@ class TrajectoryNode(SuiteNode):
         self._plan_pending_setpoint()
 
         def checked() -> None:
+            if self._program.active:
+                raise JobError('a program is running')
             if header is not None:
                 self._check_header(header)
             starting = self._planner.state == 'idle'
@@ -254,11 +287,15 @@ class TrajectoryNode(SuiteNode):
             self._check_start = starting
         self._act(what, checked)
 
+    def _motion_started(self) -> None:
+        """The job runner started a motion from rest: check that it is not late downstream."""
+        self._check_start = True
+
     def _act(self, what: str, action: Callable[[], None]) -> None:
         self._resync_if_settled()
         try:
             action()
-        except (PlanningError, MessageError) as error:
+        except (PlanningError, MessageError, JobError) as error:
             self._refuse(f'{what}: {error}')
             return
         self._fill()
@@ -297,6 +334,7 @@ class TrajectoryNode(SuiteNode):
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
         self._plan_pending_setpoint(when_due=True)
+        self._program.tick()
         self._fill()
 
     def _fill(self) -> None:

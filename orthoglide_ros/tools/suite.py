@@ -16,7 +16,7 @@ from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.client import Client
@@ -25,6 +25,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from std_msgs.msg import UInt32
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.core.errors import OrthoglideError
@@ -242,7 +245,10 @@ class SuiteClient(RosSession):
         self.status = {name: self.subscribe(DiagnosticStatus, f'{name}_status', STATUS_QOS, keep=100)
                        for name in ('trajectory', 'driver', 'guard', 'kinematics')}
         self.tool = self.subscribe(PointStamped, 'tool_state', STATE_QOS, keep=100)
+        self.program_status = self.subscribe(DiagnosticStatus, 'program_status', STATUS_QOS)
         self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
+        self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
+        self._run_from = self.node.create_publisher(UInt32, 'program_run_from', INPUT_QOS)
 
     def wait_for_nodes(self, names: Sequence[str], timeout: float,
                        alive: Callable[[], list[str]] = lambda: []) -> None:
@@ -323,3 +329,77 @@ class SuiteClient(RosSession):
                                  f'{np.round(target * 1e3, 3)} mm'
                                  + ('' if started else ' (the path never started moving)'))
             time.sleep(0.01)
+
+    # --- part programs (docs/interfaces.md, "Part programs") ----------------------------------
+    def set_work_offset(self, offset: Sequence[float], timeout: float = 30.0) -> None:
+        """G54 of the trajectory node (program.g54, m): where the program origin lies."""
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                               double_array_value=[float(v) for v in offset])
+        request = SetParameters.Request(parameters=[Parameter(name='program.g54', value=value)])
+        result = self.call(SetParameters, 'trajectory/set_parameters', request, timeout).results[0]
+        if not result.successful:
+            raise SuiteError(f'program.g54 refused: {result.reason}')
+
+    def program_call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
+        """Call ~/program/start, ~/program/abort, ~/hold or ~/resume of the trajectory node."""
+        return self.call(Trigger, f'trajectory/{service}', Trigger.Request(), timeout)
+
+    def load_program(self, name: str, text: str, timeout: float) -> dict[str, str]:
+        """Send a program and wait until the node has checked it: the status values (state
+        loaded, or refused with the reason)."""
+        self._send(self._program, KeyValue(key=name, value=text), timeout)
+        status = self._program_status_after(
+            lambda values: values.get('state') == 'refused' or (
+                values.get('state') == 'loaded' and values.get('loaded') == name),
+            timeout, f'the check of {name}')
+        return status
+
+    def run_program(self, from_line: int, timeout: float,
+                    watch: Callable[[dict[str, str]], str | None]) -> dict[str, str]:
+        """Start the loaded program (from ``from_line`` when > 1) and follow it until done,
+        aborted or refused: the final status values. ``watch`` sees every new status and may
+        answer 'hold', 'resume' or 'abort' (what the caller's user asked for)."""
+        self.program_status.clear()
+        if from_line > 1:
+            self._send(self._run_from, UInt32(data=from_line), timeout)
+        else:
+            answer = self.program_call('program/start')
+            if not answer.success:
+                raise SuiteError(f'start refused: {answer.message}')
+        deadline = time.monotonic() + timeout
+        started, seen, values = False, 0, {}
+        while True:
+            messages = self.program_status.messages
+            for status in messages[seen:]:
+                values = {kv.key: kv.value for kv in status.values}
+                started = started or values.get('state') in ('running', 'held', 'stopped')
+                if started and values.get('state') in ('done', 'aborted', 'refused'):
+                    return values
+            seen = len(messages)
+            command = watch(values)
+            if command is not None:
+                service = {'hold': 'hold', 'resume': 'resume', 'abort': 'program/abort'}[command]
+                self.program_call(service)
+            if time.monotonic() > deadline:
+                raise SuiteError(f'the program did not end within {timeout:g} s')
+            time.sleep(0.05)
+
+    def _send(self, publisher: Any, message: Any, timeout: float) -> None:
+        """Publish once the trajectory node subscribes (a first message is not lost)."""
+        deadline = time.monotonic() + timeout
+        while publisher.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise SuiteError(f'nobody subscribes to {publisher.topic_name} after {timeout:g} s')
+            time.sleep(0.02)
+        self.program_status.clear()
+        publisher.publish(message)
+
+    def _program_status_after(self, wanted: Callable[[dict[str, str]], bool], timeout: float,
+                              what: str) -> dict[str, str]:
+        def match(messages: list[Any]) -> dict[str, str] | None:
+            for status in messages:
+                values = {kv.key: kv.value for kv in status.values}
+                if wanted(values):
+                    return values
+            return None
+        return self.program_status.wait_for(match, timeout, what)
