@@ -71,7 +71,8 @@
     recorder:
       topics: [setpoint, path, speed_scale, cartesian_reference, joint_reference, joint_command,
                joint_states, tool_state, tool_twist, machine_markers, trajectory_status,
-               guard_status, driver_status, kinematics_status, /diagnostics]
+               guard_status, driver_status, kinematics_status, program, mdi, program_status,
+               program_job, /diagnostics]
       output: ''                   # '' = <directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap
       directory: bags
       prefix: orthoglide

@@ -18,7 +18,8 @@ docs/bags.md for each check's method):
 - timing: joint_states gaps and rate, late chunks, gaps mid-motion in the command streams,
   latency from a setpoint or path to the first commanded motion;
 - faults: every status at level ERROR; status changes and speed_scale changes are listed as
-  events.
+  events;
+- part programs: a run of a recorded job against its program (analysis/program_checks.py).
 """
 from __future__ import annotations
 
@@ -424,8 +425,12 @@ def _straightness_check(run: RunData) -> CheckResult:
     limit = run.parameters['check.max_straightness_error']
     path_tolerance = run.parameters['trajectory.junction_tolerance']
     worst, worst_time, broken, checked, redirected, first_broken = 0.0, 0.0, 0, 0, 0, None
+    from orthoglide_ros.analysis.program_checks import job_intervals   # (imports this module)
+    jobs = job_intervals(run)       # a program's motions are checked against the program
     for first, last in motion_segments(stream, run.parameters['check.rest_speed']):
         span = stream.times[first:last + 1]
+        if any(start <= span[-1] and span[0] <= end for start, end in jobs):
+            continue
         if np.any((stream.replaced_at > span[0]) & (stream.replaced_at < span[-1])):
             redirected += 1        # redirected while moving: not meant to be straight
             continue
@@ -584,5 +589,7 @@ def check_run(run: RunData) -> CheckReport:
     checks += _tracking_checks(run)
     checks.append(_straightness_check(run))
     checks += _timing_checks(run)
+    from orthoglide_ros.analysis.program_checks import program_checks
+    checks += program_checks(run)
     checks.append(_fault_check(run))
     return CheckReport(run, checks, events(run))

@@ -26,7 +26,7 @@ from orthoglide_ros.core.errors import ConfigError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription, load_parameters
-from orthoglide_ros.bag.metadata import parameters_from_metadata
+from orthoglide_ros.bag.metadata import parameters_from_metadata, programs_from_metadata
 
 # Suite topic (relative name) -> the type the checker expects on it.
 SUITE_TYPES: dict[str, str] = {
@@ -41,6 +41,7 @@ SUITE_TYPES: dict[str, str] = {
     'guard_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'driver_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'kinematics_status': 'diagnostic_msgs/msg/DiagnosticStatus',
+    'program_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 STREAMS = ('cartesian_reference', 'joint_reference', 'joint_command')
@@ -113,6 +114,8 @@ class RunData:
     statuses: list[tuple[int, str, StatusMsg]] = field(default_factory=list)
     decode_errors: list[tuple[str, int, str]] = field(default_factory=list)
     topics: list[TopicStats] = field(default_factory=list)
+    # The part-program jobs of the run (bag/metadata.py), in the order they ran.
+    programs: list[dict[str, str]] = field(default_factory=list)
 
     def seconds(self, ns: np.ndarray | int) -> np.ndarray | float:
         """Times relative to the start of the bag, s."""
@@ -221,6 +224,7 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
         source = 'the bag, with command-line overrides'
     run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_parameters(machine, values), values, source)
+    run.programs = programs_from_metadata(info.metadata)
     names = {channel_id: name for name, channel_id in channels.items()}
     batched: dict[str, tuple[list[int], list[bytes]]] = {
         name: ([], []) for name in STREAMS + ('joint_states',) if name in channels}

@@ -1,8 +1,8 @@
 """What a recording holds besides the messages, and where it goes (pure; used by the recorder).
 
 The bag carries the run's parameters in an MCAP metadata record named ``orthoglide`` (key
-``parameters``: the flat {dotted name: value} map as JSON), so that ``orthoglide check`` needs
-nothing but the bag. The values are those every node of the run sees: the shipped
+``parameters``: the flat {dotted name: value} map as JSON), and every part program run in an
+``orthoglide_program`` record, so that ``orthoglide check`` needs nothing but the bag. The values are those every node of the run sees: the shipped
 config/orthoglide.yaml, then the ``--params-file`` files the recorder was started with, then the
 recorder's own declared values (which include ``-p`` overrides).
 """
@@ -19,6 +19,10 @@ from orthoglide_ros.core.machine import read_parameter_file
 
 METADATA_NAME = 'orthoglide'
 PARAMETERS_KEY = 'parameters'
+# One record per part-program job of the run ('orthoglide_program', then '.2', '.3', ...): the
+# program's name, text and everything it was interpreted with (program_job of the trajectory
+# node, docs/interfaces.md), so that the checker can compare the run with the program.
+PROGRAM_METADATA = 'orthoglide_program'
 
 
 def bag_path(output: str, directory: str, prefix: str, now: datetime) -> Path:
@@ -74,3 +78,18 @@ def parameters_from_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[
     if not isinstance(values, dict):
         raise ConfigError(f'the bag\'s {METADATA_NAME} record holds no parameter map')
     return values
+
+
+def program_record_name(number: int) -> str:
+    """The metadata record name of the ``number``-th job of a bag (1-based)."""
+    return PROGRAM_METADATA if number == 1 else f'{PROGRAM_METADATA}.{number}'
+
+
+def programs_from_metadata(metadata: Mapping[str, Mapping[str, str]]) -> list[dict[str, str]]:
+    """The job records of a bag in the order they were run."""
+    records = []
+    number = 1
+    while (record := metadata.get(program_record_name(number))) is not None:
+        records.append(dict(record))
+        number += 1
+    return records

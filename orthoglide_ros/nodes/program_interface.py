@@ -11,10 +11,11 @@ active job; outputs ``program_status`` (DiagnosticStatus) and ``program_path`` (
 """
 from __future__ import annotations
 
+import json
 from typing import Any, Callable, Mapping
 
 import numpy as np
-from diagnostic_msgs.msg import KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from std_msgs.msg import String, UInt32
@@ -56,6 +57,7 @@ class ProgramInterface:
         self._status = StatusReporter(node, 'program_status',
                                       name=f'{node.get_fully_qualified_name()}/program')
         self._path = node.create_publisher(Path, 'program_path', STATUS_QOS)
+        self._job = node.create_publisher(DiagnosticStatus, 'program_job', STATUS_QOS)
         self._reported: tuple | None = None
         self._last_ns = 0
         node.create_subscription(KeyValue, 'program', self._on_program, INPUT_QOS)
@@ -166,6 +168,7 @@ class ProgramInterface:
         rest. A planner refusal is a job refusal."""
         self._prepare()
         idle = self._planner.state == 'idle'
+        active = self._runner.active
         now, at = self._clock()
         try:
             action(now, at)
@@ -174,12 +177,27 @@ class ProgramInterface:
         finally:
             if idle and self._planner.state != 'idle':
                 self._started()
+            if not active and self._runner.active:
+                self._publish_job(self._runner.job, self._runner.from_line)
 
     def _position(self) -> np.ndarray:
         position = self._planner.rest_position
         if position is None:
             raise JobError('the machine is moving')
         return position
+
+    def _publish_job(self, job: Job, from_line: int) -> None:
+        """program_job: what a recorder stores so that the run can be checked against the
+        program (bag/metadata.py): the text and everything it was interpreted with."""
+        settings = job.settings
+        values = {'name': job.name, 'text': job.program.text,
+                  'origin': json.dumps(job.origin.tolist()),
+                  'work_offsets': json.dumps(settings.work_offsets.tolist()),
+                  'g28_position': json.dumps(settings.g28_position.tolist()),
+                  'path_tolerance': repr(settings.path_tolerance), 'from_line': str(from_line)}
+        self._job.publish(DiagnosticStatus(
+            name=f'{self._node.get_fully_qualified_name()}/program', message=job.name,
+            values=[KeyValue(key=key, value=value) for key, value in values.items()]))
 
     def _publish_path(self, job: Job) -> None:
         msg = Path()

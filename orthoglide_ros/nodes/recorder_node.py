@@ -14,6 +14,7 @@ import time
 from datetime import datetime
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
@@ -24,10 +25,10 @@ from orthoglide_ros.bag.definitions import full_definition, split_type_name
 from orthoglide_ros.bag.qos import QosProfile, subscription_request
 from orthoglide_ros.core.machine import load_parameters
 from orthoglide_ros.bag.metadata import (
-    bag_path, parameter_files, run_metadata, run_parameters, METADATA_NAME,
+    bag_path, parameter_files, program_record_name, run_metadata, run_parameters, METADATA_NAME,
 )
 from orthoglide_ros.tools.process import lower_priority
-from orthoglide_ros.nodes.common import SuiteNode, declare_machine, run
+from orthoglide_ros.nodes.common import STATUS_QOS, SuiteNode, declare_machine, run
 
 _DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
 _DRAIN_LIMIT = 3.0    # s at most
@@ -70,6 +71,8 @@ class RecorderNode(SuiteNode):
         self._writer = self._open_writer()
         self.create_timer(self._values['recorder.discovery_period'], self._discover)
         self.create_service(Trigger, '~/split', self._split)
+        # Each part-program job the trajectory node starts: a metadata record (bag/metadata.py).
+        self.create_subscription(DiagnosticStatus, 'program_job', self._on_job, STATUS_QOS)
         self.get_logger().info(f'recording {", ".join(sorted(self._wanted))} to {self._writer.path}')
         self._discover()
 
@@ -82,6 +85,7 @@ class RecorderNode(SuiteNode):
                            compression_level=values['recorder.compression_level'],
                            queue_size=values['recorder.queue_size'])
         writer.add_metadata(METADATA_NAME, self._metadata)
+        self._jobs = 0                  # job records in this bag
         for channel in self._channels:
             writer.add_channel(*channel)
         return writer
@@ -115,6 +119,11 @@ class RecorderNode(SuiteNode):
             subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
             self._recording[topic] = (subscription, callback)
             self.get_logger().info(f'recording {topic} ({type_name}, {reliability}, {durability})')
+
+    def _on_job(self, msg: DiagnosticStatus) -> None:
+        self._jobs += 1
+        self._writer.add_metadata(program_record_name(self._jobs),
+                                  {pair.key: pair.value for pair in msg.values})
 
     def _recorder(self, channel_id: int):
         def record(data: bytes, info: dict[str, int]) -> None:

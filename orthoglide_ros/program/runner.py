@@ -88,6 +88,7 @@ class Job:
     times: tuple[float, ...]      # s, each command's planner estimate at override 1
     origin: FloatArray
     warnings: tuple[str, ...]
+    settings: ProgramSettings     # what it was interpreted with (work offsets, G28, tolerance)
 
     @property
     def estimate(self) -> float:
@@ -117,7 +118,7 @@ def prepare(name: str, text: str, position: FloatArray, settings: RunnerSettings
         raise JobError(str(report.failure))
     commands = sequence(program, settings.check.sequence)
     return Job(name, program, commands, _command_times(commands, report.cycle_time or 0.0),
-               position, report.warnings)
+               position, report.warnings, settings.program)
 
 
 def _command_times(commands: tuple[Command, ...], cycle_time: float) -> tuple[float, ...]:
@@ -208,6 +209,7 @@ class Runner:
         self._done = 0.0                      # s of the estimate done by finished commands
         self._notices: deque[Notice] = deque()
         self._source: Source | None = None
+        self._from_line = 0
 
     # --- what is reported ---------------------------------------------------------------------
     @property
@@ -218,6 +220,16 @@ class Runner:
     @property
     def loaded(self) -> Job | None:
         return self._loaded
+
+    @property
+    def job(self) -> Job | None:
+        """The job running (or the last one run)."""
+        return self._job
+
+    @property
+    def from_line(self) -> int:
+        """The line the job was started from (0: the beginning)."""
+        return self._from_line
 
     def status(self, now: int) -> JobStatus:
         """The status at sample ``now`` (locates the tool on the current run)."""
@@ -278,10 +290,11 @@ class Runner:
             # The machine moved since the program was loaded: its first move starts elsewhere.
             job = self.load(job.name, job.program.text, position)
         if line > 1:
-            work, done = self._from_line(job, line, position)
+            work, done = self._work_from_line(job, line, position)
         else:
             work, done = deque(_Work(c, i) for i, c in enumerate(job.commands)), 0.0
         self._begin(job, work, done, now, at)
+        self._from_line = max(line, 0)
 
     def hold(self, at: int) -> None:
         """Feed hold: decelerate to rest on the path (a dwell's clock pauses)."""
@@ -359,6 +372,7 @@ class Runner:
 
     def _begin(self, job: Job, work: deque[_Work], done: float, now: int, at: int) -> None:
         self._job, self._pending, self._current = job, work, None
+        self._from_line = 0
         self._done, self._started, self._ended = done, at, None
         self._dwell_end = self._after = None
         self._notices = deque(job.program.notices)
@@ -485,7 +499,8 @@ class Runner:
                 self.warning = f'{notice.source}: {notice.message}'
         return done
 
-    def _from_line(self, job: Job, line: int, position: FloatArray) -> tuple[deque[_Work], float]:
+    def _work_from_line(self, job: Job, line: int, position: FloatArray
+                        ) -> tuple[deque[_Work], float]:
         """The work to run the job from ``line``: the approach, then the rest; and the seconds
         of the estimate skipped."""
         for index, command in enumerate(job.commands):

@@ -14,9 +14,12 @@ from std_msgs.msg import String, UInt32
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.nodes.common import INPUT_QOS, STATUS_QOS
+from orthoglide_ros.program.interpreter import interpret
+from orthoglide_ros.program.settings import ProgramSettings
+from support.programs import feed_ratios
 from support.ros import Inbox, Launcher, RosClient, wait_until
 from test_trajectory_node import (
-    MACHINE, TIMEOUT, Rig, assert_motion_ok, start_rig, status_values,
+    MACHINE, TIMEOUT, VALUES, Rig, assert_motion_ok, start_rig, status_values,
 )
 
 STATUS_HISTORY = QoSProfile(reliability=STATUS_QOS.reliability, durability=STATUS_QOS.durability,
@@ -92,8 +95,10 @@ def test_a_program_loads_runs_stops_at_m0_and_ends(launcher: Launcher, ros_clien
     points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                        for p in preview.poses])
     assert preview.header.frame_id == MACHINE.frame_id
-    assert np.allclose(points[0], 0.0) and np.allclose(points[-1], [0.01, 0.01, 0.005])
-    assert np.max(points[:, 0]) > 0.0199         # the arc's extreme at X20
+    assert np.allclose(points[0], 0.0) and np.allclose(points[-1], [-0.01, 0.01, 0.005])
+    # The clockwise arc from X10 Y-10 to X10 Y10 about X10 Y0 passes X0 (chords within 1 um).
+    arc = points[3:-2]
+    assert abs(np.min(arc[:, 0])) < 2e-6 and np.max(arc[:, 0]) <= 0.01 + 1e-12
     since = programs.mark()
     assert programs.call('program/start').success
     stopped = programs.wait('the M0 stop', since, state='stopped')
@@ -109,10 +114,10 @@ def test_a_program_loads_runs_stops_at_m0_and_ends(launcher: Launcher, ros_clien
     assert done['line'] == '12' and float(done['progress']) == 1.0
     stream = rig.wait_at_rest_at(np.array([-0.01, 0.01, 0.005]))
     p, v, _ = assert_motion_ok(stream)
-    # The feed moves never exceed their F (60 mm/min = 1 mm/s per 60): 30 mm/s at most anywhere
-    # below the safe height, 10 mm/s on the plunge.
-    low = p[:, 2] < 0.005 - 1e-9
-    assert np.max(np.linalg.norm(v[low], axis=1)) <= 0.03 + 1e-9
+    # The feed moves never exceed their F and reach it.
+    ratio, feed = feed_ratios(p, v, interpret(PROGRAM, 'node.ngc', ProgramSettings.from_parameters(
+        VALUES)), MACHINE)
+    assert np.max(ratio) <= 1.0 + 1e-9 and np.max(ratio[feed]) > 0.99
 
 
 def test_a_refused_program_moves_nothing_and_names_file_and_line(launcher: Launcher,
@@ -136,36 +141,37 @@ def test_a_refused_program_moves_nothing_and_names_file_and_line(launcher: Launc
         TIMEOUT, 'the MDI line refused with its line')
     rig.wait_status('still idle', state='idle')
     assert not rig.reference.messages, 'something moved'
-    assert rig.process.poll() is None
+    assert rig.process.alive()
 
 
-def test_feed_hold_single_block_and_abort(launcher: Launcher, ros_client: RosClient) -> None:
+def test_single_block_feed_hold_and_abort(launcher: Launcher, ros_client: RosClient) -> None:
     rig = start_rig(launcher, ros_client)
     programs = Programs(rig)
     text = 'G1 X20 F600\nY20\nX-20\nY0\nM2\n'
     since = programs.mark()
     programs.load('square.ngc', text)
     programs.wait('loaded', since, state='loaded')
+    assert programs.call('program/single_block', True).success
     assert programs.call('program/start').success
-    programs.wait('running on line 1', since, state='running', line='1')
+    for line, corner in (('1', [0.02, 0.0, 0.0]), ('2', [0.02, 0.02, 0.0])):
+        stopped = programs.wait(f'the single-block stop after line {line}', since,
+                                state='stopped', line=line)
+        assert (stopped['reason'], stopped['single_block']) == ('single block', 'true')
+        rig.wait_at_rest_at(np.array(corner))
+        since = programs.mark()
+        assert rig.trigger('resume').success
+    assert programs.call('program/single_block', False).success
+    programs.wait('running on line 3', since, state='running', line='3')
     assert rig.trigger('hold').success
     held = programs.wait('held', since, state='held')
     assert held['reason'] == 'feed hold'
-    resting = rig.wait_at_rest()
-    _, p, _, _ = resting.arrays()
-    assert 0.0 < p[-1][0] < 0.02
+    _, p, _, _ = rig.wait_at_rest().arrays()
+    assert -0.02 < p[-1][0] < 0.02 and abs(p[-1][1] - 0.02) < 1e-9   # on line 3, at rest
     assert rig.trigger('resume').success
-    assert programs.call('program/single_block', True).success
-    stopped = programs.wait('the single-block stop', since, state='stopped', reason='single block')
-    assert stopped['single_block'] == 'true'
-    rig.wait_at_rest_at(np.array([0.02, 0.0, 0.0]) if stopped['line'] == '1'
-                        else np.array([0.02, 0.02, 0.0]))
-    assert rig.trigger('resume').success
-    programs.wait('running again', programs.mark() - 1, state='running')
+    programs.wait('running again', since, state='running', reason='')
     answer = programs.call('program/abort')
     assert answer.success
     programs.wait('aborted', since, state='aborted')
-    stream = rig.wait_at_rest()
-    assert_motion_ok(stream)
+    assert_motion_ok(rig.wait_at_rest())
     answer = programs.call('program/abort')
     assert not answer.success and 'no job' in answer.message

@@ -14,17 +14,8 @@ from test_planner import (
     CHUNK, MACHINE, SETTINGS, START, assert_at_rest, assert_continuous, assert_limits, drain,
     planner, random_points,
 )
+from support.programs import segment_distances
 from support.reference import distance_to_polyline
-
-
-def segment_distances(p: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """Distance of every sample to every segment of ``polyline``, (samples, segments), m."""
-    start, end = polyline[:-1], polyline[1:]
-    span = end - start
-    lengths = np.maximum(np.einsum('ij,ij->i', span, span), 1e-30)
-    fraction = np.clip(np.einsum('nij,ij->ni', p[:, np.newaxis, :] - start, span) / lengths, 0, 1)
-    nearest = start + fraction[:, :, np.newaxis] * span
-    return np.linalg.norm(p[:, np.newaxis, :] - nearest, axis=2)
 
 
 def assert_within_caps(p: np.ndarray, v: np.ndarray, polyline: np.ndarray, caps: np.ndarray,

@@ -14,11 +14,11 @@ import pytest
 from orthoglide_ros.core.errors import JobError
 from orthoglide_ros.motion.planner import Planner
 from orthoglide_ros.program.runner import JobState, Runner, RunnerSettings
-from orthoglide_ros.program.toolpath import ArcMove, LinearMove, Program
+from orthoglide_ros.program.toolpath import Program
 from orthoglide_ros.safety.rules import GuardLimits
+from support.programs import feed_ratios
 from support.reference import ReferenceStream
 from test_planner import MACHINE, SETTINGS, VALUES, assert_continuous, assert_limits
-from test_planner_caps import segment_distances
 
 GUARD = GuardLimits.from_parameters(MACHINE, VALUES)
 TICK = 10            # samples per node tick (10 ms)
@@ -93,32 +93,15 @@ class Bench:
         return self.stream.arrays()
 
 
-def programmed_polyline(program: Program) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The program's toolpath as vertices, each segment's speed limit (F, or the machine's feed
-    limit for G0) and whether it is a rapid: an independent cut of the moves (0.1 um chords)."""
-    vertices = [program.motions[0].start]
-    speeds, rapid = [], []
-    for motion in program.motions:
-        points = motion.points(1e-7) if isinstance(motion, ArcMove) else motion.end[np.newaxis]
-        vertices.extend(points)
-        speeds += [MACHINE.max_feed_velocity if motion.rapid else motion.feed] * len(points)
-        rapid += [motion.rapid] * len(points)
-    return np.array(vertices), np.array(speeds), np.array(rapid)
-
-
 def assert_feeds_kept(bench: Bench, program: Program, override: float = 1.0) -> float:
     """Every sample's speed within F x override of the move it is closest to (feed moves;
     rapids within the machine's feed limit); returns the highest ratio on feed moves."""
     _, p, v, a = bench.arrays()
     assert_limits(p, v, a)
     assert_continuous(p, v, a)
-    vertices, speeds, rapid = programmed_polyline(program)
-    closest = np.argmin(segment_distances(p, vertices), axis=1)
-    allowed = np.where(rapid, MACHINE.max_feed_velocity, np.minimum(speeds * override,
-                                                                    MACHINE.max_feed_velocity))
-    ratio = np.linalg.norm(v, axis=1) / allowed[closest]
+    ratio, feed = feed_ratios(p, v, program, MACHINE, override)
     assert np.max(ratio) <= 1.0 + 1e-9, f'{np.max(ratio):.6f} of the feed at sample {np.argmax(ratio)}'
-    return float(np.max(ratio[~rapid[closest]]))
+    return float(np.max(ratio[feed]))
 
 
 def test_a_program_runs_with_its_feeds_dwell_and_stops() -> None:
