@@ -1,8 +1,9 @@
 """Subcommands ``bringup`` (the node suite, up until Ctrl-C) and ``demo`` (the main job).
 
 Both start the five nodes as separate processes with the same parameter file, wait until they
-are up, enable and home the driver; ``demo`` then runs the pocket job of
-:mod:`orthoglide_ros.tools.jobs` through the suite, records it, and checks the bag offline.
+are up, enable and home the driver; ``demo`` then runs a part program (default the shipped
+programs/demo.ngc: the pocket job as G-code) through the suite, records it, and checks the bag
+offline, the program's own checks included.
 """
 from __future__ import annotations
 
@@ -15,16 +16,21 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+from orthoglide_ros.cli.kinematics import _finite
 
 STARTUP_TIMEOUT_S = 60.0
 
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
-    """The command-line machine overrides as -p arguments for every node."""
+    """The command-line machine overrides (and a program offset) as -p arguments for every node."""
     overrides = []
+    if getattr(args, 'offset', None) is not None:
+        overrides += ['-p', f'program.g54:=[{", ".join(repr(float(v)) for v in args.offset)}]']
     if args.leg_length is not None:
         overrides += ['-p', f'machine.leg_length:={args.leg_length}']
     if args.psi_bounds is not None:
@@ -88,38 +94,68 @@ def _bringup(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from orthoglide_ros.bag import BagReader
     from orthoglide_ros.analysis.checker import check_run
-    from orthoglide_ros.tools.jobs import pocket_job
     from orthoglide_ros.analysis.report import write_report
     from orthoglide_ros.analysis.run_data import load_run
+    from orthoglide_ros.cli.program import read_program
+    from orthoglide_ros.core.paths import demo_program_path
+    from orthoglide_ros.program.interpreter import interpret
+    from orthoglide_ros.program.settings import ProgramSettings
     machine: MachineDescription = machine_from_args(args)
+    program = Path(args.program) if args.program else demo_program_path()
+    text = read_program(str(program))
+    settings = ProgramSettings.from_parameters(machine.parameters)
+    if args.offset is not None:
+        settings = settings.with_offset(np.array(args.offset))
+    interpret(text, program.name, settings)     # refused: exit 2 before anything starts
     bag, report_dir = Path(args.bag).resolve(), Path(args.report).resolve()
     bag.parent.mkdir(parents=True, exist_ok=True)
     bag.unlink(missing_ok=True)
-    job = pocket_job(machine.workspace)
     started = time.monotonic()
     suite, client = _start(args, bag, True, report_dir / 'logs')
-    durations = {}
     try:
-        for index, segment in enumerate(job, 1):
-            _progress(args, f'[{index}/{len(job)}] {segment.name}: {len(segment.points) - 1} segments')
-            durations[segment.name] = client.run_path(segment.points, machine.frame_id, timeout=120.0)
-            _progress(args, f'[{index}/{len(job)}] {segment.name}: done in {durations[segment.name]:.2f} s')
+        final = client.load_program(program.name, text, timeout=120.0)
+        if final.get('state') == 'refused':
+            return _refused(args, program, final)
+        loaded = final
+        _progress(args, f'{program.name}: loaded, estimated cycle time '
+                        f'{float(loaded["estimate"]):.1f} s')
+        last = [None]
+
+        def show(values: dict[str, str]) -> None:
+            key = (values.get('state'), values.get('line'))
+            if values and key != last[0] and values.get('line') not in (None, '0'):
+                last[0] = key
+                _progress(args, f'{values.get("state")} line {values.get("line")}: '
+                                f'{values.get("text", "").strip()[:50]}  '
+                                f'{100 * float(values.get("progress", 0)):.0f} %, '
+                                f'{float(values.get("remaining", 0)):.1f} s left')
+        final = client.run_program(0, 600.0, lambda values: show(values))
     finally:
         client.close()
         codes = _stop(args, suite)
-    _progress(args, f'checking {bag}')
+    _progress(args, f'{program.name}: {final.get("state")} after {float(final["elapsed"]):.2f} s; '
+                    f'checking {bag}')
     with BagReader(bag) as reader:
         run = load_run(reader)
     report = check_run(run)
     written = write_report(report, report_dir)
     data = {'bag': str(bag), 'report': str(written[0]), 'plots': [str(p) for p in written[1:]],
-            'exit_codes': codes, 'segments': durations, 'passed': report.passed,
-            'wall_time': time.monotonic() - started, 'checks': report.to_json()}
-    text = (report.table() + f'\n\nbag      {bag}\nreport   {written[0]}\n'
-            f'wall time {data["wall_time"]:.1f} s')
+            'exit_codes': codes, 'program': str(program), 'job': final,
+            'passed': report.passed, 'wall_time': time.monotonic() - started,
+            'checks': report.to_json()}
+    text = (report.table() + f'\n\nprogram  {program} ({final.get("state")}, '
+            f'{float(final["elapsed"]):.2f} s, estimate {float(final["estimate"]):.2f} s)'
+            f'\nbag      {bag}\nreport   {written[0]}\nwall time {data["wall_time"]:.1f} s')
     emit(args, data, text)
     clean = all(code == 0 for code in codes.values())
-    return EXIT_OK if report.passed and clean else EXIT_CHECK_FAILED
+    return EXIT_OK if report.passed and clean and final.get('state') == 'done' else EXIT_CHECK_FAILED
+
+
+def _refused(args: argparse.Namespace, program: Path, status: dict[str, str]) -> int:
+    """The suite refused the program at load (its whole-program check): nothing ran."""
+    emit(args, {'program': str(program), 'job': status, 'passed': False},
+         f'{program}: refused: {status.get("reason", "")}')
+    return EXIT_CHECK_FAILED
 
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
@@ -135,9 +171,14 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     bringup.set_defaults(handler=_bringup)
 
     demo = subparsers.add_parser(
-        'demo', parents=[parent], help='run the pocket job through the suite, record and check it',
-        description='Bring the suite up, run a rectangular pocket with a helical entry and a 3D '
-                    'contour of many short segments, record it, and check the bag.')
+        'demo', parents=[parent], help='run a part program through the suite, record and check it',
+        description='Bring the suite up, run a part program (default programs/demo.ngc: a '
+                    'rectangular pocket with a helical entry and a 3D contour of many short '
+                    'segments), record it, and check the bag against the machine and the program.')
+    demo.add_argument('--program', metavar='FILE', help='the G-code program (default the shipped '
+                      'programs/demo.ngc)')
+    demo.add_argument('--offset', nargs=3, type=_finite, metavar=('X', 'Y', 'Z'),
+                      help='where the program origin lies in orthoglide_base, m (sets G54)')
     demo.add_argument('--bag', default='bags/demo.mcap', metavar='PATH', help='the recording')
     demo.add_argument('--report', default='out/demo', metavar='DIR', help='report and plots')
     demo.set_defaults(handler=_demo)
