@@ -225,7 +225,7 @@ def _run_samples(planner: Planner, run: PathRun, settings: CheckSettings) -> int
                       replace(settings.planner, junction_tolerance=run.tolerance,
                               exact_stop=False))
     first = planner.next_index
-    planner.follow(run.points, first, speeds=run.speeds)
+    planner.follow(run.points, first, speeds=run.speeds, rapid=run.rapid)
     while planner.sample(settings.chunk_samples) is not None:
         pass
     last = planner.next_index - 1

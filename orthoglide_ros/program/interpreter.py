@@ -178,7 +178,7 @@ class Interpreter:
         if 'P' in values and values['P'] < 0:
             raise self._fail('Negative p word used')
         motion = next((code for code in words.g if G_GROUPS[code] == 'motion'), self.state.motion)
-        arc = motion in (20, 30) and not g & {280, 530}
+        arc = motion in (20, 30) and 280 not in g
         if words.has(_ARC_WORDS) and not arc:
             letter = next(letter for letter in 'IJKR' if letter in values)
             raise self._fail(f'{letter} word with no G2 or G3 to use it')

@@ -75,8 +75,11 @@ def read_block(file: str, number: int, line: str) -> Block | None:
             raise fail(f'Bad character used: {letter!r}')
         match = _NUMBER.match(compact, position + 1)
         if match is None:
-            if position + 1 < len(compact) and compact[position + 1] in '#[':
-                raise fail(f'parameters and expressions are not supported ({letter} word)')
+            following = compact[position + 1:position + 2]
+            if following == '#':
+                raise fail(f'{letter} word: parameters (#) are not supported')
+            if following == '[':
+                raise fail(f'{letter} word: expressions ([ ]) are not supported')
             raise fail(f'Bad number format: {letter} word without a number')
         value = float(match.group())
         if not math.isfinite(value) or abs(value) > MAX_NUMBER:

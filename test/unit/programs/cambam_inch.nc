@@ -1,0 +1,22 @@
+%
+( Made using CamBam - http://www.cambam.co.uk )
+( inch_part 12/16/2026 5:00:00 PM )
+( T1 : 0.125 )
+G20 G90 G91.1 G64 P0.0005 G40 G17
+G0 Z0.5
+( T1 : 0.125 )
+T1 M6
+( Profile1 )
+S10000 M3
+G0 X0.25 Y0.0
+G0 Z0.1
+G1 F10.0 Z-0.02
+G3 X0.0 Y0.25 I-0.25 J0.0 F20.0
+X-0.25 Y0.0 I0.0 J-0.25
+X0.0 Y-0.25 I0.25 J0.0
+X0.25 Y0.0 I0.0 J0.25
+G2 X-0.25 Y0.0 R0.25
+G0 Z0.5
+M5
+M30
+%
