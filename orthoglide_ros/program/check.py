@@ -82,7 +82,7 @@ class CheckSettings:
                         ) -> 'CheckSettings':
         planner = PlannerSettings.from_parameters(values)
         return cls(machine=machine, guard=GuardLimits.from_parameters(machine, values),
-                   planner=replace(planner, feed_override=1.0),
+                   planner=replace(planner, feed_override=1.0, exact_stop=False),
                    sequence=SequenceSettings.from_parameters(values),
                    chunk_samples=max(1, round(values['trajectory.chunk_duration']
                                               / values['trajectory.sample_period'])))
@@ -221,11 +221,8 @@ def estimate_time(commands: tuple, settings: CheckSettings, start: FloatArray | 
 
 def _run_samples(planner: Planner, run: PathRun, settings: CheckSettings) -> int:
     """Samples from the run's first to its last (at rest), as the planner produces them."""
-    planner.configure(settings.machine, settings.guard,
-                      replace(settings.planner, junction_tolerance=run.tolerance,
-                              exact_stop=False))
     first = planner.next_index
-    planner.follow(run.points, first, speeds=run.speeds, rapid=run.rapid)
+    planner.follow(run.points, first, speeds=run.speeds, rapid=run.rapid, tolerance=run.tolerance)
     while planner.sample(settings.chunk_samples) is not None:
         pass
     last = planner.next_index - 1
