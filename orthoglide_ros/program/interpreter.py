@@ -66,7 +66,7 @@ class Interpreter:
 
     def run(self, text: str) -> Program:
         end: Source | None = None
-        for number, line in enumerate(text.splitlines(), 1):
+        for number, line in enumerate(text.split('\n'), 1):    # lines as editors count them
             block = read_block(self._file, number, line)
             if block is None or (block.deleted and self._block_delete):
                 continue
