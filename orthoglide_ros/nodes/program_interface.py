@@ -100,11 +100,12 @@ class ProgramInterface:
         self.publish()
 
     def publish(self, force: bool = False) -> None:
-        """program_status on every change, and periodically."""
+        """program_status on every change of state, reason, warning or switches; the line and
+        progress periodically (a dense contour changes lines hundreds of times a second)."""
         now, _ = self._clock()
         status = self._runner.status(now)
-        key = (status.state, status.file, status.loaded, status.line, status.warning,
-               status.reason, status.single_block, status.optional_stop)
+        key = (status.state, status.file, status.loaded, status.warning, status.reason,
+               status.single_block, status.optional_stop)
         clock_ns = self._node.get_clock().now().nanoseconds
         period = _RUNNING_PERIOD if status.state == JobState.RUNNING else _PERIOD
         if not force and key == self._reported and clock_ns - self._last_ns < period * 1e9:

@@ -204,6 +204,8 @@ class Runner:
         self._dwell_end: int | None = None    # sample index a dwell ends at
         self._dwell_left = 0                  # samples of a dwell left while held
         self._after: int | None = None        # earliest sample of the next motion (a dwell)
+        self._stopping: str | None = None     # stop (M0, M1, single block) once at rest
+        self._quiet = 0                       # sample from which the job's motion is at rest
         self._started: int | None = None      # sample index the job started at
         self._ended: int | None = None
         self._done = 0.0                      # s of the estimate done by finished commands
@@ -342,14 +344,20 @@ class Runner:
             self._finish(JobState.ABORTED, planner.fault, now)
             return
         while self.state == JobState.RUNNING:
-            if self._current is None:
-                if not self._pending:
-                    self._finish(JobState.DONE, '', self._rest_index(now))
+            if self._current is None and (self._stopping or not self._pending):
+                # A stop or the end is reported once the motion is over (its last sample due).
+                if planner.state != 'idle':
                     return
+                if self._stopping:
+                    self.state, self.reason, self._stopping = JobState.STOPPED, self._stopping, None
+                else:
+                    self._finish(JobState.DONE, '', max(self._quiet, self._started or 0))
+                return
+            if self._current is None:
                 self._current = self._pending.popleft()
                 try:
                     self._issue(self._current, now, at)
-                except PlanningError as error:
+                except (PlanningError, JobError) as error:
                     self._planner.stop(at)
                     self._finish(JobState.ABORTED, f'{self._source}: {error}', now)
                     return
@@ -374,7 +382,8 @@ class Runner:
         self._job, self._pending, self._current = job, work, None
         self._from_line = 0
         self._done, self._started, self._ended = done, at, None
-        self._dwell_end = self._after = None
+        self._dwell_end = self._after = self._stopping = None
+        self._quiet = at
         self._notices = deque(job.program.notices)
         self._source = None
         self.state, self.reason = JobState.RUNNING, ''
@@ -383,7 +392,7 @@ class Runner:
     def _finish(self, state: JobState, reason: str, index: int) -> None:
         self.state, self.reason = state, reason
         self._pending.clear()
-        self._current, self._dwell_end, self._after = None, None, None
+        self._current, self._dwell_end, self._after, self._stopping = None, None, None, None
         self._ended = index
         if state == JobState.DONE and self._job is not None and self._job.program.end is not None:
             self._source = self._job.program.end
@@ -413,11 +422,17 @@ class Runner:
             if command.optional and not self.optional_stop:
                 self.warning = f'{command.source}: M1 skipped (optional stop off)'
             else:
-                self.state, self.reason = JobState.STOPPED, 'M1' if command.optional else 'M0'
+                self._stopping = 'M1' if command.optional else 'M0'
 
     def _follow(self, run: PathRun, first: int, at: int) -> None:
         """Follow the run from segment ``first``: to its end, or to the end of that segment's
         block in single-block mode."""
+        expected = run.start if first == 0 else run.points[first - 1]
+        rest = self._planner.rest_position
+        if rest is not None and np.linalg.norm(rest - expected) > _AT_END:
+            # Moved since the job left it there (re-synchronised to where the machine is).
+            raise JobError(f'the machine is at {", ".join(f"{v:.6f}" for v in rest)} m, not where '
+                           f'the program left it ({", ".join(f"{v:.6f}" for v in expected)} m)')
         end = len(run.points)
         if self.single_block:
             line = run.sources[first].line
@@ -437,7 +452,7 @@ class Runner:
         """Is the current command over (a run at rest at its end, a dwell's time up)?"""
         command = self._current.command
         if isinstance(command, ProgramStop):
-            return True
+            return True         # consumed: a stop it asks for waits for rest (_stopping)
         if isinstance(command, Dwell):
             return at >= self._dwell_end
         planner = self._planner
@@ -458,13 +473,15 @@ class Runner:
         command = work.command
         if isinstance(command, Dwell):
             # The next motion starts when the dwell ends, not a replan delay after.
-            self._after, self._dwell_end = self._dwell_end, None
+            self._after, self._quiet, self._dwell_end = self._dwell_end, self._dwell_end, None
+        elif isinstance(command, PathRun):
+            self._quiet = self._rest_index(now)
         if isinstance(command, PathRun) and self._issued[1] < len(command.points):
             self._pending.appendleft(replace(work, first=self._issued[1]))
         elif work.index is not None:
             self._done += self._job.times[work.index]
-        if self.single_block and self.state == JobState.RUNNING and not isinstance(command, ProgramStop):
-            self.state, self.reason = JobState.STOPPED, 'single block'
+        if self.single_block and not isinstance(command, ProgramStop):
+            self._stopping = self._stopping or 'single block'
 
     def _locate(self, now: int) -> float:
         """Estimated seconds of the job done at ``now``; updates the current block (source) and

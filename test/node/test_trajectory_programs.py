@@ -84,6 +84,13 @@ class Programs:
         return self.status.wait_for(match, TIMEOUT, what)
 
 
+def settle(rig: Rig, position: np.ndarray) -> None:
+    """The machine (no driver here) is where the reference rests: joint_states say so, else
+    the node re-synchronises to the old measured position before the next command."""
+    rig.publish_joints(position)
+    rig.wait_measured(position)
+
+
 def test_a_program_loads_runs_stops_at_m0_and_ends(launcher: Launcher, ros_client: RosClient) -> None:
     rig = start_rig(launcher, ros_client)
     programs = Programs(rig)
@@ -104,6 +111,7 @@ def test_a_program_loads_runs_stops_at_m0_and_ends(launcher: Launcher, ros_clien
     stopped = programs.wait('the M0 stop', since, state='stopped')
     assert (stopped['line'], stopped['reason'], stopped['file']) == ('8', 'M0', 'node.ngc')
     rig.wait_at_rest_at(np.array([0.01, 0.01, 0.0]))
+    settle(rig, np.array([0.01, 0.01, 0.0]))
     # Other motion commands are refused while a job is active; the node keeps going.
     before = rig.mark()
     rig.send_setpoint([0.0, 0.0, 0.0])
@@ -158,6 +166,7 @@ def test_single_block_feed_hold_and_abort(launcher: Launcher, ros_client: RosCli
                                 state='stopped', line=line)
         assert (stopped['reason'], stopped['single_block']) == ('single block', 'true')
         rig.wait_at_rest_at(np.array(corner))
+        settle(rig, np.array(corner))
         since = programs.mark()
         assert rig.trigger('resume').success
     assert programs.call('program/single_block', False).success
@@ -167,6 +176,7 @@ def test_single_block_feed_hold_and_abort(launcher: Launcher, ros_client: RosCli
     assert held['reason'] == 'feed hold'
     _, p, _, _ = rig.wait_at_rest().arrays()
     assert -0.02 < p[-1][0] < 0.02 and abs(p[-1][1] - 0.02) < 1e-9   # on line 3, at rest
+    settle(rig, p[-1])
     assert rig.trigger('resume').success
     programs.wait('running again', since, state='running', reason='')
     answer = programs.call('program/abort')

@@ -282,3 +282,16 @@ def test_a_rapid_runs_at_the_rapid_override() -> None:
         speeds[override] = float(np.max(np.linalg.norm(v, axis=1)))
     assert speeds[0.25] <= 0.25 * speeds[1.0] * (1 + 1e-6)
     assert speeds[0.25] >= 0.9 * 0.25 * speeds[1.0]
+
+
+def test_a_machine_moved_during_a_stop_aborts_instead_of_cutting_a_straight_line() -> None:
+    bench = Bench()
+    bench.runner.load('test.ngc', PROGRAM, bench.position)
+    bench.runner.start(bench.position, bench.now, bench.at)
+    bench.run_until(JobState.STOPPED)
+    bench.settle(0.5)
+    bench.planner.reset(np.array([0.0, 0.0, 0.01]))     # re-synchronised elsewhere (moved by hand)
+    bench.runner.resume(bench.now, bench.at)
+    assert bench.runner.state == JobState.ABORTED
+    assert 'not where the program left it' in bench.runner.reason
+    assert bench.planner.state == 'idle'
