@@ -203,7 +203,6 @@ class Runner:
         self._lengths = np.zeros(1)           # cumulative segment lengths of the current run
         self._dwell_end: int | None = None    # sample index a dwell ends at
         self._dwell_left = 0                  # samples of a dwell left while held
-        self._after: int | None = None        # earliest sample of the next motion (a dwell)
         self._stopping: str | None = None     # stop (M0, M1, single block) once at rest
         self._quiet = 0                       # sample from which the job's motion is at rest
         self._started: int | None = None      # sample index the job started at
@@ -382,7 +381,7 @@ class Runner:
         self._job, self._pending, self._current = job, work, None
         self._from_line = 0
         self._done, self._started, self._ended = done, at, None
-        self._dwell_end = self._after = self._stopping = None
+        self._dwell_end = self._stopping = None
         self._quiet = at
         self._notices = deque(job.program.notices)
         self._source = None
@@ -392,7 +391,7 @@ class Runner:
     def _finish(self, state: JobState, reason: str, index: int) -> None:
         self.state, self.reason = state, reason
         self._pending.clear()
-        self._current, self._dwell_end, self._after, self._stopping = None, None, None, None
+        self._current, self._dwell_end, self._stopping = None, None, None
         self._ended = index
         if state == JobState.DONE and self._job is not None and self._job.program.end is not None:
             self._source = self._job.program.end
@@ -403,12 +402,9 @@ class Runner:
 
     def _next_at(self, now: int, at: int) -> int:
         """Where the next motion may begin: right after the last sample produced when the stream
-        has ended at rest but is not yet over (no gap, as the estimate), at the end of a dwell
-        just over, else ``at``."""
-        if self._after is not None:
-            after, self._after = self._after, None
-            return max(after, now, self._planner.next_index)
-        return self._planner.next_index if self._planner.state == 'moving' else at
+        has ended at rest but is not yet over (no gap, as the estimate), never before ``at``
+        (the node's replan delay: the time planning and the hops downstream may take)."""
+        return max(self._planner.next_index, at) if self._planner.state == 'moving' else at
 
     def _issue(self, work: _Work, now: int, at: int) -> None:
         command = work.command
@@ -472,8 +468,8 @@ class Runner:
         self._current = None
         command = work.command
         if isinstance(command, Dwell):
-            # The next motion starts when the dwell ends, not a replan delay after.
-            self._after, self._quiet, self._dwell_end = self._dwell_end, self._dwell_end, None
+            # Over once ``at`` reaches its end: the next motion starts then (within a tick).
+            self._quiet, self._dwell_end = self._dwell_end, None
         elif isinstance(command, PathRun):
             self._quiet = self._rest_index(now)
         if isinstance(command, PathRun) and self._issued[1] < len(command.points):

@@ -75,7 +75,7 @@ def single_block(running: RunningSuite, on: bool) -> None:
 
 
 def test_a_refused_program_moves_nothing_and_names_the_line(running: RunningSuite) -> None:
-    before = running.actuators()
+    before = running.wait_at_rest()
     count = len(running.joint_states.messages)
     status = running.client.load_program('far.ngc', 'G21 G90\nG0 X0 Y0 Z0\nG1 X400 F600\nM2\n',
                                          TIMEOUT)
