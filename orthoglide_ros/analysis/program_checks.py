@@ -36,7 +36,7 @@ from orthoglide_ros.program.toolpath import Dwell, Program, ProgramStop, Source
 
 _ACTIVE = ('running', 'held', 'stopped')
 _ENDED = ('done', 'aborted')
-_BLOCK = 4000            # samples per vectorised distance block
+_WINDOW = 64             # segments ahead a sample is matched among
 _REST = 1e-12            # m/s: a sample at rest
 _DWELL_SLACK = 2e-3      # s a dwell may come short (sample grid, the last tick)
 _STOP_SETTLE = 0.5       # s after an M0 status before the reference must be at rest (lead)
@@ -142,18 +142,25 @@ def _segments(job: JobRun, rapid_limit: float, feed_limit: float
 
 
 def _nearest(points: FloatArray, starts: FloatArray, ends: FloatArray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest segment of every point and the distance to it (m)."""
+    """The segment each point (in time order) is on and the distance to it (m).
+
+    Along the program: each point is matched among the segments from the previous point's on
+    (the next _WINDOW), so that a move retracing an earlier one (a retract up the plunge) is
+    matched to itself, not to the earlier move; the nearest in the window wins (the first of
+    equals)."""
     direction = ends - starts
     length2 = np.maximum(np.einsum('ij,ij->i', direction, direction), 1e-30)
     index, distance = np.zeros(len(points), np.intp), np.zeros(len(points))
-    for first in range(0, len(points), _BLOCK):
-        block = points[first:first + _BLOCK]
-        fraction = np.clip(np.einsum('nij,ij->ni', block[:, np.newaxis, :] - starts, direction)
-                           / length2, 0.0, 1.0)
-        gaps = np.linalg.norm(block[:, np.newaxis, :] - (starts + fraction[:, :, np.newaxis]
-                                                          * direction), axis=2)
-        index[first:first + _BLOCK] = np.argmin(gaps, axis=1)
-        distance[first:first + _BLOCK] = gaps[np.arange(len(block)), index[first:first + _BLOCK]]
+    current = 0
+    for number, point in enumerate(points):
+        window = slice(current, min(len(starts), current + _WINDOW))
+        fraction = np.clip(np.einsum('ij,ij->i', point - starts[window], direction[window])
+                           / length2[window], 0.0, 1.0)
+        gaps = np.linalg.norm(point - (starts[window] + fraction[:, np.newaxis]
+                                       * direction[window]), axis=1)
+        best = int(np.argmin(gaps))
+        current += best
+        index[number], distance[number] = current, gaps[best]
     return index, distance
 
 
@@ -262,7 +269,7 @@ def _dwell_check(job: JobRun, stream: Stream, label: str) -> CheckResult:
     times, points = stream.times[samples], stream.positions[samples]
     speed = np.linalg.norm(stream.velocities[samples], axis=1)
     # Time from each sample to the next (the stream pauses at rest between motions).
-    following = np.append(np.diff(times), 0) * 1e-9
+    following = np.append(np.diff(times), max(0, job.end_ns - times[-1])) * 1e-9
     short = []
     worst, worst_source = np.inf, job.dwells[0][0].source
     for dwell, point in job.dwells:

@@ -245,7 +245,11 @@ class SuiteClient(RosSession):
         self.status = {name: self.subscribe(DiagnosticStatus, f'{name}_status', STATUS_QOS, keep=100)
                        for name in ('trajectory', 'driver', 'guard', 'kinematics')}
         self.tool = self.subscribe(PointStamped, 'tool_state', STATE_QOS, keep=100)
-        self.program_status = self.subscribe(DiagnosticStatus, 'program_status', STATUS_QOS)
+        # A deep history: the statuses of a running program come 5 a second, and a busy client
+        # must not lose one (STATUS_QOS keeps only the newest).
+        self.program_status = self.subscribe(DiagnosticStatus, 'program_status', QoSProfile(
+            reliability=STATUS_QOS.reliability, durability=STATUS_QOS.durability,
+            history=STATUS_QOS.history, depth=100))
         self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
         self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
         self._run_from = self.node.create_publisher(UInt32, 'program_run_from', INPUT_QOS)

@@ -64,6 +64,13 @@ def wait_program(running: RunningSuite, what: str, **expected: str) -> dict[str,
     return running.client.program_status.wait_for(match, TIMEOUT, what)
 
 
+def no_job(running: RunningSuite) -> None:
+    """No job left active by a test before (so that each test stands on its own)."""
+    if newest(running).get('state') in ('running', 'held', 'stopped'):
+        running.client.program_call('program/abort')
+        running.wait_at_rest()
+
+
 def call(running: RunningSuite, service: str) -> None:
     answer = running.client.program_call(service)
     assert answer.success, f'{service}: {answer.message}'
@@ -87,6 +94,7 @@ def test_a_refused_program_moves_nothing_and_names_the_line(running: RunningSuit
 
 
 def test_a_program_with_a_hold_a_dwell_and_an_m0(running: RunningSuite) -> None:
+    no_job(running)
     loaded = running.client.load_program('system.ngc', PROGRAM, TIMEOUT)
     assert loaded['state'] == 'loaded', loaded
     running.client.program_status.clear()
@@ -112,6 +120,7 @@ def test_a_program_with_a_hold_a_dwell_and_an_m0(running: RunningSuite) -> None:
 
 def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
     """Measured (joint_states) from the first motion to rest at the end, against the check."""
+    no_job(running)
     text = PROGRAM.replace('M0\n', '').replace('G4 P0.5\n', '')
     start = forward_kinematics(running.wait_at_rest(), L)
     loaded = running.client.load_program('timed.ngc', text, TIMEOUT)
@@ -132,17 +141,18 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
 
 
 def test_single_block_and_abort_mid_program(running: RunningSuite) -> None:
-    text = 'G21 G90\nG1 X-20 Y-20 Z5 F3000\nX20\nY20\nX-20\nY-20\nM2\n'
+    no_job(running)
+    text = 'G21 G90\nG1 X-20 Y-20 Z0 F3000\nX20\nY20\nX-20\nY-20\nM2\n'
     running.client.load_program('blocks.ngc', text, TIMEOUT)
     running.client.program_status.clear()
     single_block(running, True)
     call(running, 'program/start')
     wait_program(running, 'the stop after line 2', state='stopped', line='2', reason='single block')
-    assert np.allclose(forward_kinematics(running.wait_at_rest(), L), [-0.02, -0.02, 0.005], atol=2e-4)
+    assert np.allclose(forward_kinematics(running.wait_at_rest(), L), [-0.02, -0.02, 0.0], atol=2e-4)
     running.client.program_status.clear()
     call(running, 'resume')
     wait_program(running, 'the stop after line 3', state='stopped', line='3', reason='single block')
-    assert np.allclose(forward_kinematics(running.wait_at_rest(), L), [0.02, -0.02, 0.005], atol=2e-4)
+    assert np.allclose(forward_kinematics(running.wait_at_rest(), L), [0.02, -0.02, 0.0], atol=2e-4)
     running.client.program_status.clear()
     call(running, 'resume')
     wait_program(running, 'running line 4', state='running', line='4')
