@@ -352,10 +352,14 @@ class SuiteClient(RosSession):
         """Send a program and wait until the node has checked it: the status values (state
         loaded, or refused with the reason)."""
         self._send(self._program, KeyValue(key=name, value=text), timeout)
+        # This load's answer, not an older status repeated: loaded under this name, or a reason
+        # naming this program (its check) or the program topic (not loadable now).
         status = self._program_status_after(
-            lambda values: values.get('state') == 'refused' or (
-                values.get('state') == 'loaded' and values.get('loaded') == name),
+            lambda values: (values.get('state') == 'loaded' and values.get('loaded') == name)
+            or values.get('reason', '').startswith((f'{name}:', 'program: ')),
             timeout, f'the check of {name}')
+        if status.get('state') != 'loaded':
+            status = dict(status, state='refused')
         return status
 
     def run_program(self, from_line: int, timeout: float,

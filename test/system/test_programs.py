@@ -156,6 +156,7 @@ def test_single_block_and_abort_mid_program(running: RunningSuite) -> None:
     running.client.program_status.clear()
     call(running, 'resume')
     wait_program(running, 'running line 4', state='running', line='4')
+    wait_until(lambda: running.tool()[1] > -0.015, TIMEOUT, 'the tool under way on line 4')
     call(running, 'program/abort')
     aborted = wait_program(running, 'aborted', state='aborted')
     assert aborted['line'] == '4'
