@@ -400,7 +400,7 @@ class Runner:
         """The sample at which the motion produced so far rests (or ``now`` when idle)."""
         return self._planner.next_index - 1 if self._planner.state == 'moving' else now
 
-    def _next_at(self, now: int, at: int) -> int:
+    def _next_at(self, at: int) -> int:
         """Where the next motion may begin: right after the last sample produced when the stream
         has ended at rest but is not yet over (no gap, as the estimate), never before ``at``
         (the node's replan delay: the time planning and the hops downstream may take)."""
@@ -409,7 +409,7 @@ class Runner:
     def _issue(self, work: _Work, now: int, at: int) -> None:
         command = work.command
         if isinstance(command, PathRun):
-            self._follow(command, work.first, self._next_at(now, at))
+            self._follow(command, work.first, self._next_at(at))
         elif isinstance(command, Dwell):
             self._source = command.source
             self._dwell_end = self._rest_index(now) + int(round(command.seconds / self._dt))
