@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
@@ -109,8 +110,11 @@ def check_program(program: Program, settings: CheckSettings, start: FloatArray |
     if failure is not None:
         return replace(report, failure=failure)
     commands = sequence(program, settings.sequence)
-    time = estimate_time(commands, settings, start, progress) if motions else report.dwell_time
-    return replace(report, cycle_time=time, commands=len(commands))
+    if not motions:
+        return replace(report, cycle_time=report.dwell_time)
+    time, failure = estimate_time(commands, settings, start, progress)
+    return replace(report, cycle_time=None if failure else time, failure=failure,
+                   commands=len(commands))
 
 
 def _extent(motions: tuple[Motion, ...]) -> tuple[FloatArray, FloatArray]:
@@ -196,9 +200,10 @@ def _judge(motions: list[Motion], points: list[FloatArray], settings: CheckSetti
 
 
 def estimate_time(commands: tuple, settings: CheckSettings, start: FloatArray | None = None,
-                  progress: Progress | None = None) -> float:
+                  progress: Progress | None = None) -> tuple[float, Failure | None]:
     """Cycle time, s: the planner plans and samples every PathRun as the trajectory node does
-    (``chunk_samples`` per call), dwells add their time; M0/M1 add none."""
+    (``chunk_samples`` per call), dwells add their time; M0/M1 add none. A run the planner
+    refuses is the failure (at the run's first line), with the time up to it."""
     runs = [command for command in commands if isinstance(command, PathRun)]
     origin = runs[0].start if start is None and runs else start
     planner = Planner(settings.machine, settings.guard, settings.planner)
@@ -212,11 +217,16 @@ def estimate_time(commands: tuple, settings: CheckSettings, start: FloatArray | 
             dwell += command.seconds
         if not isinstance(command, PathRun):
             continue
-        samples += _run_samples(planner, command, settings)
+        try:
+            samples += _run_samples(planner, command, settings)
+        except PlanningError as error:
+            return (samples * settings.planner.sample_period + dwell,
+                    Failure(command.sources[0], 'planner', f'the planner refuses the motion: '
+                            f'{error}', command.start))
         done += len(command.points)
         if progress is not None:
             progress(done / total)
-    return samples * settings.planner.sample_period + dwell
+    return samples * settings.planner.sample_period + dwell, None
 
 
 def _run_samples(planner: Planner, run: PathRun, settings: CheckSettings) -> int:

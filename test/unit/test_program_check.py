@@ -3,6 +3,7 @@ feeds against the machine, extents, lengths and the planner's cycle time."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -98,3 +99,15 @@ def test_every_sample_program_is_runnable_and_warns_about_ignored_words() -> Non
     assert any('M6' in warning for warning in fusion.warnings)
     np.testing.assert_allclose(fusion.extent_min, [0.0, 0.0, -0.001], atol=1e-12)
     np.testing.assert_allclose(fusion.extent_max, [0.03, 0.03, 0.015], atol=1e-12)
+
+
+def test_a_run_the_planner_refuses_fails_at_its_first_line() -> None:
+    machine = MACHINE
+    settings = CheckSettings.from_parameters(machine, VALUES)
+    settings = replace(settings, planner=replace(settings.planner, max_path_segments=2))
+    program = interpret('G0 X1\nG1 X2 F600\nX3\nX4\n', 't.ngc',
+                        ProgramSettings.from_parameters(VALUES))
+    report = check_program(program, settings)
+    assert not report.ok and report.failure.rule == 'planner'
+    assert report.failure.source.line == 2 and 'max_path_segments' in report.failure.reason
+    assert report.cycle_time is None
