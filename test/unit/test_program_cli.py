@@ -3,11 +3,13 @@ the first offending line, --offset, --json and one-line refusals without a trace
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 from pathlib import Path
 
 import pytest
 
-from test_cli import assert_bad_input, run
+from test_cli import ORTHOGLIDE, assert_bad_input, run
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 SHIPPED = REPOSITORY / 'programs' / 'face_and_bore.ngc'
@@ -66,3 +68,30 @@ def test_unreadable_files_exit_2(tmp_path: Path) -> None:
     assert_bad_input(run('program', 'check', str(binary)), 'binary.ngc:2: not a text file')
     assert_bad_input(run('program', 'check', str(SHIPPED), '--offset', 'nan', '0', '0'),
                      'not a finite number')
+
+
+def test_a_progress_bar_on_a_terminal_only() -> None:
+    demo = str(REPOSITORY / 'programs' / 'demo.ngc')
+    parent, child = os.openpty()
+    try:
+        result = subprocess.run([ORTHOGLIDE, 'program', 'check', demo], stdout=subprocess.PIPE,
+                                stderr=child, text=True, timeout=300)
+        os.close(child)
+        child = -1
+        shown = b''
+        while True:
+            try:
+                data = os.read(parent, 4096)
+            except OSError:       # the terminal closed: everything is read
+                break
+            if not data:
+                break
+            shown += data
+    finally:
+        os.close(parent)
+        if child >= 0:
+            os.close(child)
+    assert result.returncode == 0 and 'runnable' in result.stdout
+    assert b'planning [' in shown and b'100.0 %' in shown
+    piped = run('program', 'check', demo)
+    assert piped.returncode == 0 and piped.stderr == ''
