@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Mapping
+from typing import Callable
 
 import numpy as np
 
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.program.sequence import PathRun, SequenceSettings, sequence
 from orthoglide_ros.program.toolpath import (
@@ -69,7 +70,7 @@ class CheckReport:
 
 
 @dataclass(frozen=True)
-class CheckSettings:
+class ProgramCheckSettings:
     """What the check needs besides the program: machine, guard rules, planner, sequence."""
 
     machine: MachineDescription
@@ -79,17 +80,18 @@ class CheckSettings:
     chunk_samples: int                 # samples per planner call (as the trajectory node)
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]
-                        ) -> 'CheckSettings':
-        planner = PlannerSettings.from_parameters(values)
-        return cls(machine=machine, guard=GuardLimits.from_parameters(machine, values),
-                   planner=replace(planner, feed_override=1.0, exact_stop=False),
-                   sequence=SequenceSettings.from_parameters(values),
-                   chunk_samples=max(1, round(values['trajectory.chunk_duration']
-                                              / values['trajectory.sample_period'])))
+    def from_settings(cls, machine: MachineDescription, settings: Settings) -> 'ProgramCheckSettings':
+        trajectory = settings.trajectory
+        planner = PlannerSettings.from_settings(trajectory)
+        return cls(machine=machine, guard=GuardLimits.from_settings(machine, settings.guard),
+                   planner=replace(planner, feed_override=1.0, rapid_override=1.0,
+                                   exact_stop=False),
+                   sequence=SequenceSettings.from_settings(settings),
+                   chunk_samples=max(1, round(trajectory.chunk_duration
+                                              / trajectory.sample_period)))
 
 
-def check_program(program: Program, settings: CheckSettings, start: FloatArray | None = None,
+def check_program(program: Program, settings: ProgramCheckSettings, start: FloatArray | None = None,
                   progress: Progress | None = None) -> CheckReport:
     """Judge ``program`` (already interpreted); ``start`` is where the tool is before it (m,
     default the first motion's start). ``progress`` is called with the fraction done."""
@@ -159,7 +161,7 @@ def _samples(motion: Motion, step: float) -> FloatArray:
     return motion.start + fractions[:, np.newaxis] * (motion.end - motion.start)
 
 
-def _geometry_failure(motions: tuple[Motion, ...], settings: CheckSettings) -> Failure | None:
+def _geometry_failure(motions: tuple[Motion, ...], settings: ProgramCheckSettings) -> Failure | None:
     """The first motion with a point the guard rules refuse, judged in batches.
 
     The exact extents go first (cheap, and they bound the work: nothing after the first motion
@@ -189,7 +191,7 @@ def _geometry_failure(motions: tuple[Motion, ...], settings: CheckSettings) -> F
     return None
 
 
-def _judge(motions: list[Motion], points: list[FloatArray], settings: CheckSettings
+def _judge(motions: list[Motion], points: list[FloatArray], settings: ProgramCheckSettings
            ) -> Failure | None:
     verdict = check_positions(settings.machine, settings.guard, np.concatenate(points))
     if verdict.ok:
@@ -199,7 +201,7 @@ def _judge(motions: list[Motion], points: list[FloatArray], settings: CheckSetti
     return Failure(motions[owner].source, verdict.rule or 'guard', verdict.reason, where)
 
 
-def estimate_time(commands: tuple, settings: CheckSettings, start: FloatArray | None = None,
+def estimate_time(commands: tuple, settings: ProgramCheckSettings, start: FloatArray | None = None,
                   progress: Progress | None = None) -> tuple[float, Failure | None]:
     """Cycle time, s: the planner plans and samples every PathRun as the trajectory node does
     (``chunk_samples`` per call), dwells add their time; M0/M1 add none. A run the planner
@@ -229,7 +231,7 @@ def estimate_time(commands: tuple, settings: CheckSettings, start: FloatArray | 
     return samples * settings.planner.sample_period + dwell, None
 
 
-def _run_samples(planner: Planner, run: PathRun, settings: CheckSettings) -> int:
+def _run_samples(planner: Planner, run: PathRun, settings: ProgramCheckSettings) -> int:
     """Samples from the run's first to its last (at rest), as the planner produces them."""
     first = planner.next_index
     planner.follow(run.points, first, speeds=run.speeds, rapid=run.rapid, tolerance=run.tolerance)

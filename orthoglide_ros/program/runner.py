@@ -29,7 +29,6 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Any, Mapping
 
 import numpy as np
 
@@ -37,10 +36,11 @@ from orthoglide_ros.core.errors import JobError, PlanningError, ProgramError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.planner import Planner
-from orthoglide_ros.program.check import CheckSettings, check_program
+from orthoglide_ros.program.check import ProgramCheckSettings, check_program
 from orthoglide_ros.program.interpreter import interpret
 from orthoglide_ros.program.sequence import Command, PathRun, sequence
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.core.settings import Settings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import Dwell, Notice, Program, ProgramStop, Source
 from orthoglide_ros.safety.rules import check_positions
 
@@ -68,14 +68,13 @@ _ACTIVE = (JobState.RUNNING, JobState.HELD, JobState.STOPPED)
 class RunnerSettings:
     """What a job needs besides its text: the interpreter's and the check's settings."""
 
-    program: ProgramSettings
-    check: CheckSettings
+    program: InterpreterSettings
+    check: ProgramCheckSettings
 
     @classmethod
-    def from_parameters(cls, machine: MachineDescription, values: Mapping[str, Any]
-                        ) -> 'RunnerSettings':
-        return cls(ProgramSettings.from_parameters(values),
-                   CheckSettings.from_parameters(machine, values))
+    def from_settings(cls, machine: MachineDescription, settings: Settings) -> 'RunnerSettings':
+        return cls(InterpreterSettings.from_settings(settings),
+                   ProgramCheckSettings.from_settings(machine, settings))
 
 
 @dataclass(frozen=True)
@@ -88,7 +87,7 @@ class Job:
     times: tuple[float, ...]      # s, each command's planner estimate at override 1
     origin: FloatArray
     warnings: tuple[str, ...]
-    settings: ProgramSettings     # what it was interpreted with (work offsets, G28, tolerance)
+    settings: InterpreterSettings     # what it was interpreted with (work offsets, G28, tolerance)
 
     @property
     def estimate(self) -> float:

@@ -13,13 +13,14 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import SetBool, Trigger
 
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import INPUT_QOS, STATUS_QOS
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from support.programs import feed_ratios
 from support.ros import Inbox, Launcher, RosClient, wait_until
 from test_trajectory_node import (
-    MACHINE, TIMEOUT, VALUES, Rig, assert_motion_ok, start_rig, status_values,
+    MACHINE, TIMEOUT, Rig, assert_motion_ok, start_rig, status_values,
 )
 
 STATUS_HISTORY = QoSProfile(reliability=STATUS_QOS.reliability, durability=STATUS_QOS.durability,
@@ -115,8 +116,8 @@ def test_a_program_loads_runs_stops_at_m0_and_ends(launcher: Launcher, ros_clien
     stream = rig.wait_at_rest_at(np.array([-0.01, 0.01, 0.005]))
     p, v, _ = assert_motion_ok(stream)
     # The feed moves never exceed their F and reach it.
-    ratio, feed = feed_ratios(p, v, interpret(PROGRAM, 'node.ngc', ProgramSettings.from_parameters(
-        VALUES)), MACHINE)
+    ratio, feed = feed_ratios(p, v, interpret(PROGRAM, 'node.ngc', InterpreterSettings.from_settings(
+        load_settings())), MACHINE)
     assert np.max(ratio) <= 1.0 + 1e-9 and np.max(ratio[feed]) > 0.99
 
 

@@ -9,24 +9,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orthoglide_ros.core.machine import MachineDescription, load_parameters
-from orthoglide_ros.program.check import CheckSettings, check_program
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import load_settings, with_values
+from orthoglide_ros.program.check import ProgramCheckSettings, check_program
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 
 PROGRAMS = Path(__file__).parent / 'programs'
-VALUES = load_parameters()
-MACHINE = MachineDescription.from_parameters(VALUES)
+LOADED = load_settings()
+MACHINE = MachineDescription.from_settings(LOADED)
 CUBE_MAX_MM = MACHINE.workspace.cube_max * 1e3
 
 
-def check(text: str, values=VALUES, offset=None):
-    machine = MachineDescription.from_parameters(values)
-    settings = ProgramSettings.from_parameters(values)
+def check(text: str, loaded=LOADED, offset=None):
+    machine = MachineDescription.from_settings(loaded)
+    settings = InterpreterSettings.from_settings(loaded)
     if offset is not None:
         settings = settings.with_offset(np.array(offset))
     program = interpret(text, 't.ngc', settings)
-    return check_program(program, CheckSettings.from_parameters(machine, values))
+    return check_program(program, ProgramCheckSettings.from_settings(machine, loaded))
 
 
 def test_extents_lengths_and_feeds_of_a_small_program() -> None:
@@ -76,7 +77,7 @@ def test_the_first_offending_line_is_reported() -> None:
 
 def test_psi_and_kappa_bounds_are_the_guards() -> None:
     # With a stricter kappa ceiling a corner of the cube fails by the kappa rule.
-    strict = dict(VALUES, **{'guard.halt_kappa': 3.0, 'guard.slow_kappa': 2.0})
+    strict = with_values(LOADED, {'guard.halt_kappa': 3.0, 'guard.slow_kappa': 2.0})
     corner = MACHINE.workspace.cube_min * 1e3 + 1.0
     text = f'G0 X0 Y0 Z0\nG1 X{corner:.3f} Y{corner:.3f} Z{corner:.3f} F600\n'
     assert check(text).ok
@@ -103,10 +104,10 @@ def test_every_sample_program_is_runnable_and_warns_about_ignored_words() -> Non
 
 def test_a_run_the_planner_refuses_fails_at_its_first_line() -> None:
     machine = MACHINE
-    settings = CheckSettings.from_parameters(machine, VALUES)
+    settings = ProgramCheckSettings.from_settings(machine, LOADED)
     settings = replace(settings, planner=replace(settings.planner, max_path_segments=2))
     program = interpret('G0 X1\nG1 X2 F600\nX3\nX4\n', 't.ngc',
-                        ProgramSettings.from_parameters(VALUES))
+                        InterpreterSettings.from_settings(LOADED))
     report = check_program(program, settings)
     assert not report.ok and report.failure.rule == 'planner'
     assert report.failure.source.line == 2 and 'max_path_segments' in report.failure.reason

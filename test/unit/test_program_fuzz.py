@@ -7,11 +7,11 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from orthoglide_ros.core.errors import ProgramError
-from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 
-SETTINGS = ProgramSettings.from_parameters(load_parameters())
+SETTINGS = InterpreterSettings.from_settings(load_settings())
 PROGRAMS = [path.read_text() for path in sorted((Path(__file__).parent / 'programs').iterdir())]
 GCODE_ALPHABET = 'GMXYZIJKRFPNSTHO#[]()%;/.-+ 0123456789\t\nabcxyz=E'
 

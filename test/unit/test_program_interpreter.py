@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import ProgramError
-from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import ArcMove, Dwell, LinearMove, Notice, ProgramStop
 
 PROGRAMS = Path(__file__).parent / 'programs'
-SETTINGS = ProgramSettings.from_parameters(load_parameters())
+SETTINGS = InterpreterSettings.from_settings(load_settings())
 
 
-def run(text: str, settings: ProgramSettings = SETTINGS, **options):
+def run(text: str, settings: InterpreterSettings = SETTINGS, **options):
     return interpret(text, 'test.ngc', settings, **options)
 
 
@@ -81,7 +81,7 @@ def test_work_offsets_g53_and_the_offset_of_the_check() -> None:
     settings = SETTINGS.with_offset(mm(10, 20, 30))
     offsets = settings.work_offsets.copy()
     offsets[1] = mm(-5, 0, 0)
-    settings = ProgramSettings(offsets, SETTINGS.g28_position, SETTINGS.path_tolerance)
+    settings = InterpreterSettings(offsets, SETTINGS.g28_position, SETTINGS.path_tolerance)
     steps = run('G0 X1 Y1 Z1\nG55 X1\nG53 G0 X2 Y2\nX3\nG54 G1 X0 F100\n', settings).motions
     np.testing.assert_allclose([step.end for step in steps], [
         mm(11, 21, 31), mm(-4, 21, 31), mm(2, 2, 31), mm(-2, 2, 31), mm(10, 2, 31)])
@@ -89,7 +89,7 @@ def test_work_offsets_g53_and_the_offset_of_the_check() -> None:
 
 def test_g28_goes_through_the_intermediate_point_to_the_configured_position() -> None:
     home = mm(0, 0, 40)
-    settings = ProgramSettings(SETTINGS.work_offsets, home, SETTINGS.path_tolerance)
+    settings = InterpreterSettings(SETTINGS.work_offsets, home, SETTINGS.path_tolerance)
     steps = run('G0 X10 Y10 Z5\nG28 G91 Z2\nG90 G0 X1\nG28\n', settings).motions
     np.testing.assert_allclose([step.end for step in steps], [
         mm(10, 10, 5), mm(10, 10, 7), mm(10, 10, 40), mm(1, 10, 40), mm(0, 0, 40)])

@@ -4,15 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.program.interpreter import interpret
 from orthoglide_ros.program.sequence import PathRun, SequenceSettings, sequence
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import ArcMove, Dwell, ProgramStop
 
-VALUES = load_parameters()
-PROGRAM_SETTINGS = ProgramSettings.from_parameters(VALUES)
-SETTINGS = SequenceSettings.from_parameters(VALUES)
+LOADED = load_settings()
+PROGRAM_SETTINGS = InterpreterSettings.from_settings(LOADED)
+SETTINGS = SequenceSettings.from_settings(LOADED)
 
 
 def commands(text: str, settings: SequenceSettings = SETTINGS):
@@ -28,14 +28,14 @@ def test_feed_moves_blend_into_one_run_with_their_caps_and_lines() -> None:
     result = commands('G0 X1\nY1\nG1 X2 F600\nG3 X3 Y2 R1 F300\nG1 Y5 F1200\nG0 Z5\n')
     assert kinds(result) == ['rapid', 'feed', 'rapid']
     rapid, feed, _ = result
-    assert len(rapid.points) == 2 and np.all(rapid.speeds == VALUES['limits.max_feed_velocity'])
+    assert len(rapid.points) == 2 and np.all(rapid.speeds == LOADED.limits.max_feed_velocity)
     lines = [source.line for source in feed.sources]
     assert lines[0] == 3 and lines[-1] == 5 and lines.count(4) > 10      # the arc's chords
     np.testing.assert_allclose(feed.speeds[np.array(lines) == 3], 0.01)
     np.testing.assert_allclose(feed.speeds[np.array(lines) == 4], 0.005)
     np.testing.assert_allclose(feed.speeds[np.array(lines) == 5], 0.02)
     np.testing.assert_allclose(feed.start, rapid.end)
-    assert feed.tolerance == VALUES['program.path_tolerance'] and not feed.exact_stop
+    assert feed.tolerance == LOADED.program.path_tolerance and not feed.exact_stop
 
 
 def test_arcs_arrive_as_chords_within_a_micrometre() -> None:

@@ -18,9 +18,9 @@ from orthoglide_ros.program.toolpath import Program
 from orthoglide_ros.safety.rules import GuardLimits
 from support.programs import feed_ratios
 from support.reference import ReferenceStream
-from test_planner import MACHINE, SETTINGS, VALUES, assert_continuous, assert_limits
+from test_planner import LOADED, MACHINE, SETTINGS, assert_continuous, assert_limits
 
-GUARD = GuardLimits.from_parameters(MACHINE, VALUES)
+GUARD = GuardLimits.from_settings(MACHINE, LOADED.guard)
 TICK = 10            # samples per node tick (10 ms)
 DELAY = 200          # samples: replan delay
 LEAD = 260           # samples produced ahead of the clock
@@ -50,7 +50,7 @@ class Bench:
         self.planner = Planner(MACHINE, GUARD, replace(SETTINGS, feed_override=feed_override,
                                                        rapid_override=rapid_override))
         self.planner.reset(np.zeros(3))
-        self.runner = Runner(self.planner, RunnerSettings.from_parameters(MACHINE, VALUES))
+        self.runner = Runner(self.planner, RunnerSettings.from_settings(MACHINE, LOADED))
         self.stream = ReferenceStream(SETTINGS.period_ns)
         self.now = START
         self.lines: list[int] = []
