@@ -31,7 +31,7 @@ from orthoglide_ros.core.errors import OrthoglideError
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.program.interpreter import interpret
 from orthoglide_ros.program.sequence import PathRun, SequenceSettings, sequence
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import Dwell, Program, ProgramStop, Source
 
 _ACTIVE = ('running', 'held', 'stopped')
@@ -80,9 +80,9 @@ def job_intervals(run: RunData) -> list[tuple[int, int]]:
 def _job_runs(run: RunData) -> list[JobRun]:
     """The bag's jobs with their programs interpreted as the runner did."""
     jobs = []
-    sequence_settings = SequenceSettings.from_parameters(run.parameters)
+    sequence_settings = SequenceSettings.from_settings(run.settings)
     for record, (start, end) in zip(run.programs, job_intervals(run)):
-        settings = ProgramSettings(np.array(json.loads(record['work_offsets']), dtype=np.float64),
+        settings = InterpreterSettings(np.array(json.loads(record['work_offsets']), dtype=np.float64),
                                    np.array(json.loads(record['g28_position']), dtype=np.float64),
                                    float(record['path_tolerance']))
         origin = np.array(json.loads(record['origin']), dtype=np.float64)
@@ -226,7 +226,7 @@ def _path_and_feed(run: RunData, job: JobRun, stream: Stream, label: str) -> lis
         'mm', float(run.seconds(int(times[worst]))), over))
     checks.append(_measured_check(run, job, starts, ends, sources, tolerance, label))
     ratio = np.linalg.norm(stream.velocities[samples], axis=1) / speeds[nearest]
-    slack = 1.0 + run.parameters['check.limit_tolerance']
+    slack = 1.0 + run.settings.check.limit_tolerance
     feed = ~rapid[nearest]
     worst = int(np.argmax(np.where(feed, ratio, -1.0))) if feed.any() else int(np.argmax(ratio))
     over = int(np.sum(ratio > slack))
@@ -252,7 +252,7 @@ def _measured_check(run: RunData, job: JobRun, starts: FloatArray, ends: FloatAr
     times = measured.times[keep]
     points = forward_kinematics(measured.positions[keep], run.machine.leg_length)
     nearest, distance = _nearest(points, starts, ends)
-    limit = tolerance + run.parameters['check.max_contour_error']
+    limit = tolerance + run.settings.check.max_contour_error
     worst = int(np.argmax(distance))
     over = int(np.sum(distance > limit))
     return CheckResult(name, over == 0, f'worst {distance[worst] * 1e3:.4g} mm from the programmed '

@@ -20,12 +20,13 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, settings_from_args
 from orthoglide_ros.cli.kinematics import _finite
 from orthoglide_ros.core.errors import ProgramError
-from orthoglide_ros.program.check import CheckReport, CheckSettings, check_program
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.program.check import CheckReport, ProgramCheckSettings, check_program
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
@@ -66,13 +67,13 @@ def read_program(path: str) -> str:
 
 
 def _check(args: argparse.Namespace) -> int:
-    machine = machine_from_args(args)
-    values = machine.parameters
-    program_settings = ProgramSettings.from_parameters(values)
+    settings = settings_from_args(args)
+    machine = MachineDescription.from_settings(settings)
+    program_settings = InterpreterSettings.from_settings(settings)
     if args.offset is not None:
         program_settings = program_settings.with_offset(np.array(args.offset))
     program = interpret(read_program(args.file), args.file, program_settings)
-    report = check_program(program, CheckSettings.from_parameters(machine, values),
+    report = check_program(program, ProgramCheckSettings.from_settings(machine, settings),
                            progress=_progress_bar() if sys.stderr.isatty() else None)
     if sys.stderr.isatty():
         print('\r' + ' ' * 60 + '\r', end='', file=sys.stderr)
@@ -144,9 +145,8 @@ def _text(report: CheckReport, machine_feed: float) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    machine = machine_from_args(args)
     text = read_program(args.file)
-    settings = ProgramSettings.from_parameters(machine.parameters)
+    settings = InterpreterSettings.from_settings(settings_from_args(args))
     if args.offset is not None:
         settings = settings.with_offset(np.array(args.offset))
     interpret(text, args.file, settings)      # unreadable or refused: exit 2 before any motion

@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.paths import default_config_path
-from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
+from orthoglide_ros.cli import (
+    EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args, settings_from_args,
+)
 from orthoglide_ros.cli.kinematics import _finite
 
 STARTUP_TIMEOUT_S = 60.0
@@ -99,11 +100,10 @@ def _demo(args: argparse.Namespace) -> int:
     from orthoglide_ros.cli.program import read_program
     from orthoglide_ros.core.paths import demo_program_path
     from orthoglide_ros.program.interpreter import interpret
-    from orthoglide_ros.program.settings import ProgramSettings
-    machine: MachineDescription = machine_from_args(args)
+    from orthoglide_ros.program.settings import InterpreterSettings
     program = Path(args.program) if args.program else demo_program_path()
     text = read_program(str(program))
-    settings = ProgramSettings.from_parameters(machine.parameters)
+    settings = InterpreterSettings.from_settings(settings_from_args(args))
     if args.offset is not None:
         settings = settings.with_offset(np.array(args.offset))
     interpret(text, program.name, settings)     # refused: exit 2 before anything starts

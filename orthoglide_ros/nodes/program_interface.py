@@ -12,7 +12,7 @@ active job; outputs ``program_status`` (DiagnosticStatus) and ``program_path`` (
 from __future__ import annotations
 
 import json
-from typing import Any, Callable, Mapping
+from typing import Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -23,6 +23,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.core.errors import JobError, PlanningError
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.planner import Planner
 from orthoglide_ros.nodes.common import INPUT_QOS, STATUS_QOS, Level, StatusReporter, SuiteNode
 from orthoglide_ros.program.runner import Job, JobState, Runner, RunnerSettings
@@ -44,7 +45,7 @@ class ProgramInterface:
     """
 
     def __init__(self, node: SuiteNode, planner: Planner, machine: MachineDescription,
-                 values: Mapping[str, Any], clock: Clock, prepare: Callable[[], None],
+                 settings: Settings, clock: Clock, prepare: Callable[[], None],
                  started: Callable[[], None]) -> None:
         self._node = node
         self._planner = planner
@@ -52,8 +53,8 @@ class ProgramInterface:
         self._clock = clock
         self._prepare = prepare
         self._started = started
-        self._values = values         # the node's parameter values (kept up to date by it)
-        self._runner = Runner(planner, RunnerSettings.from_parameters(machine, values))
+        self._settings = settings     # the node's settings (kept up to date by it)
+        self._runner = Runner(planner, RunnerSettings.from_settings(machine, settings))
         self._status = StatusReporter(node, 'program_status',
                                       name=f'{node.get_fully_qualified_name()}/program')
         self._path = node.create_publisher(Path, 'program_path', STATUS_QOS)
@@ -79,10 +80,10 @@ class ProgramInterface:
         """A job is running, held or stopped: other motion commands are refused."""
         return self._runner.active
 
-    def configure(self, machine: MachineDescription, values: Mapping[str, Any]) -> None:
+    def configure(self, machine: MachineDescription, settings: Settings) -> None:
         """New parameters: the next program loaded is interpreted and checked with them."""
-        self._values = values
-        self._runner.configure(RunnerSettings.from_parameters(machine, values))
+        self._settings = settings
+        self._runner.configure(RunnerSettings.from_settings(machine, settings))
 
     def hold(self, at: int) -> None:
         self._runner.hold(at)
@@ -114,8 +115,10 @@ class ProgramInterface:
         message = status.reason or status.state.value
         values = status.values()
         # The overrides in force: what the checker allows the feed to reach.
-        for name in ('feed_override', 'rapid_override'):
-            values[name] = f'{self._values["trajectory." + name]:g}'
+        trajectory = self._settings.trajectory
+        for name, value in (('feed_override', trajectory.feed_override),
+                            ('rapid_override', trajectory.rapid_override)):
+            values[name] = f'{value:g}'
         self._status.publish(_LEVELS.get(status.state, Level.OK), message, values)
 
     # --- inputs -------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from orthoglide_ros.program.modal import (
     ModalState, Plane, code_label,
 )
 from orthoglide_ros.program.reader import Block, read_block
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import (
     ArcMove, Blending, Dwell, LinearMove, Notice, Program, ProgramStop, Source, Step,
 )
@@ -32,7 +32,7 @@ _NO_AXES = {'A', 'B', 'C', 'U', 'V', 'W'}
 _ARC_WORDS = {'I', 'J', 'K', 'R'}
 
 
-def interpret(text: str, file: str, settings: ProgramSettings, start: FloatArray | None = None,
+def interpret(text: str, file: str, settings: InterpreterSettings, start: FloatArray | None = None,
               block_delete: bool = True) -> Program:
     """Interpret a whole program; ``start`` is the tool position (m) before it (default: the
     isotropic point). ``block_delete``: skip the lines that start with '/'."""
@@ -54,7 +54,7 @@ class _Words:
 class Interpreter:
     """Executes blocks one at a time against the modal state, collecting the steps."""
 
-    def __init__(self, file: str, settings: ProgramSettings, start: FloatArray | None = None,
+    def __init__(self, file: str, settings: InterpreterSettings, start: FloatArray | None = None,
                  block_delete: bool = True) -> None:
         self._file = file
         self._settings = settings

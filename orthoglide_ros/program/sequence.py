@@ -11,11 +11,12 @@ times exactly this sequence with the planner offline; the job runner executes it
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Iterator
 
 import numpy as np
 
 from orthoglide_ros.core.kinematics import FloatArray
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.program.toolpath import (
     ArcMove, Dwell, LinearMove, Motion, Program, ProgramStop, Source,
 )
@@ -35,10 +36,10 @@ class SequenceSettings:
     chord_tolerance: float = CHORD_TOLERANCE
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, Any]) -> 'SequenceSettings':
-        return cls(rapid_speed=values['limits.max_feed_velocity'],
-                   path_tolerance=values['program.path_tolerance'],
-                   max_points=values['trajectory.max_path_segments'])
+    def from_settings(cls, settings: Settings) -> 'SequenceSettings':
+        return cls(rapid_speed=settings.limits.max_feed_velocity,
+                   path_tolerance=settings.program.path_tolerance,
+                   max_points=settings.trajectory.max_path_segments)
 
 
 @dataclass(frozen=True)

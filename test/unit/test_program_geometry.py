@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from orthoglide_ros.core.machine import load_parameters
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.program.interpreter import interpret
-from orthoglide_ros.program.settings import ProgramSettings
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.program.toolpath import ArcMove
 
-SETTINGS = ProgramSettings.from_parameters(load_parameters())
+SETTINGS = InterpreterSettings.from_settings(load_settings())
 S = math.sqrt(0.5) * 10.0     # 10 mm at 45 degrees
 
 
