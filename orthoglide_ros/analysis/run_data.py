@@ -27,7 +27,9 @@ from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
 from orthoglide_ros.core.settings import Settings, load_parameters, settings_from_values
-from orthoglide_ros.bag.metadata import parameters_from_metadata, programs_from_metadata
+from orthoglide_ros.bag.metadata import (
+    parameters_from_metadata, programs_from_metadata, recovered_truncation,
+)
 
 # Suite topic (relative name) -> the type the checker expects on it.
 SUITE_TYPES: dict[str, str] = {
@@ -223,7 +225,9 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     source = 'the bag' if stored is not None else 'the command line / shipped config'
     if stored is not None and overrides:
         source = 'the bag, with command-line overrides'
-    run = RunData(str(reader.path), info.truncated, info.truncation, info.start_time, info.duration,
+    # A recovered bag is a complete file of a run that was cut off: still incomplete here.
+    truncation = info.truncation or recovered_truncation(info.metadata)
+    run = RunData(str(reader.path), bool(truncation), truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_settings(machine, settings.guard), settings, source)
     run.programs = programs_from_metadata(info.metadata)
     names = {channel_id: name for name, channel_id in channels.items()}

@@ -5,6 +5,10 @@ The bag carries the run's parameters in an MCAP metadata record named ``orthogli
 ``orthoglide_program`` record, so that ``orthoglide check`` needs nothing but the bag. The values are those every node of the run sees: the shipped
 config/orthoglide.yaml, then the ``--params-file`` files the recorder was started with, then the
 recorder's own declared values (which include ``-p`` overrides).
+
+A bag made by ``orthoglide bag recover`` from a truncated one carries an ``orthoglide_recovery``
+record (the source file and its truncation), so that the checker still reports the run as cut
+off although the file itself is complete.
 """
 from __future__ import annotations
 
@@ -23,6 +27,8 @@ PARAMETERS_KEY = 'parameters'
 # program's name, text and everything it was interpreted with (program_job of the trajectory
 # node, docs/interfaces.md), so that the checker can compare the run with the program.
 PROGRAM_METADATA = 'orthoglide_program'
+
+RECOVERY_NAME = 'orthoglide_recovery'
 
 
 def bag_path(output: str, directory: str, prefix: str, now: datetime) -> Path:
@@ -93,3 +99,12 @@ def programs_from_metadata(metadata: Mapping[str, Mapping[str, str]]) -> list[di
         records.append(dict(record))
         number += 1
     return records
+
+def recovery_metadata(source: str, truncation: str) -> dict[str, str]:
+    """The ``orthoglide_recovery`` record: the bag it was recovered from and that bag's truncation."""
+    return {'source': source, 'truncation': truncation}
+
+
+def recovered_truncation(metadata: Mapping[str, Mapping[str, str]]) -> str:
+    """The truncation of the bag this one was recovered from; '' for a bag never cut off."""
+    return metadata.get(RECOVERY_NAME, {}).get('truncation', '')
