@@ -14,7 +14,7 @@ from orthoglide_ros.analysis.program_checks import program_checks
 from orthoglide_ros.analysis.run_data import RunData, Stream
 from orthoglide_ros.bag.cdr import StatusMsg
 from orthoglide_ros.program.runner import JobState
-from test_planner import MACHINE, SETTINGS, VALUES
+from test_planner import LOADED, MACHINE, SETTINGS
 from test_runner import GUARD, Bench
 
 PROGRAM = ('G21 G90\nG0 X-10 Y-10 Z5\nG1 Z0 F600\nX10 F1200\nG4 P0.4\nG2 X10 Y10 I0 J10\n'
@@ -29,7 +29,7 @@ def recorded(bench: Bench, job, statuses: list[tuple[int, dict[str, str]]]) -> R
     times = indices * period
     stream = Stream(times, p, v, a, times[:1], times[:1], times[-1:], np.zeros(0, np.int64))
     settings = job.settings
-    run = RunData('synthetic', False, '', int(times[0]) - 10**9, 60.0, MACHINE, GUARD, dict(VALUES),
+    run = RunData('synthetic', False, '', int(times[0]) - 10**9, 60.0, MACHINE, GUARD, LOADED,
                   'synthetic')
     run.streams['cartesian_reference'] = stream
     run.statuses = [(index * period, 'program_status', StatusMsg(0, '/trajectory/program', '', '',
