@@ -27,7 +27,9 @@ from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription, joint_order
 from orthoglide_ros.core.settings import Settings, load_parameters, settings_from_values
-from orthoglide_ros.bag.metadata import parameters_from_metadata, recovered_truncation
+from orthoglide_ros.bag.metadata import (
+    parameters_from_metadata, programs_from_metadata, recovered_truncation,
+)
 
 # Suite topic (relative name) -> the type the checker expects on it.
 SUITE_TYPES: dict[str, str] = {
@@ -42,6 +44,7 @@ SUITE_TYPES: dict[str, str] = {
     'guard_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'driver_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'kinematics_status': 'diagnostic_msgs/msg/DiagnosticStatus',
+    'program_status': 'diagnostic_msgs/msg/DiagnosticStatus',
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 STREAMS = ('cartesian_reference', 'joint_reference', 'joint_command')
@@ -114,6 +117,8 @@ class RunData:
     statuses: list[tuple[int, str, StatusMsg]] = field(default_factory=list)
     decode_errors: list[tuple[str, int, str]] = field(default_factory=list)
     topics: list[TopicStats] = field(default_factory=list)
+    # The part-program jobs of the run (bag/metadata.py), in the order they ran.
+    programs: list[dict[str, str]] = field(default_factory=list)
 
     def seconds(self, ns: np.ndarray | int) -> np.ndarray | float:
         """Times relative to the start of the bag, s."""
@@ -208,6 +213,7 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     truncation = info.truncation or recovered_truncation(info.metadata)
     run = RunData(str(reader.path), bool(truncation), truncation, info.start_time, info.duration,
                   machine, GuardLimits.from_settings(machine, settings.guard), settings, source)
+    run.programs = programs_from_metadata(info.metadata)
     names = {channel_id: name for name, channel_id in channels.items()}
     batched: dict[str, tuple[list[int], list[bytes]]] = {
         name: ([], []) for name in STREAMS + ('joint_states',) if name in channels}

@@ -88,3 +88,7 @@ class DecodeError(BagError):
 
 class DefinitionNotFoundError(BagError):
     """No installed .msg file defines a message type (or one of its dependencies)."""
+
+
+class JobError(OrthoglideError):
+    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""

@@ -1,4 +1,4 @@
-"""Where the installed package keeps its shared files (config/, launch/).
+"""Where the installed package keeps its shared files (config/, launch/, programs/).
 
 Under colcon, ``share/orthoglide_ros`` is found through the ament index on AMENT_PREFIX_PATH.
 A pip install writes the same index marker into the virtual environment, but nothing sets
@@ -21,7 +21,7 @@ def _prefixes() -> list[Path]:
 
 def share_directory() -> Path:
     """share/orthoglide_ros of the installed package; the clone itself when imported from one."""
-    source_tree = Path(__file__).resolve().parent.parent
+    source_tree = Path(__file__).resolve().parents[2]     # core/ -> orthoglide_ros/ -> clone
     if (source_tree / 'package.xml').is_file():
         return source_tree
     return package_share_directory(PACKAGE)
@@ -45,6 +45,11 @@ def package_share_directory(package: str) -> Path:
 def default_config_path() -> Path:
     """The shipped machine description, config/orthoglide.yaml."""
     return share_directory() / 'config' / 'orthoglide.yaml'
+
+
+def demo_program_path() -> Path:
+    """The shipped demo part program, programs/demo.ngc (the pocket job as G-code)."""
+    return share_directory() / 'programs' / 'demo.ngc'
 
 
 def default_dds_profile_path() -> Path:
