@@ -20,7 +20,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, settings_from_args
+from orthoglide_ros.cli.common import EXIT_CHECK_FAILED, EXIT_OK, emit, settings_from_args
 from orthoglide_ros.cli.kinematics import _finite
 from orthoglide_ros.core.errors import ProgramError
 from orthoglide_ros.core.machine import MachineDescription

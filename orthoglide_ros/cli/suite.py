@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from orthoglide_ros.core.paths import default_config_path
-from orthoglide_ros.cli import (
-    EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args, settings_from_args,
+from orthoglide_ros.cli.common import (
+    EXIT_CHECK_FAILED, EXIT_OK, add_command, emit, machine_from_args, machine_overrides,
+    settings_from_args,
 )
 from orthoglide_ros.cli.kinematics import _finite
 
@@ -29,14 +30,10 @@ STARTUP_TIMEOUT_S = 60.0
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
     """The command-line machine overrides (and a program offset) as -p arguments for every node."""
-    overrides = []
+    overrides = [word for name, value in machine_overrides(args).items()
+                 for word in ('-p', f'{name}:={value}')]
     if getattr(args, 'offset', None) is not None:
         overrides += ['-p', f'program.g54:=[{", ".join(repr(float(v)) for v in args.offset)}]']
-    if args.leg_length is not None:
-        overrides += ['-p', f'machine.leg_length:={args.leg_length}']
-    if args.psi_bounds is not None:
-        overrides += ['-p', f'machine.psi_min:={args.psi_bounds[0]}',
-                      '-p', f'machine.psi_max:={args.psi_bounds[1]}']
     return overrides
 
 
@@ -160,18 +157,18 @@ def _refused(args: argparse.Namespace, program: Path, status: dict[str, str]) ->
 
 def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
     """Add ``bringup`` and ``demo`` to the ``orthoglide`` parser."""
-    bringup = subparsers.add_parser(
-        'bringup', parents=[parent], help='start the node suite until Ctrl-C',
+    bringup = add_command(
+        subparsers, parent, 'bringup', _bringup, help='start the node suite until Ctrl-C',
         description='Start trajectory, kinematics, guard, driver and recorder as separate '
                     'processes with one parameter file, wait until they are up, enable and home '
                     'the driver, and shut everything down cleanly on Ctrl-C or SIGTERM.')
     bringup.add_argument('--bag', metavar='PATH', help='recorder output (default bags/<prefix>_<time>.mcap)')
     bringup.add_argument('--no-record', action='store_true', help='do not start the recorder')
     bringup.add_argument('--log-dir', metavar='DIR', help='node logs (default a temporary directory)')
-    bringup.set_defaults(handler=_bringup)
 
-    demo = subparsers.add_parser(
-        'demo', parents=[parent], help='run a part program through the suite, record and check it',
+    demo = add_command(
+        subparsers, parent, 'demo', _demo,
+        help='run a part program through the suite, record and check it',
         description='Bring the suite up, run a part program (default programs/demo.ngc: a '
                     'rectangular pocket with a helical entry and a 3D contour of many short '
                     'segments), record it, and check the bag against the machine and the program.')
@@ -181,4 +178,3 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
                       help='where the program origin lies in orthoglide_base, m (sets G54)')
     demo.add_argument('--bag', default='bags/demo.mcap', metavar='PATH', help='the recording')
     demo.add_argument('--report', default='out/demo', metavar='DIR', help='report and plots')
-    demo.set_defaults(handler=_demo)
