@@ -196,7 +196,7 @@ def test_position_at_follows_the_reference() -> None:
     target = np.array([0.0, 0.05, 0.0])
     plan.move_to(target, START)
     stream = drain(plan, samples=200)
-    index = max(stream.p)
-    assert np.array_equal(plan.position_at(index), stream.p[index])
+    index = stream.last_index
+    assert np.array_equal(plan.position_at(index), stream.last[0])
     drain(plan, stream)
     assert np.allclose(plan.position_at(plan.next_index + 100), target, atol=1e-12)

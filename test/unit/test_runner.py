@@ -113,10 +113,10 @@ def test_a_program_runs_with_its_feeds_dwell_and_stops() -> None:
     status = bench.runner.status(bench.now)
     assert (status.line, status.reason) == (9, 'M0')
     # Stopped at rest: nothing moves until resume.
-    before = len(bench.stream.p)
+    before = len(bench.stream.buffer)
     bench.settle(1.0)
     _, p, v, _ = bench.arrays()
-    assert not np.any(v[-1]) and len(bench.stream.p) == before
+    assert not np.any(v[-1]) and len(bench.stream.buffer) == before
     bench.runner.resume(bench.now, bench.at)
     bench.run_until(JobState.DONE)       # M1 skipped: the optional stop is off
     assert 'M1 skipped' in bench.runner.warning
@@ -144,7 +144,7 @@ def test_the_dwell_holds_at_rest_for_its_time_and_the_run_takes_the_estimate() -
     gaps = np.diff(indices[moving])
     assert np.max(gaps) * SETTINGS.sample_period == pytest.approx(0.5, abs=0.003)
     at_dwell = indices[moving][np.argmax(gaps)]
-    assert np.allclose(bench.stream.p[at_dwell + 1], [0.01, -0.01, 0.0], atol=1e-9)
+    assert np.allclose(p[np.flatnonzero(indices == at_dwell)[0] + 1], [0.01, -0.01, 0.0], atol=1e-9)
     assert rest.size
     # From the first sample to the last at rest: the check's estimate within 1 %.
     duration = (indices[-1] - indices[0]) * SETTINGS.sample_period
@@ -250,7 +250,7 @@ def test_a_refused_program_moves_nothing_and_names_the_line() -> None:
     with pytest.raises(JobError, match='no program loaded'):
         bench.runner.start(bench.position, bench.now, bench.at)
     bench.settle(0.5)
-    assert bench.planner.state == 'idle' and not bench.stream.p
+    assert bench.planner.state == 'idle' and not len(bench.stream.buffer)
 
 
 def test_mdi_runs_a_line_and_keeps_the_loaded_program() -> None:
