@@ -30,10 +30,11 @@ STARTUP_TIMEOUT_S = 60.0
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
     """The command-line machine overrides (and a program offset) as -p arguments for every node."""
-    overrides = machine_overrides(args)
+    overrides = [word for name, value in machine_overrides(args).items()
+                 for word in ('-p', f'{name}:={value}')]
     if getattr(args, 'offset', None) is not None:
-        overrides['program.g54'] = [float(value) for value in args.offset]
-    return [word for name, value in overrides.items() for word in ('-p', f'{name}:={value}')]
+        overrides += ['-p', f'program.g54:=[{", ".join(repr(float(v)) for v in args.offset)}]']
+    return overrides
 
 
 def _start(args: argparse.Namespace, bag: Path | None, record: bool, log_dir: Path):

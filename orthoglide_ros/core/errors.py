@@ -45,6 +45,9 @@ class ProgramError(OrthoglideError):
         self.file, self.line, self.reason = file, line, reason
 
 
+class JobError(OrthoglideError):
+    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""
+
 class DriveRefusal(OrthoglideError):
     """A request or command the drive does not accept in its state; the message says why."""
 
@@ -88,7 +91,3 @@ class DecodeError(BagError):
 
 class DefinitionNotFoundError(BagError):
     """No installed .msg file defines a message type (or one of its dependencies)."""
-
-
-class JobError(OrthoglideError):
-    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""
