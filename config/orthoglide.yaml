@@ -118,3 +118,6 @@
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
+      start_lead: 0.01             # s from a motion-from-rest's first (short) chunk to its first sample (3 hops under SCHED_FIFO)
+      jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
+      jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed

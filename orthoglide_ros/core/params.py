@@ -177,6 +177,17 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
                   'position (FK of joint_states) farther than this from the reference '
                   're-initialises the reference before the next move', 'm', minimum=0.0,
                   maximum=0.1),
+    ParameterSpec('trajectory.start_lead', Kind.DOUBLE, 'A motion from rest (nothing of the '
+                  'stream still buffered downstream) starts this long after its first chunk is '
+                  'published, instead of replan_delay after the command: the time the first, '
+                  'short chunk needs to cross kinematics, guard and driver under SCHED_FIFO '
+                  '(replan_delay is used when the node runs without real-time priority)', 's',
+                  minimum=0.001, maximum=1.0),
+    ParameterSpec('trajectory.jog_timeout', Kind.DOUBLE, 'Deadman of the jog input: no jog '
+                  'message for this long -> jerk-limited stop', 's', minimum=0.01, maximum=1.0),
+    ParameterSpec('trajectory.jog_speed', Kind.DOUBLE, 'Largest jog speed per Cartesian axis '
+                  '(a jog command is clipped to it)', 'm/s', minimum=0.0, maximum=1.0,
+                  above=True),
 )
 
 KINEMATICS: tuple[ParameterSpec, ...] = (

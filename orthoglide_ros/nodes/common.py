@@ -58,18 +58,20 @@ class SuiteNode(Node):
     log QoS mismatches on their side; a handler passed explicitly is kept.
     """
 
-    def use_realtime_priority(self, priority: int) -> None:
+    def use_realtime_priority(self, priority: int) -> bool:
         """SCHED_FIFO at ``priority`` for this process (0: keep normal scheduling); a warning
-        when not permitted. Called once the node exists, so its DDS threads are included."""
+        when not permitted. Called once the node exists, so its DDS threads are included.
+        Returns whether the process runs under SCHED_FIFO now."""
         if priority <= 0:
-            return
+            return False
         try:
             set_realtime_priority(priority)
         except PermissionError as error:
             self.get_logger().warning(f'running without real-time priority {priority}: {error} '
                                       '(needs root, CAP_SYS_NICE or an rtprio limit)')
-            return
+            return False
         self.get_logger().info(f'SCHED_FIFO priority {priority}')
+        return True
 
     def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
         kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
@@ -80,14 +82,19 @@ class SuiteNode(Node):
         return super().create_subscription(*args, **kwargs)
 
 
-class _NeverServed(CallbackGroup):
-    """A callback group the executor never waits on nor runs: its entities are polled."""
+class _ServedWhenArmed(CallbackGroup):
+    """A callback group the executor waits on only while ``armed``: polled entities that may
+    wake the node once between two polls."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.armed = False
 
     def can_execute(self, entity: Any) -> bool:
-        return False
+        return self.armed
 
     def beginning_execution(self, entity: Any) -> bool:
-        return False
+        return self.armed
 
     def ending_execution(self, entity: Any) -> None:
         pass
@@ -100,20 +107,42 @@ class PolledSubscription:
     Python each time (~150 us of a core here): a 10 kHz flood of setpoints would cost a core.
     Polled from a timer, a flood costs at most ``depth`` takes per poll; DDS drops the older
     ones (keep last). The subscription is an ordinary one in the graph.
+
+    With ``on_arrival``, the first message after a poll also wakes the node at once (the
+    executor serves the subscription until then): a command from rest is taken within the
+    executor's wake-up latency, not up to a poll period later, while a flood still costs at
+    most one wake-up per poll. ``on_arrival`` is called with nothing; it calls :meth:`take`.
     """
 
-    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
-        self._subscription = node.create_subscription(msg_type, topic, lambda _: None, qos,
-                                                      callback_group=_NeverServed())
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile,
+                 on_arrival: Callable[[], None] | None = None) -> None:
+        self._group = _ServedWhenArmed()
+        self._on_arrival = on_arrival
+        self._arrived: list[Any] = []     # the message the executor took for the wake-up
+        self._subscription = node.create_subscription(msg_type, topic, self._wake, qos,
+                                                      callback_group=self._group)
+        self._group.armed = on_arrival is not None
+
+    def _wake(self, msg: Any) -> None:
+        self._group.armed = False
+        self._arrived.append(msg)
+        if self._on_arrival is not None:
+            self._on_arrival()
 
     def take(self) -> list[Any]:
         """Every message queued since the last call, oldest first."""
         subscription = self._subscription
-        taken = []
+        taken, self._arrived = self._arrived, []
         with subscription.handle:
             while (info := subscription.handle.take_message(subscription.msg_type,
                                                             subscription.raw)) is not None:
                 taken.append(info[0])
+        return taken
+
+    def poll(self) -> list[Any]:
+        """:meth:`take`, from the node's timer: the next message wakes the node again."""
+        taken = self.take()
+        self._group.armed = self._on_arrival is not None
         return taken
 
 

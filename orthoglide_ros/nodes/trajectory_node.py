@@ -49,7 +49,10 @@ class TrajectoryNode(SuiteNode):
         super().__init__('trajectory')
         self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
                                                       on_change=self._on_parameter)
-        self.use_realtime_priority(self._values['trajectory.realtime_priority'])
+        # A motion from rest starts start_lead after its first chunk: the time a short chunk
+        # takes through the chain under SCHED_FIFO. Without real-time priority a hop can wait
+        # 100-200 ms for the CPU (docs/architecture.md), so the start keeps the replan delay.
+        self._realtime = self.use_realtime_priority(self._values['trajectory.realtime_priority'])
         settings = PlannerSettings.from_parameters(self._values)
         self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
                                 settings)
@@ -61,6 +64,7 @@ class TrajectoryNode(SuiteNode):
         # published that much later as a whole: the planner's clock runs this far behind.
         self._delay_ns = 0
         self._check_start = False
+        self._start_chunks = 0      # while a motion from rest starts: its next chunk's number
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
@@ -69,7 +73,8 @@ class TrajectoryNode(SuiteNode):
         self._status = StatusReporter(self, 'trajectory_status')
         self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
                                                 COMMAND_QOS)
-        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS)
+        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS,
+                                             on_arrival=self._plan_pending_setpoint)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
@@ -91,14 +96,23 @@ class TrajectoryNode(SuiteNode):
         """The planner's clock: the ROS clock less the delay of a late-planned motion."""
         return self._clock_ns() - self._delay_ns
 
-    def _command_index(self) -> int:
-        """The first sample a command may change: now + replan_delay, on the sample grid."""
-        at_ns = self._now_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+    def _start_lead(self) -> float:
+        """s from a motion-from-rest's first chunk to its first sample (see __init__)."""
+        values = self._values
+        return values['trajectory.start_lead'] if self._realtime else values['trajectory.replan_delay']
+
+    def _command_index(self, from_rest: bool = False) -> int:
+        """The first sample a command may change: now + replan_delay, on the sample grid;
+        ``from_rest`` (idle: every sample sent is due, nothing buffered downstream to
+        replace): now + start lead."""
+        delay = self._start_lead() if from_rest else self._values['trajectory.replan_delay']
+        at_ns = self._now_ns() + int(delay * 1e9)
         return -(-at_ns // self._period_ns)
 
     # --- inputs -------------------------------------------------------------------------------
-    def _take_setpoints(self) -> None:
-        """Drain the setpoint queue (polled each tick and before every other command).
+    def _take_setpoints(self, poll: bool = False) -> None:
+        """Drain the setpoint queue (polled each tick and before every other command; the first
+        setpoint after a tick wakes the node at once).
 
         The newest valid one waits to be planned, at once or when setpoint_interval has passed
         since the last (latest wins). Every re-plan re-sends the samples from now +
@@ -107,7 +121,7 @@ class TrajectoryNode(SuiteNode):
         numbers are checked as it is taken: a bad one is refused by itself and never replaces
         a good one that is waiting.
         """
-        for msg in self._setpoints.take():
+        for msg in self._setpoints.poll() if poll else self._setpoints.take():
             self._check_setpoint(msg)
 
     def _check_setpoint(self, msg: PointStamped) -> None:
@@ -121,10 +135,10 @@ class TrajectoryNode(SuiteNode):
             return
         self._pending_setpoint = msg
 
-    def _plan_pending_setpoint(self, when_due: bool = False) -> None:
+    def _plan_pending_setpoint(self, when_due: bool = True, poll: bool = False) -> None:
         """Take queued setpoints, then plan the one waiting (``when_due``: only once
-        setpoint_interval has passed since the last)."""
-        self._take_setpoints()
+        setpoint_interval has passed since the last; ``poll``: from the tick)."""
+        self._take_setpoints(poll)
         now = self._clock_ns()
         interval_ns = int(self._values['trajectory.setpoint_interval'] * 1e9)
         if when_due and now - self._setpoint_planned_ns < interval_ns:
@@ -211,7 +225,7 @@ class TrajectoryNode(SuiteNode):
     def _service(self, action: Callable[[int], None], done: str
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-            self._plan_pending_setpoint()
+            self._plan_pending_setpoint(when_due=False)
             self._resync_if_settled()
             try:
                 action(self._command_index())
@@ -239,7 +253,7 @@ class TrajectoryNode(SuiteNode):
         """Check the header (unless checked on arrival), re-synchronise if idle and off, then
         run the planner command. A waiting setpoint is planned first: motion commands keep
         their order (speed changes apply to whatever moves, so they do not wait for it)."""
-        self._plan_pending_setpoint()
+        self._plan_pending_setpoint(when_due=False)
 
         def checked() -> None:
             if header is not None:
@@ -247,8 +261,9 @@ class TrajectoryNode(SuiteNode):
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
-            action(self._command_index())
+            action(self._command_index(from_rest=starting))
             self._check_start = starting
+            self._start_chunks = 1 if starting else 0
         self._act(what, checked)
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
@@ -293,16 +308,19 @@ class TrajectoryNode(SuiteNode):
 
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
-        self._plan_pending_setpoint(when_due=True)
+        self._plan_pending_setpoint(poll=True)
         self._fill()
 
     def _fill(self) -> None:
         """Publish chunks until the reference reaches now + lead_time + stall_margin.
 
-        A chunk holds at least chunk_duration of samples; when more is due at once (a motion's
-        start, a re-plan, after a stall) one chunk covers all of it: every receiver then takes
-        one message instead of a burst, which a busy single-threaded executor (the driver's)
-        would drain one per wake-up, hundreds of milliseconds late.
+        A chunk holds at least chunk_duration of samples; when more is due at once (a re-plan,
+        after a stall) one chunk covers all of it: every receiver then takes one message
+        instead of a burst, which a busy single-threaded executor (the driver's) would drain
+        one per wake-up, hundreds of milliseconds late. A motion from rest, whose first sample
+        is only the start lead ahead, starts with one chunk_duration and doubles from chunk to
+        chunk up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per
+        sample in Python), so every chunk reaches the driver before the previous one runs out.
         """
         samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
         now = self._now_ns()
@@ -311,7 +329,11 @@ class TrajectoryNode(SuiteNode):
                              + self._values['trajectory.stall_margin']) * 1e9)
         while self._planner.next_index * self._period_ns <= horizon:
             due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
-            chunk = self._planner.sample(max(samples, int(due)))
+            count = max(samples, int(due))
+            if self._start_chunks:
+                count = min(count, samples << (self._start_chunks - 1))
+                self._start_chunks = self._start_chunks + 1 if count < due else 0
+            chunk = self._planner.sample(count)
             if chunk is None:
                 break
             if self._check_start:
@@ -325,17 +347,17 @@ class TrajectoryNode(SuiteNode):
         """Shift a motion from rest whose first sample would reach downstream too late.
 
         Downstream refuses samples in the past (the guard halts on a stale chunk). A motion that
-        starts at rest can start later as a whole, so when planning took part of the replan
-        delay, the motion is delayed until its first sample is a whole replan delay ahead of
-        the clock at publication: the three hops to the driver always get that time.
+        starts at rest can start later as a whole, so when planning took part of the start
+        lead, the motion is delayed until its first sample is a whole start lead ahead of the
+        clock at publication: the three hops to the driver always get that time.
         """
         self._check_start = False
-        earliest = self._clock_ns() + int(self._values['trajectory.replan_delay'] * 1e9)
+        earliest = self._clock_ns() + int(self._start_lead() * 1e9)
         late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
         if late > 0:
             self._delay_ns = late
             if late > self._values['trajectory.chunk_duration'] * 1e9:    # more than a chunk: log it
-                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the replan delay: '
+                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
                                        'motion start delayed by as much')
 
     def _report(self, force: bool = False) -> None:

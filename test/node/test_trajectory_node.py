@@ -202,15 +202,19 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     p, v, a = assert_motion_ok(stream)
     assert np.allclose(p[0], 0.0) and not np.any(v[0])
     assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
-    # Chunks are contiguous and stamped on the sample grid. The first covers everything due at
-    # the start (up to the lead and the stall margin) in one message; the others hold the
-    # configured size (a stall of the node can make one longer), the last what is left.
+    # Chunks are contiguous and stamped on the sample grid. A motion from rest starts with one
+    # chunk_duration and doubles from chunk to chunk until the reference reaches the horizon
+    # (lead + stall margin), the last of these capped by it; the others hold the configured
+    # size (a stall of the node can make one longer), the last what is left.
     for before, after in zip(stream.chunks, stream.chunks[1:]):
         assert after.stamp_ns == before.end_ns + PERIOD_NS
     size = int(round(VALUES['trajectory.chunk_duration'] / PERIOD))
     horizon = int(round((VALUES['trajectory.lead_time'] + VALUES['trajectory.stall_margin']) / PERIOD)) + 1
-    assert size < len(stream.chunks[0]) <= horizon
-    middle = [len(chunk) for chunk in stream.chunks[1:-1]]
+    sizes = [len(chunk) for chunk in stream.chunks]
+    doubled = next(k for k, n in enumerate(sizes) if n != size << k)
+    assert doubled >= 2 and sizes[doubled] <= size << doubled, sizes
+    assert sum(sizes[:doubled + 1]) <= horizon + size, sizes
+    middle = sizes[doubled + 1:-1]
     assert all(size <= n <= horizon for n in middle) and middle.count(size) >= 0.8 * len(middle)
     rig.wait_status('idle again', since=rig.matched, state='idle')
     # The stream stops after the sample at rest: a full status period later, nothing new came.
@@ -220,7 +224,10 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     assert len(rig.reference.messages) == count
 
 
-def test_a_new_setpoint_replans_without_a_jump(rig: Rig) -> None:
+def test_a_new_setpoint_replans_without_a_jump(launcher: Launcher, ros_client: RosClient) -> None:
+    # At half speed: a motion from rest starts at once, the second setpoint takes effect
+    # setpoint_interval + replan_delay after the first (0.3 s), while the first still moves.
+    rig = start_rig(launcher, ros_client, '-p', 'trajectory.feed_override:=0.5')
     first, second = np.array([-0.14, -0.14, -0.12]), np.array([0.05, 0.02, 0.05])
     rig.send_setpoint(first)
     rig.reference.wait_for(lambda ms: len(ms) >= 3, TIMEOUT, 'some of the first motion')
@@ -244,7 +251,10 @@ def test_path_runs_through_its_vertices(rig: Rig) -> None:
         assert np.linalg.norm(p - vertex, axis=1).min() <= 2.0 * tolerance
 
 
-def test_hold_resume_and_stop(rig: Rig) -> None:
+def test_hold_resume_and_stop(launcher: Launcher, ros_client: RosClient) -> None:
+    # At a quarter of the speed: hold and stop take effect replan_delay after the call (and the
+    # call may come late on a loaded machine), while a motion from rest starts at once.
+    rig = start_rig(launcher, ros_client, '-p', 'trajectory.feed_override:=0.25')
     target = np.array([-0.13, 0.08, -0.1])
     response = rig.trigger('hold')
     assert not response.success and 'not moving' in response.message
