@@ -185,6 +185,10 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
                   minimum=0.001, maximum=1.0),
     ParameterSpec('trajectory.jog_timeout', Kind.DOUBLE, 'Deadman of the jog input: no jog '
                   'message for this long -> jerk-limited stop', 's', minimum=0.01, maximum=1.0),
+    ParameterSpec('trajectory.jog_lead', Kind.DOUBLE, 'How far ahead of the clock a jog stream '
+                  'is published: a new jog command (and the deadman stop) acts after at most '
+                  'this long; a stall of the node longer than this starves the driver', 's',
+                  minimum=0.02, maximum=1.0),
     ParameterSpec('trajectory.jog_speed', Kind.DOUBLE, 'Largest jog speed per Cartesian axis '
                   '(a jog command is clipped to it)', 'm/s', minimum=0.0, maximum=1.0,
                   above=True),

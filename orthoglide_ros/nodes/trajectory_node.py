@@ -1,10 +1,12 @@
-"""trajectory_node (node ``trajectory``): setpoints and paths in, cartesian_reference out.
+"""trajectory_node (node ``trajectory``): setpoints, paths and jog in, cartesian_reference out.
 
 A thin shell around :class:`orthoglide_ros.motion.planner.Planner`: it turns messages into planner
-commands at the sample index ``now + replan_delay``, publishes the planner's chunks until the
-reference is ``lead_time + stall_margin`` ahead of the clock, and reports the planner's state.
-The timer only decides how far ahead to fill; every sample comes from the planner at its exact
-time on the grid n * sample_period.
+commands at the sample index ``now + replan_delay`` (``now + start_lead`` from rest), publishes
+the planner's chunks until the reference is ``lead_time + stall_margin`` ahead of the clock, and
+reports the planner's state. A jog (:class:`orthoglide_ros.motion.jog.Jog`) takes the planner's
+place while it runs, published only ``jog_lead`` ahead so that a new jog command acts soon.
+The timer only decides how far ahead to fill; every sample comes from the planner or the jog at
+its exact time on the grid n * sample_period.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from dataclasses import replace
 from typing import Any, Callable
 
 import numpy as np
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
@@ -26,6 +28,7 @@ from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningEr
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.motion.jog import Jog, jog_limits
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
@@ -34,8 +37,8 @@ from orthoglide_ros.nodes.common import (
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, time_to_ns
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
-_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
-           'fault': Level.ERROR}
+_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging': Level.OK,
+           'refused': Level.WARN, 'fault': Level.ERROR}
 
 
 def _point_text(point: FloatArray | None) -> str:
@@ -70,17 +73,24 @@ class TrajectoryNode(SuiteNode):
         self._resyncs = 0
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
+        self._jog: Jog | None = None            # the jog stream while one runs
+        self._jog_velocity = np.zeros(3)         # m/s, the latest jog command (0: stopping)
+        self._jog_heard_ns = 0                   # clock of the latest accepted jog message
         self._status = StatusReporter(self, 'trajectory_status')
         self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
                                                 COMMAND_QOS)
         self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS,
                                              on_arrival=self._plan_pending_setpoint)
+        self._jogs = PolledSubscription(self, TwistStamped, 'jog', INPUT_QOS,
+                                        on_arrival=self._take_jogs)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
+        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding',
+                                                             stops_jog=True))
         self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
-        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
+        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping',
+                                                             stops_jog=True))
         self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
@@ -149,6 +159,62 @@ class TrajectoryNode(SuiteNode):
             target = np.array([msg.point.x, msg.point.y, msg.point.z])
             self._command('setpoint', None, lambda at: self._planner.move_to(target, at))
 
+    def _take_jogs(self, poll: bool = False) -> None:
+        """Drain the jog queue (each tick; the first message after a tick wakes the node): the
+        latest valid command wins, a bad one is refused by itself."""
+        latest = None
+        for msg in self._jogs.poll() if poll else self._jogs.take():
+            try:
+                latest = self._check_jog(msg)
+            except MessageError as error:
+                self._refuse(f'jog: {error}')
+        if latest is not None:
+            velocity = latest
+            self._act('jog', lambda: self._jog_command(velocity))
+
+    def _check_jog(self, msg: TwistStamped) -> FloatArray:
+        """The linear velocity (m/s) of a jog message whose frame, stamp and numbers are good."""
+        self._check_header(msg.header)
+        linear, angular = msg.twist.linear, msg.twist.angular
+        velocity = np.array([linear.x, linear.y, linear.z])
+        turn = np.array([angular.x, angular.y, angular.z])
+        if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(turn))):
+            raise MessageError('the twist is NaN or Inf')
+        if np.any(turn):
+            raise MessageError(f'the angular velocity must be zero (the tool only translates), '
+                               f'got {_point_text(turn)} rad/s')
+        return velocity
+
+    def _jog_command(self, velocity: FloatArray) -> None:
+        """Follow a jog command: start a jog from rest, or change the running one's velocity."""
+        self._jog_heard_ns = self._clock_ns()
+        if self._jog is None:
+            if not np.any(velocity):
+                return                                   # a release while at rest
+            if self._planner.state != 'idle':
+                raise PlanningError('busy with a motion (stop it first)')
+            if self._guard_halted:
+                raise PlanningError('the guard has halted (reset it first)')
+            if self._planner.position is None:
+                raise PlanningError('no measured state yet (waiting for joint_states)')
+            if self._planner.speed_factor <= 0.0:
+                raise PlanningError('the speed factor (feed override x speed scale) is 0')
+            self._delay_ns = 0
+            jog = Jog(self._machine, jog_limits(self._machine, self._values['trajectory.jog_speed']),
+                      self._planner.position, self._command_index(from_rest=True), self._period_ns)
+            if not np.any(jog.blocked(velocity)):
+                return                                   # into the face it rests against
+            self._jog, self._check_start, self._start_chunks = jog, True, 1
+        self._jog_velocity = velocity
+
+    def _jog_deadman(self) -> None:
+        """No jog message for jog_timeout while jogging: stop (jerk-limited)."""
+        timeout = self._values['trajectory.jog_timeout']
+        if (self._jog is not None and np.any(self._jog_velocity)
+                and self._clock_ns() - self._jog_heard_ns > timeout * 1e9):
+            self._jog_velocity = np.zeros(3)
+            self.get_logger().warning(f'jog: no jog message for {timeout:g} s (deadman): stopping')
+
     def _on_path(self, msg: Path) -> None:
         def follow(at: int) -> None:
             for index, pose in enumerate(msg.poses):
@@ -178,6 +244,9 @@ class TrajectoryNode(SuiteNode):
         leave chunks in flight that a just-reset guard could forward from the wrong place.
         """
         self._planner.set_speed_scale(0.0, self._command_index())
+        if self._jog is not None:
+            self._jog = None        # the guard stops the machine; its reset re-synchronises
+            self.get_logger().warning('guard halt (speed_scale 0): jog dropped')
         if not self._guard_halted:
             self._guard_halted = True
             if self._planner.state != 'idle':
@@ -222,9 +291,17 @@ class TrajectoryNode(SuiteNode):
                                     GuardLimits.from_parameters(self._machine, self._values),
                                     PlannerSettings.from_parameters(self._values))
 
-    def _service(self, action: Callable[[int], None], done: str
+    def _service(self, action: Callable[[int], None], done: str, stops_jog: bool = False
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
+        """A Trigger service running ``action`` at the command index; ``stops_jog``: while
+        jogging it stops the jog instead (jerk-limited)."""
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            if self._jog is not None:
+                if stops_jog:
+                    self._jog_velocity = np.zeros(3)
+                response.success = stops_jog
+                response.message = 'stopping the jog' if stops_jog else 'jogging'
+                return response
             self._plan_pending_setpoint(when_due=False)
             self._resync_if_settled()
             try:
@@ -258,6 +335,8 @@ class TrajectoryNode(SuiteNode):
         def checked() -> None:
             if header is not None:
                 self._check_header(header)
+            if self._jog is not None:
+                raise PlanningError('jogging (release the jog or call ~/stop first)')
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
@@ -285,7 +364,7 @@ class TrajectoryNode(SuiteNode):
         held motion is dropped then.
         """
         rest = self._planner.rest_position
-        if self._measured is None or rest is None:
+        if self._measured is None or rest is None or self._jog is not None:
             return
         settled_ns = (self._planner.next_index * self._period_ns
                       + int(self._values['trajectory.lead_time'] * 1e9))
@@ -309,6 +388,8 @@ class TrajectoryNode(SuiteNode):
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
         self._plan_pending_setpoint(poll=True)
+        self._take_jogs(poll=True)
+        self._jog_deadman()
         self._fill()
 
     def _fill(self) -> None:
@@ -322,18 +403,25 @@ class TrajectoryNode(SuiteNode):
         chunk up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per
         sample in Python), so every chunk reaches the driver before the previous one runs out.
         """
-        samples = max(1, int(round(self._values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
+        values = self._values
+        samples = max(1, int(round(values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
         now = self._now_ns()
-        self._planner.advance(now // self._period_ns)
-        horizon = now + int((self._values['trajectory.lead_time']
-                             + self._values['trajectory.stall_margin']) * 1e9)
-        while self._planner.next_index * self._period_ns <= horizon:
-            due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
+        source: Planner | Jog
+        if self._jog is not None:
+            source = self._jog
+            self._jog.command(self._jog_velocity * self._planner.speed_factor)
+            horizon = now + int(values['trajectory.jog_lead'] * 1e9)
+        else:
+            source = self._planner
+            self._planner.advance(now // self._period_ns)
+            horizon = now + int((values['trajectory.lead_time'] + values['trajectory.stall_margin']) * 1e9)
+        while source.next_index * self._period_ns <= horizon:
+            due = (horizon - source.next_index * self._period_ns) // self._period_ns + 1
             count = max(samples, int(due))
             if self._start_chunks:
                 count = min(count, samples << (self._start_chunks - 1))
                 self._start_chunks = self._start_chunks + 1 if count < due else 0
-            chunk = self._planner.sample(count)
+            chunk = source.sample(count)
             if chunk is None:
                 break
             if self._check_start:
@@ -341,6 +429,10 @@ class TrajectoryNode(SuiteNode):
             if self._delay_ns:
                 chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
             self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+        jog = self._jog
+        if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
+            self._planner.reset(jog.position)    # the jog is over once its last sample is due
+            self._jog = None
         self._report()
 
     def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
@@ -362,7 +454,8 @@ class TrajectoryNode(SuiteNode):
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
-        planner_state = 'fault' if planner.fault else planner.state
+        planner_state = 'jogging' if self._jog is not None else (
+            'fault' if planner.fault else planner.state)
         state = 'refused' if self._refused_now else planner_state
         # A refusal changes nothing: the planner's state after it is no news, so the refused
         # status stays the latest (status is keep-last 1) until a real change or the period.
@@ -374,7 +467,7 @@ class TrajectoryNode(SuiteNode):
         reason = planner.fault if state == 'fault' else self._refusal
         message = {'refused': reason, 'fault': reason,
                    'idle': 'waiting for joint_states' if not planner.ready else 'at rest',
-                   'moving': 'moving', 'holding': 'holding'}[state]
+                   'moving': 'moving', 'holding': 'holding', 'jogging': 'jogging'}[state]
         self._status.publish(_LEVELS[state], message, {
             'state': state,
             'target': _point_text(planner.target),
@@ -382,6 +475,7 @@ class TrajectoryNode(SuiteNode):
             'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
             'speed_factor': planner.speed_factor,
             'resyncs': self._resyncs,
+            'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
         })
 

@@ -5,13 +5,14 @@ and reads the reference stream the way a receiver does (docs/interfaces.md).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -400,3 +401,125 @@ def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher)
     lines = [line for line in process.output().splitlines() if line.strip()]
     assert lines[-1].startswith('trajectory_node: trajectory.lead_time')
     assert 'Traceback' not in process.output()
+
+
+# --- jog (docs/interfaces.md) -------------------------------------------------------------------
+JOG_SPEED = VALUES['trajectory.jog_speed']
+JOG_RATE = 50.0      # Hz, as a pendant or the operator panel sends
+
+
+def jog_message(velocity: Any, frame: str = FRAME, angular: Any = (0.0, 0.0, 0.0)) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header.frame_id = frame
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(x) for x in velocity)
+    msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = (float(x) for x in angular)
+    return msg
+
+
+def jog_for(rig: Rig, jog: Any, velocity: Any, duration: float) -> None:
+    """Hold the jog button: ``velocity`` at JOG_RATE for ``duration`` s, then let go (no
+    release message: the deadman stops it)."""
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        jog.publish(jog_message(velocity))
+        time.sleep(1.0 / JOG_RATE)
+
+
+def jog_rig(launcher: Launcher, client: RosClient, start: np.ndarray = np.zeros(3)) -> tuple[Rig, Any]:
+    rig = start_rig(launcher, client, joints=False)
+    rig.publish_joints(start)
+    rig.wait_measured(start)
+    jog = client.publisher(TwistStamped, 'jog', INPUT_QOS)
+    client.wait_for_subscribers(jog, timeout=TIMEOUT)
+    return rig, jog
+
+
+def assert_jog_stream_ok(stream: ReferenceStream) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous (ReferenceStream), within the actuator limits on every sample, inside the
+    cube, from rest to rest; returns positions and velocities."""
+    _, p, v, a = stream.arrays()
+    ratios = actuator_ratios(MACHINE, p, v, a, PERIOD)
+    assert ratios[0] <= 1.0 and ratios[1] <= 1.0, ratios
+    assert ratios[2] <= 1.0 + VALUES['trajectory.jerk_tolerance'], ratios
+    cube = MACHINE.workspace
+    assert np.all(p >= cube.cube_min) and np.all(p <= cube.cube_max), 'the jog left the cube'
+    assert not np.any(v[0]) and not np.any(v[-1]) and not np.any(a[-1])
+    return p, v
+
+
+def test_jog_moves_at_the_wanted_velocity_and_the_deadman_stops_it(
+        launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    velocity = np.array([0.6, -0.4, 0.2]) * JOG_SPEED
+    since = rig.mark()
+    jog_for(rig, jog, velocity, 0.6)
+    rig.wait_status('jogging', since=since, state='jogging')
+    stream = rig.wait_at_rest()
+    p, v = assert_jog_stream_ok(stream)
+    assert np.any(np.all(np.isclose(v, velocity), axis=1)), 'never at the wanted velocity'
+    # Straight along the velocity (every axis ramps on its own, so only nearly).
+    direction = velocity / np.linalg.norm(velocity)
+    offsets = p - np.outer(p @ direction, direction)
+    assert np.max(np.linalg.norm(offsets, axis=1)) < 1e-3
+    rig.wait_status('idle after the deadman stop', since=rig.matched, state='idle')
+    assert 'deadman' in rig.process.output()
+    # The jog ended where the reference rests; a setpoint starts from there.
+    rig.reference.clear()
+    target = p[-1] + np.array([0.0, 0.0, 0.01])
+    rig.publish_joints(p[-1])
+    rig.wait_measured(p[-1])
+    rig.send_setpoint(target)
+    assert np.allclose(rig.wait_at_rest_at(target).arrays()[1][0], p[-1], atol=1e-9)
+
+
+@pytest.mark.parametrize('axis, sign', [(0, 1.0), (2, -1.0)])
+def test_jog_stops_at_the_face_of_the_cube_and_never_crosses_it(
+        launcher: Launcher, ros_client: RosClient, axis: int, sign: float) -> None:
+    cube = MACHINE.workspace
+    face = cube.cube_max if sign > 0 else cube.cube_min
+    start = np.zeros(3)
+    start[axis] = face - sign * 0.004            # 4 mm from the face
+    rig, jog = jog_rig(launcher, ros_client, start)
+    velocity = np.zeros(3)
+    velocity[axis] = sign * JOG_SPEED
+    velocity[(axis + 1) % 3] = 0.5 * JOG_SPEED   # and along the face
+    jog_for(rig, jog, velocity, 0.4)             # 20 mm of jog into the face
+    p, v = assert_jog_stream_ok(rig.wait_at_rest())
+    assert np.all(sign * (face - p[:, axis]) > 0.0), 'crossed the face'
+    assert abs(p[-1, axis] - face) < 1e-4, 'did not reach the face'
+    assert abs(p[-1, (axis + 1) % 3] - start[(axis + 1) % 3]) > 5e-3, 'did not slide along it'
+
+
+def test_bad_jog_commands_are_refused_and_nothing_moves(launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    for msg, reason in [(jog_message([0.01, 0.0, 0.0], frame='map'), 'frame_id must be'),
+                        (jog_message([0.01, 0.0, 0.0], angular=[0.0, 0.0, 0.1]), 'angular velocity'),
+                        (jog_message([float('nan'), 0.0, 0.0]), 'NaN or Inf')]:
+        since = rig.mark()
+        jog.publish(msg)
+        values = rig.wait_status(f'a refusal with {reason!r}', since=since, reason=reason)
+        assert values['reason'].startswith('jog: ')
+    assert not rig.reference.messages, 'a refused jog moved the machine'
+    assert rig.process.alive()
+
+
+def test_jog_and_setpoints_exclude_each_other(launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    target = np.array([-0.1, -0.1, -0.1])
+    rig.send_setpoint(target)
+    rig.wait_status('moving', state='moving')
+    since = rig.mark()
+    jog.publish(jog_message([0.01, 0.0, 0.0]))
+    rig.wait_status('the jog refused', since=since, reason='jog: busy with a motion')
+    rig.wait_at_rest_at(target)
+    rig.wait_status('idle', since=rig.matched, state='idle')
+    rig.publish_joints(target)
+    rig.wait_measured(target)
+    since = rig.mark()
+    jog.publish(jog_message([0.01, 0.0, 0.0]))
+    rig.wait_status('jogging', since=since, state='jogging')
+    rig.send_setpoint(np.zeros(3))
+    rig.wait_status('the setpoint refused', since=since, reason='setpoint: jogging')
+    assert rig.trigger('stop').success      # stops the jog at once (no deadman needed)
+    rig.wait_status('idle after the stop', since=rig.matched, state='idle')
+    assert 'deadman' not in rig.process.output()
