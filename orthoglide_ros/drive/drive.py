@@ -11,9 +11,11 @@ reference from the current state, runs the servo step and then checks the limits
   watchdog ends the motion with a quick stop and a fault.
 - homing: one axis after the other runs to its home switch at the homing speed, latches its
   encoder reference on the switch edge, and returns to rho = L (the isotropic point).
-- quick stop / fault reaction: every axis ramps down at the quick-stop deceleration, all
-  together (so that the tool leaves its path as little as possible); an axis heading for a soft
-  limit ramps so that it stops at it.
+- quick stop / fault reaction: every axis brakes at most at the quick-stop deceleration, all
+  together (so that the tool leaves its path as little as possible), jerk-limited at the
+  actuator jerk (a Ruckig braking from the reference's state, so the servo follows without a
+  hammer blow); an axis whose jerk-limited braking would pass a soft limit ramps at a constant
+  deceleration instead so that it stops exactly at it.
 
 Soft limits (homed only) are enforced on the reference by a governor: a reference whose
 stopping point at the quick-stop deceleration lies past a soft limit, moving outward, is not
@@ -29,7 +31,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
+from ruckig import (ControlInterface, InputParameter, OutputParameter, Result, Ruckig,
+                    Synchronization, Trajectory)
 
 from orthoglide_ros.drive.servo import AxisParameters, InjectedFaults, ServoAxes, ServoSample
 from orthoglide_ros.core.chunk import TrajectoryChunk
@@ -43,6 +46,11 @@ AT_REST = 1e-9
 # Larger than any stall of a process on a loaded 2-core machine (1.2 s seen at load 17), so that
 # a late wake-up is simulated step by step rather than taken for a jump.
 MAX_CATCH_UP_NS = 5_000_000_000
+# The jerk-limited quick stop brakes at this share of driver.quick_stop_deceleration, so that
+# the deceleration measured on joint_states stays within the parameter: the simulated servo
+# overshoots its reference's acceleration by ~1 %, and a velocity difference of joint_states
+# over 2 ms reads up to 1 m/s^2 more (encoder steps of 1 um per 1 ms servo period).
+QUICK_STOP_SHARE = 0.9
 
 class DriveRefusal(OrthoglideError):
     """A request or command the drive does not accept in its state; the message says why."""
@@ -175,9 +183,14 @@ def hermite(t0_ns: int, left: Reference, t1_ns: int, right: Reference, t_ns: int
 
 
 class CommandBuffer:
-    """Future command samples (absolute times in ns) and the last sample consumed."""
+    """Future command samples (absolute times in ns) and the last sample consumed.
 
-    def __init__(self) -> None:
+    ``jerk`` (m/s^3 per axis) is how fast the acceleration of the last sample is taken away
+    when the samples run out mid-motion.
+    """
+
+    def __init__(self, jerk: FloatArray) -> None:
+        self._jerk = np.asarray(jerk, dtype=np.float64)
         self.reset(0, Reference.rest(np.zeros(3)))
 
     def reset(self, time_ns: int, hold: Reference) -> None:
@@ -218,7 +231,9 @@ class CommandBuffer:
 
         Between samples: Hermite from the latest sample at or before ``time_ns`` (or from the
         current reference) to the first one after. Past the end: hold the last sample if it is
-        at rest, else run on at its velocity. Consumed samples are dropped.
+        at rest, else take its acceleration away at the jerk limit and run on at the velocity
+        reached (a step of the acceleration would jolt the servo, and the watchdog's stop
+        that follows starts from there). Consumed samples are dropped.
         """
         index = int(np.searchsorted(self._times, time_ns, side='left'))
         if index > 0:
@@ -239,16 +254,57 @@ class CommandBuffer:
         if self.last.at_rest:
             return Reference.rest(self.last.position), True
         elapsed = (time_ns - self.last_time_ns) * 1e-9
-        return Reference(self.last.position + self.last.velocity * elapsed, self.last.velocity,
-                         np.zeros(3)), False
+        last = self.last
+        sign = np.sign(last.acceleration)
+        ramp = np.minimum(elapsed, np.abs(last.acceleration) / self._jerk)   # s, per axis
+        velocity = last.velocity + last.acceleration * ramp - sign * self._jerk * ramp ** 2 / 2
+        position = (last.position + last.velocity * ramp + last.acceleration * ramp ** 2 / 2
+                    - sign * self._jerk * ramp ** 3 / 6 + velocity * (elapsed - ramp))
+        acceleration = np.where(ramp < elapsed, 0.0, last.acceleration - sign * self._jerk * ramp)
+        return Reference(position, velocity, acceleration), False
+
+
+def jerk_limited_stop(start: Reference, deceleration: float, jerk: FloatArray
+                      ) -> Trajectory | None:
+    """The time-optimal braking of the three axes from ``start`` to rest, all together
+    (Ruckig's velocity interface, time-synchronised), at most ``deceleration`` (m/s^2) and
+    ``jerk`` (m/s^3, per axis); None if Ruckig finds none."""
+    parameters = InputParameter(3)
+    parameters.control_interface = ControlInterface.Velocity
+    parameters.synchronization = Synchronization.Time
+    parameters.current_position = [float(x) for x in start.position]
+    parameters.current_velocity = [float(x) for x in start.velocity]
+    parameters.current_acceleration = [float(x) for x in np.clip(start.acceleration, -deceleration,
+                                                                  deceleration)]
+    parameters.target_velocity = [0.0] * 3
+    parameters.target_acceleration = [0.0] * 3
+    parameters.max_velocity = [float(np.max(np.abs(start.velocity))) + 1.0] * 3
+    parameters.max_acceleration = [deceleration] * 3
+    parameters.max_jerk = [float(x) for x in jerk]
+    trajectory = Trajectory(3)
+    if Ruckig(3).calculate(parameters, trajectory) not in (Result.Working, Result.Finished):
+        return None
+    return trajectory
+
+
+def _stays_within(trajectory: Trajectory, low: FloatArray, high: FloatArray,
+                  step: float = 1e-4) -> bool:
+    """Is the trajectory within [low, high] per axis, evaluated every ``step`` s and at its
+    end? (Ruckig's position_extrema were seen wrong for time-synchronised velocity profiles.)"""
+    times = np.append(np.arange(0.0, trajectory.duration, step), trajectory.duration)
+    positions = np.array([trajectory.at_time(float(t))[0] for t in times])
+    return bool(np.all(positions >= low) and np.all(positions <= high))
 
 
 @dataclass(frozen=True)
 class StopRamp:
-    """A ramp to rest from (position, velocity) at ``start_ns``: constant deceleration per axis.
+    """A braking to rest from (position, velocity, acceleration) at ``start_ns``.
 
-    All axes stop together after the time the fastest needs at the quick-stop deceleration d;
-    an axis that would pass a soft limit on the way stops exactly at it instead (it needs at
+    With a jerk limit: the jerk-limited braking of :func:`jerk_limited_stop` (all axes stop
+    together, at most QUICK_STOP_SHARE of the quick-stop deceleration d), when it passes no
+    soft limit. Else a
+    constant deceleration per axis: all axes stop together after the time the fastest needs at
+    d; an axis that would pass a soft limit on the way stops exactly at it instead (it needs at
     most d when the ramp starts where the governor allowed the previous reference).
     """
 
@@ -256,13 +312,23 @@ class StopRamp:
     position: FloatArray
     velocity: FloatArray
     duration: FloatArray     # s, per axis
+    smooth: Trajectory | None = None    # the jerk-limited braking, if it is the one
 
     @classmethod
     def plan(cls, start_ns: int, start: Reference, deceleration: float,
              soft_min: FloatArray | None = None, soft_max: FloatArray | None = None,
-             limit_axis: int | None = None) -> 'StopRamp':
+             limit_axis: int | None = None, jerk: FloatArray | None = None) -> 'StopRamp':
         """Plan from ``start``; with soft limits, no axis passes one; ``limit_axis`` (the one
-        the governor caught) uses all its room, so that it stops exactly at its limit."""
+        the governor caught) uses all its room, so that it stops exactly at its limit; with
+        ``jerk`` (m/s^3 per axis) and no ``limit_axis``, jerk-limited when that passes no soft
+        limit."""
+        if jerk is not None and limit_axis is None:
+            smooth = jerk_limited_stop(start, QUICK_STOP_SHARE * deceleration, jerk)
+            if smooth is not None and (soft_min is None or soft_max is None or _stays_within(
+                    smooth, np.minimum(soft_min, start.position),
+                    np.maximum(soft_max, start.position))):
+                return cls(start_ns, start.position, start.velocity, np.full(3, smooth.duration),
+                           smooth)
         speed = np.abs(start.velocity)
         duration = np.full(3, float(np.max(speed)) / deceleration)
         if soft_min is not None and soft_max is not None:
@@ -278,6 +344,12 @@ class StopRamp:
 
     def at(self, time_ns: int) -> Reference:
         since_start = (time_ns - self.start_ns) * 1e-9
+        if self.smooth is not None:
+            if since_start >= self.smooth.duration:
+                end = self.smooth.at_time(self.smooth.duration)[0]
+                return Reference.rest(np.array(end))
+            p, v, a = self.smooth.at_time(max(since_start, 0.0))
+            return Reference(np.array(p), np.array(v), np.array(a))
         ramps = self.duration > 0.0
         deceleration = np.where(ramps, self.velocity / np.where(ramps, self.duration, 1.0), 0.0)
         elapsed = np.clip(since_start, 0.0, self.duration)
@@ -386,7 +458,7 @@ class Drive:
         self._next_ns: int | None = None
         self._time_ns = 0                   # time of the last simulated step
         self._step_index = 0
-        self._buffer = CommandBuffer()
+        self._buffer = CommandBuffer(config.max_jerk)
         self._reference = Reference.rest(axes.read_encoder())
         self._last_sample: ServoSample | None = None
         self._ramp: StopRamp | None = None
@@ -688,7 +760,7 @@ class Drive:
         start_ns = self._time_ns if start_ns is None else start_ns
         limits = (self.config.soft_min, self.config.soft_max) if self.homed else (None, None)
         self._ramp = StopRamp.plan(start_ns, start, self.config.quick_stop_deceleration, *limits,
-                                   limit_axis=limit_axis)
+                                   limit_axis=limit_axis, jerk=self.config.max_jerk)
         self._after_stop = after
         self._homing = None
         self._buffer.reset(start_ns, Reference.rest(start.position))

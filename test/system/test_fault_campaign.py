@@ -36,9 +36,10 @@ from support.ros import wait_until
 WORKSPACE = MACHINE.workspace
 FAR = np.array([WORKSPACE.cube_min * 0.8, WORKSPACE.cube_min * 0.8, WORKSPACE.cube_max * 0.8])
 # Measured motion is the servo following the command (plus 1 um encoder steps differentiated
-# over 10 ms): velocity within 5 % of the limit, acceleration within 30 % of what the stop
-# commands (the planner's limit, or the driver's quick stop when it is the driver that stops).
-VELOCITY_SLACK, ACCELERATION_SLACK = 1.05, 1.3
+# over 10 ms): velocity within 5 % of the limit, acceleration within what the stop commands
+# (the planner's limit, or the driver's quick-stop deceleration when it is the driver that
+# stops: its braking is jerk-limited, so the servo does not overshoot it).
+VELOCITY_SLACK = 1.05
 FLOOD_RATE, FLOOD_SECONDS = 10_000.0, 3.0
 MAX_RSS_GROWTH = 50 * 2 ** 20    # bytes
 
@@ -73,7 +74,7 @@ def assert_controlled_stop(running: RunningSuite, max_acceleration: np.ndarray) 
     assert np.all(positions >= SOFT_MIN) and np.all(positions <= SOFT_MAX)
     assert np.abs(velocities).max() > 0.05, 'the move was not under way'
     assert np.all(np.abs(velocities) <= V_MAX * VELOCITY_SLACK), np.abs(velocities).max(axis=0)
-    assert np.all(np.abs(accelerations) <= max_acceleration * ACCELERATION_SLACK), \
+    assert np.all(np.abs(accelerations) <= max_acceleration), \
         f'peak measured acceleration {np.abs(accelerations).max(axis=0)} m/s^2'
     return rest
 

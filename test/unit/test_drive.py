@@ -9,7 +9,8 @@ import pytest
 from orthoglide_ros.drive.servo import InjectedFaults
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.drive.drive import (
-    CommandBuffer, Drive, DriveConfig, DriveRefusal, DriveState, Reference, StopRamp, hermite,
+    QUICK_STOP_SHARE, CommandBuffer, Drive, DriveConfig, DriveRefusal, DriveState, Reference,
+    StopRamp, hermite,
 )
 from orthoglide_ros.core.errors import ConfigError
 from orthoglide_ros.core.machine import load_machine, load_parameters
@@ -121,8 +122,12 @@ def test_quick_stop_ramps_down_then_waits_for_enable() -> None:
         drive.advance(drive.time_ns + MS)
         if stopped_at is None and np.all(drive.reference.velocity == 0.0):
             stopped_at = drive.time_ns
-    # the fastest axis ramps at 25 m/s^2; the axes come to rest soon after their reference
-    assert (stopped_at - stop_requested_ns) * 1e-9 == pytest.approx(moving / 25.0, abs=1.5e-3)
+    # jerk-limited at the actuator jerk, braking at QUICK_STOP_SHARE x 25 m/s^2 at most: no
+    # longer than from the move's acceleration to that deceleration and down to rest
+    braking = QUICK_STOP_SHARE * 25.0
+    jerk = float(MACHINE.max_actuator_jerk[0])
+    longest = moving / braking + 2.0 * braking / jerk + 15.0 / jerk
+    assert moving / braking < (stopped_at - stop_requested_ns) * 1e-9 <= longest + 1e-3
     assert drive.state is DriveState.ENABLED
     assert np.all(np.abs(drive.axes.velocity) < 1e-3)
     with pytest.raises(DriveRefusal, match='not in operation'):
@@ -195,7 +200,7 @@ def test_hermite_reproduces_a_cubic() -> None:
 
 
 def test_a_chunk_replaces_buffered_samples_from_its_start() -> None:
-    buffer = CommandBuffer()
+    buffer = CommandBuffer(MACHINE.max_actuator_jerk)
     buffer.reset(0, Reference.rest(HOME))
     first = plan_move(HOME, HOME + 0.02, 10 * MS)
     buffer.submit(first, 0)
@@ -248,14 +253,67 @@ def test_a_lost_stream_stops_on_the_quick_stop_ramp_and_faults() -> None:
     assert drive.missing_steps == pytest.approx(50, abs=1)            # the watchdog's 50 ms
     stopping = [(t, r) for t, s, r in references if s is DriveState.QUICK_STOP]
     assert (stopping[0][0] - last_ns) == pytest.approx(51 * MS, abs=MS)
-    # The ramp: velocity falls linearly at 25 m/s^2 for the fastest axis.
-    speeds = np.array([np.abs(r.velocity).max() for _, r in stopping])
-    slopes = np.diff(speeds[speeds > 0.0]) / 1e-3
-    assert slopes == pytest.approx(-25.0, rel=1e-6)
+    # The braking: jerk-limited at the actuator jerk, at most QUICK_STOP_SHARE x 25 m/s^2.
+    accelerations = np.array([r.acceleration for _, r in stopping])
+    assert np.abs(accelerations).max() == pytest.approx(QUICK_STOP_SHARE * 25.0, rel=1e-6)
+    jerks = np.abs(np.diff(accelerations, axis=0)) / 1e-3
+    assert jerks.max() <= MACHINE.max_actuator_jerk.max() * (1.0 + 1e-6)
     with pytest.raises(DriveRefusal, match='reset'):
         drive.enable(True)
     assert drive.reset() == 'fault cleared: the drive is disabled'
     assert drive.enable(True) == 'operation enabled'
+
+
+def measured_deceleration(samples: list) -> float:
+    """The largest deceleration on published joint states (velocity difference over 2 ms,
+    along each axis's motion), m/s^2: as a client measures it on joint_states."""
+    v = velocities(samples)
+    dv = np.diff(v, axis=0) / 2e-3
+    return float(np.max(-dv * np.sign(v[:-1]), initial=0.0))
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_the_last_resort_stop_keeps_the_measured_deceleration_within_its_limit(seed: int) -> None:
+    # A stream lost at a random moment of a random move (the guard killed), and ~/quick_stop:
+    # jerk-limited, so the servo does not overshoot the quick-stop deceleration (it did by 30 %
+    # with the constant ramp: 31-35 m/s^2 against 25).
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        drive = operational(watchdog_timeout=0.02)
+        direction = rng.uniform(-1.0, 1.0, 3)
+        move = plan_move(HOME, HOME + direction / np.abs(direction).max() * 0.06,
+                         drive.time_ns + 20 * MS, velocity=float(rng.uniform(0.2, 1.2)),
+                         acceleration=17.0)
+        cut = move.times_ns < move.stamp_ns + int(rng.uniform(20, 100)) * MS
+        quick_stop = rng.uniform() < 0.3
+        if quick_stop:
+            drive.submit(move)
+            samples = run_for(drive, float(rng.uniform(0.02, 0.1)))
+            drive.quick_stop()
+        else:
+            drive.submit(TrajectoryChunk(move.stamp_ns, move.time_from_start[cut], move.positions[cut],
+                                         move.velocities[cut], move.accelerations[cut]))
+            samples = []
+        samples += run_for(drive, 0.4)
+        assert drive.state is (DriveState.ENABLED if quick_stop else DriveState.FAULT)
+        assert measured_deceleration(samples) <= drive.config.quick_stop_deceleration
+
+
+def test_near_a_soft_limit_the_stop_ramps_at_a_constant_deceleration_to_stop_at_it() -> None:
+    # 12 mm of room at 0.9 m/s: a constant 25 m/s^2 needs 16 mm, too much: it stops at the limit
+    # on the constant ramp; the jerk-limited braking (26 mm) would pass it.
+    start = Reference(np.array([0.394, 0.3, 0.3]), np.array([0.9, 0.2, 0.0]), np.zeros(3))
+    ramp = StopRamp.plan(0, start, 25.0, np.full(3, 0.07), np.full(3, 0.406),
+                         jerk=MACHINE.max_actuator_jerk)
+    assert ramp.smooth is None
+    assert ramp.at(1_000_000_000).position[0] == pytest.approx(0.406)
+    away = StopRamp.plan(0, replace_velocity(start, np.array([-0.9, 0.2, 0.0])), 25.0,
+                         np.full(3, 0.07), np.full(3, 0.406), jerk=MACHINE.max_actuator_jerk)
+    assert away.smooth is not None and np.all(away.at(1_000_000_000).velocity == 0.0)
+
+
+def replace_velocity(reference: Reference, velocity: np.ndarray) -> Reference:
+    return Reference(reference.position, velocity, reference.acceleration)
 
 
 def test_a_command_past_a_soft_limit_stops_at_the_limit_and_faults() -> None:
