@@ -1,5 +1,6 @@
-"""The whole suite as separate processes: latency from a setpoint to motion, per hop, late
-samples at the driver, CPU per node, unloaded and with a busy-loop process on one core.
+"""The whole suite as separate processes: reaction from a setpoint and from a jog to measured
+motion, latency per hop, late samples at the driver, CPU per node idle and moving, unloaded and
+with a busy-loop process on one core.
 
 The suite (orthoglide_ros.tools.suite: trajectory, kinematics, guard, driver and recorder, default
 config/orthoglide.yaml) runs on an isolated domain; this process is its only client and the one
@@ -10,8 +11,9 @@ machine moves nearly all the time. Per setpoint (publish time t0, system clock =
 
 - setpoint -> the first cartesian_reference / joint_reference / joint_command chunk received
   after t0 (the pipeline's transport and work), matched hop to hop by chunk stamp;
-- setpoint -> the first joint_command sample in motion (its planned time: t0 +
-  trajectory.replan_delay by design) and -> the first joint_states sample whose speed exceeds
+- setpoint -> the first joint_command sample in motion (its planned time: from rest, about
+  trajectory.start_lead after the first chunk is published) and -> the first joint_states
+  sample whose speed exceeds
   MOVING_SPEED (its stamp: the simulated actuator's first motion; its arrival).
 
 Per chunk, over every chunk of the window: kinematics hop (joint_reference arrival - the
@@ -20,6 +22,16 @@ the driver's margin (chunk stamp - joint_command arrival; negative = late) and t
 publication (joint_states arrival - stamp). Driver counters late_samples and missing_steps are
 the difference of driver_status between the window's ends; CPU per process from
 /proc/<pid>/stat (utime + stime) over the window.
+
+Jog: after the setpoints, JOGS jogs from rest, each a TwistStamped on `jog` at JOG_RATE for
+JOG_S towards the cube's centre, then a zero twist; reaction = first jog message -> first
+moving joint_states sample (received). Idle: IDLE_S homed and recording, nothing moving, CPU
+per node.
+
+This process is the outside client. It runs under SCHED_FIFO CLIENT_PRIORITY (below the motion
+chain) when it may: on this shared machine other engineers' tests keep both cores busy, and a
+normal-priority client then waits tens of milliseconds for the CPU, so its arrival times would
+measure the machine's load, not the pipeline.
 
 Baseline: bench_guard.round_trips through the bare rclpy relay (bench/relay.py), measured in the
 same run under the same load; ratios are latency p50 / relay round trip p50.
@@ -40,7 +52,7 @@ from typing import Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, TwistStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -49,10 +61,11 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from bench.bench_driver import _cpu_seconds
 from bench.bench_guard import RELAY, round_trips
 from bench.report import machine_line, table
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.kinematics import forward_kinematics
+from orthoglide_ros.core.machine import JOINT_NAMES, load_machine, load_parameters
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
-from orthoglide_ros.tools.process import ChildProcess
+from orthoglide_ros.tools.process import ChildProcess, set_realtime_priority
 from orthoglide_ros.tools.suite import SHUTDOWN_ORDER, Suite, SuiteClient, SuiteError, status_value
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
@@ -66,8 +79,13 @@ REST_SPEED = 1e-4            # m/s: the machine rests when every axis is slower 
 SETPOINT_TIMEOUT_S = 10.0    # a setpoint whose motion has not ended by then counts as lost
 TARGET_SPAN = 0.4            # targets in the middle 40 % of the cube side
 SEED = 20261213
+JOGS, QUICK_JOGS = 100, 20   # jogs per condition
+JOG_RATE, JOG_S = 50.0, 0.2  # Hz, s of each jog
+JOG_SPEED = 0.03             # m/s per axis, towards the centre
+IDLE_S, QUICK_IDLE_S = 30.0, 10.0
+CLIENT_PRIORITY = 5
 MACHINE = load_machine()
-REPLAN_DELAY_MS = load_parameters()['trajectory.replan_delay'] * 1e3
+START_LEAD_MS = load_parameters()['trajectory.start_lead'] * 1e3
 
 
 def _stamp_ns(header) -> int:
@@ -107,6 +125,12 @@ class Probe:
                       None)
         self.joint_command.append((arrival, stamp, moving))
 
+    def tool(self) -> np.ndarray:
+        """FK of the newest joint_states (m)."""
+        state = deserialize_message(self.joint_states[-1][1], JointState)
+        rho = np.array([state.position[list(state.name).index(n)] for n in JOINT_NAMES])
+        return forward_kinematics(rho, MACHINE.leg_length)
+
     def first_motion(self, start_ns: int) -> tuple[int, int] | None:
         """(arrival, stamp) of the first joint_states sample stamped at or after ``start_ns``
         (a motion's first sample, at rest) whose speed exceeds MOVING_SPEED; None if none."""
@@ -117,6 +141,46 @@ class Probe:
                     and max(map(abs, state.velocity), default=0.0) > MOVING_SPEED):
                 return arrival, _stamp_ns(state.header)
         return None
+
+
+class JogLoop:
+    """Jogs from rest towards the cube's centre, one after another, and times them."""
+
+    def __init__(self, client: SuiteClient) -> None:
+        self.client = client
+        self.publisher = client.node.create_publisher(TwistStamped, 'jog', INPUT_QOS)
+        wait_until(lambda: self.publisher.get_subscription_count() > 0, 30.0, 'the jog subscriber')
+
+    def _message(self, velocity: np.ndarray) -> TwistStamped:
+        message = TwistStamped()
+        message.header.frame_id = MACHINE.frame_id
+        message.twist.linear.x, message.twist.linear.y, message.twist.linear.z = (float(v) for v in velocity)
+        return message
+
+    def send(self, probe: Probe) -> tuple[int, bool]:
+        """One jog; (first publish time ns, whether the jog started and ended in time)."""
+        statuses = self.client.status['trajectory']
+        statuses.clear()
+        tool = probe.tool()
+        centre = np.full(3, 0.5 * (MACHINE.workspace.cube_min + MACHINE.workspace.cube_max))
+        offset = centre - tool
+        velocity = JOG_SPEED * np.where(np.abs(offset) > 1e-3, np.sign(offset), 1.0)
+        sent = time.time_ns()
+        end = time.monotonic() + JOG_S
+        while time.monotonic() < end:
+            self.publisher.publish(self._message(velocity))
+            time.sleep(1.0 / JOG_RATE)
+        self.publisher.publish(self._message(np.zeros(3)))
+
+        def over(messages: list[DiagnosticStatus]) -> bool:
+            states = [status_value(m, 'state') for m in messages]
+            return 'jogging' in states and states[-1] == 'idle'
+        try:
+            statuses.wait_for(over, SETPOINT_TIMEOUT_S, 'the jog')
+        except SuiteError:
+            return sent, False
+        time.sleep(0.1)          # the servo settles before the next one
+        return sent, True
 
 
 def _first_after(samples: list[tuple], time_ns: int) -> tuple | None:
@@ -146,6 +210,9 @@ class Window:
         'guard halts (reset by the benchmark)': 0, 'driver left operation (reset, re-homed)': 0})
     counters: dict[str, int] = field(default_factory=dict)
     cpu: dict[str, float] = field(default_factory=dict)                # % of one core
+    idle_cpu: dict[str, float] = field(default_factory=dict)           # % of one core, idle
+    jogs: int = 0
+    lost_jogs: int = 0
     wall_s: float = 0.0
     load_average: float = 0.0
 
@@ -252,13 +319,24 @@ def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
                 for arrival, raw in probe.joint_states[::50] if arrival > since_ns])
 
 
+def _cpu_shares(processes: dict[str, int], seconds: float) -> dict[str, float]:
+    """% of one core per process over the next ``seconds`` (utime + stime from /proc)."""
+    before = {name: _cpu_seconds(pid) for name, pid in processes.items()}
+    start = time.monotonic()
+    time.sleep(seconds)
+    wall = time.monotonic() - start
+    return {name: (_cpu_seconds(pid) - before[name]) / wall * 100 for name, pid in processes.items()}
+
+
 def measure(label: str, suite: Suite, client: SuiteClient, probe: Probe, loop: SetpointLoop,
-            floor_ms: np.ndarray, window_s: float, extra: dict[str, ChildProcess]) -> Window:
-    """Run the setpoint loop for ``window_s`` and collect everything for one condition."""
+            jog: JogLoop, floor_ms: np.ndarray, window_s: float, jogs: int, idle_s: float,
+            extra: dict[str, ChildProcess]) -> Window:
+    """Idle CPU, the setpoint loop for ``window_s``, then ``jogs`` jogs: one condition."""
     window = Window(label, floor_ms, load_average=os.getloadavg()[0])
     processes = {name: suite.processes[name].pid for name in SHUTDOWN_ORDER if name in suite.processes}
     processes['bench client (subscriber)'] = os.getpid()
     processes.update({name: child.pid for name, child in extra.items()})
+    window.idle_cpu = _cpu_shares(processes, idle_s)
     before = _counters(client)
     cpu_before = {name: _cpu_seconds(pid) for name, pid in processes.items()}
     start_ns, start = time.time_ns(), time.monotonic()
@@ -274,6 +352,15 @@ def measure(label: str, suite: Suite, client: SuiteClient, probe: Probe, loop: S
     window.wall_s = time.monotonic() - start
     window.cpu = {name: (_cpu_seconds(pid) - cpu_before[name]) / window.wall_s * 100
                   for name, pid in processes.items()}
+    for _ in range(jogs):
+        t0, completed = jog.send(probe)
+        window.jogs += 1
+        motion = probe.first_motion(t0) if completed else None
+        if motion is None:
+            window.lost_jogs += 1
+            recover(client, window)
+        else:
+            window.add('jog -> first moving joint_states sample (received)', [(motion[0] - t0) * 1e-6])
     after = _counters(client)
     window.counters = {key: after[key] - before[key] for key in after}
     _setpoint_latencies(probe, sent, window)
@@ -300,7 +387,16 @@ def _relay_floor() -> np.ndarray:
     return round_trips(*RELAY)
 
 
-def run(window_s: float) -> list[Window]:
+def _client_priority() -> str:
+    """SCHED_FIFO CLIENT_PRIORITY for this process, if permitted; what it runs under."""
+    try:
+        set_realtime_priority(CLIENT_PRIORITY)
+    except PermissionError:
+        return 'normal scheduling (no real-time privilege)'
+    return f'SCHED_FIFO {CLIENT_PRIORITY}'
+
+
+def run(window_s: float, jogs: int, idle_s: float) -> list[Window]:
     """Floors, then the suite unloaded, then with the busy loop; one suite for both windows."""
     log_dir = Path(tempfile.mkdtemp(prefix='bench_pipeline-'))
     floor_unloaded = _relay_floor()
@@ -321,14 +417,16 @@ def run(window_s: float) -> list[Window]:
         probe.attach(client)
         client.wait_for_nodes(suite.names(), 60.0, suite.dead)
         client.enable_and_home(120.0)
-        loop = SetpointLoop(client)
+        print(f'bench client: {_client_priority()}', file=sys.stderr)
+        loop, jog = SetpointLoop(client), JogLoop(client)
         for _ in range(WARM_UP_SETPOINTS):
             loop.send()
-        windows = [measure('unloaded', suite, client, probe, loop, floor_unloaded, window_s, {})]
+        windows = [measure('unloaded', suite, client, probe, loop, jog, floor_unloaded, window_s,
+                           jogs, idle_s, {})]
         load = _start_load(log_dir)
         try:
-            windows.append(measure('busy loop on one core', suite, client, probe, loop, floor_loaded,
-                                   window_s, {'busy loop': load}))
+            windows.append(measure('busy loop on one core', suite, client, probe, loop, jog,
+                                   floor_loaded, window_s, jogs, idle_s, {'busy loop': load}))
         finally:
             load.stop()
         if suite.dead():
@@ -371,6 +469,8 @@ def tables(windows: list[Window]) -> tuple[str, str, str]:
                     ['setpoints lost (no motion or no rest within '
                      f'{SETPOINT_TIMEOUT_S:g} s, or a stream missing)',
                      unloaded.lost_setpoints, loaded.lost_setpoints],
+                    ['jogs sent', unloaded.jogs, loaded.jogs],
+                    ['jogs lost (no motion or no end)', unloaded.lost_jogs, loaded.lost_jogs],
                     *[[f'driver {key}' if 'guard' not in key else key, unloaded.counters[key],
                        loaded.counters[key]] for key in unloaded.counters],
                     *[[key, unloaded.events[key], loaded.events[key]] for key in unloaded.events],
@@ -378,15 +478,20 @@ def tables(windows: list[Window]) -> tuple[str, str, str]:
                     ['1-min load average at start', unloaded.load_average, loaded.load_average]]
     counters = table(['over the window', unloaded.label, loaded.label], counter_rows)
     names = list(dict.fromkeys([*unloaded.cpu, *loaded.cpu]))
-    cpu = table(['process', f'CPU % of a core, {unloaded.label}', f'CPU %, {loaded.label}'],
-                [[name, unloaded.cpu.get(name, ''), loaded.cpu.get(name, '')] for name in names]
-                + [['all suite nodes', sum(v for k, v in unloaded.cpu.items() if k in SHUTDOWN_ORDER),
-                    sum(v for k, v in loaded.cpu.items() if k in SHUTDOWN_ORDER)]])
+
+    def suite_total(shares: dict[str, float]) -> float:
+        return sum(v for k, v in shares.items() if k in SHUTDOWN_ORDER)
+    cpu = table(['process', f'idle, {unloaded.label}', f'moving, {unloaded.label}',
+                 f'idle, {loaded.label}', f'moving, {loaded.label}'],
+                [[name, unloaded.idle_cpu.get(name, ''), unloaded.cpu.get(name, ''),
+                  loaded.idle_cpu.get(name, ''), loaded.cpu.get(name, '')] for name in names]
+                + [['all suite nodes', suite_total(unloaded.idle_cpu), suite_total(unloaded.cpu),
+                    suite_total(loaded.idle_cpu), suite_total(loaded.cpu)]])
     return latency, counters, cpu
 
 
-def main(window_s: float = WINDOW_S) -> str:
-    windows = run(window_s)
+def main(window_s: float = WINDOW_S, jogs: int = JOGS, idle_s: float = IDLE_S) -> str:
+    windows = run(window_s, jogs, idle_s)
     latency, counters, cpu = tables(windows)
     print(latency, counters, cpu, sep='\n\n', flush=True)
     return '\n\n'.join([
@@ -403,21 +508,25 @@ def main(window_s: float = WINDOW_S) -> str:
         'one hop costs at least about half of it. A setpoint that does not lead to motion and '
         'rest within the time-out is counted as lost; the benchmark then resets a halted guard '
         '(or resets and re-homes a driver out of operation), counts that, and carries on.',
-        'The setpoint rows measure from the setpoint\'s publication. The first moving sample is '
-        f'planned trajectory.replan_delay ({REPLAN_DELAY_MS:g} ms) after the command by design '
-        '(the lead that '
-        'absorbs stalls), so the actuator starts then; the "received" rows are the pipeline '
-        'itself. Hops are matched by chunk stamp over every chunk of the window; the driver '
-        'margin is how long before it is due a joint_command chunk arrives (below 0 = late).',
+        'The setpoint rows measure from the setpoint\'s publication; a motion from rest starts '
+        f'trajectory.start_lead ({START_LEAD_MS:g} ms) after its first chunk is published. The '
+        'reaction is "first moving joint_states sample (received)", by this client. Jog rows: '
+        f'{jogs} jogs from rest per condition ({JOG_RATE:g} Hz TwistStamped for {JOG_S:g} s, then '
+        'zero), from the first jog message. Hops are matched by chunk stamp over every chunk of '
+        'the window; the driver margin is how long before it is due a joint_command chunk '
+        'arrives (below 0 = late). The client ran under SCHED_FIFO '
+        f'{CLIENT_PRIORITY} (below the chain), see the module docstring.',
         latency,
         'Driver counters are the change of driver_status over the window (late_samples: '
         'samples that arrived after their time; missing_steps: servo steps without a sample '
         'mid-motion).', counters,
-        'CPU per process from /proc/<pid>/stat (utime + stime) over the window, in % of one '
-        'core (200 % = both cores).', cpu])
+        f'CPU per process from /proc/<pid>/stat (utime + stime), in % of one core (200 % = both '
+        f'cores): idle = {idle_s:g} s homed and recording, nothing moving; moving = over the '
+        'setpoint window.', cpu])
 
 
 if __name__ == '__main__':
     if '--busy-loop' in sys.argv:
         sys.exit(busy_loop())
-    print(main(QUICK_WINDOW_S if '--quick' in sys.argv else WINDOW_S))
+    quick = '--quick' in sys.argv
+    print(main(*((QUICK_WINDOW_S, QUICK_JOGS, QUICK_IDLE_S) if quick else (WINDOW_S, JOGS, IDLE_S))))

@@ -29,6 +29,7 @@ from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
 from orthoglide_ros.motion.jog import Jog, jog_limits
+from orthoglide_ros.motion.lead import ChainLatency
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
@@ -73,6 +74,7 @@ class TrajectoryNode(SuiteNode):
         self._resyncs = 0
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
+        self._latency = ChainLatency()           # chunk -> speed_scale round trips
         self._jog: Jog | None = None            # the jog stream while one runs
         self._jog_velocity = np.zeros(3)         # m/s, the latest jog command (0: stopping)
         self._jog_heard_ns = 0                   # clock of the latest accepted jog message
@@ -107,9 +109,20 @@ class TrajectoryNode(SuiteNode):
         return self._clock_ns() - self._delay_ns
 
     def _start_lead(self) -> float:
-        """s from a motion-from-rest's first chunk to its first sample (see __init__)."""
+        """s from a motion-from-rest's first chunk to its first sample (see __init__): at least
+        start_lead, more when the chain's round trips (motion/lead.py) call for it, at most
+        replan_delay."""
         values = self._values
-        return values['trajectory.start_lead'] if self._realtime else values['trajectory.replan_delay']
+        delay = values['trajectory.replan_delay']
+        if not self._realtime:
+            return delay
+        return self._latency.lead_ns(int(values['trajectory.start_lead'] * 1e9), int(delay * 1e9)) * 1e-9
+
+    def _jog_lead(self) -> float:
+        """s a jog stream is published ahead: jog_lead, or twice the start lead when the chain
+        is slower, at most lead_time."""
+        values = self._values
+        return min(max(values['trajectory.jog_lead'], 2.0 * self._start_lead()), values['trajectory.lead_time'])
 
     def _command_index(self, from_rest: bool = False) -> int:
         """The first sample a command may change: now + replan_delay, on the sample grid;
@@ -200,6 +213,7 @@ class TrajectoryNode(SuiteNode):
             if self._planner.speed_factor <= 0.0:
                 raise PlanningError('the speed factor (feed override x speed scale) is 0')
             self._delay_ns = 0
+            self._latency.forget_unanswered()
             jog = Jog(self._machine, jog_limits(self._machine, self._values['trajectory.jog_speed']),
                       self._planner.position, self._command_index(from_rest=True), self._period_ns)
             if not np.any(jog.blocked(velocity)):
@@ -227,6 +241,7 @@ class TrajectoryNode(SuiteNode):
         self._command('path', msg.header, follow)
 
     def _on_speed_scale(self, msg: Float64) -> None:
+        self._latency.answered(self._clock_ns())
         value = float(msg.data)
         if value == 0.0:
             action = self._on_guard_halt
@@ -244,6 +259,7 @@ class TrajectoryNode(SuiteNode):
         leave chunks in flight that a just-reset guard could forward from the wrong place.
         """
         self._planner.set_speed_scale(0.0, self._command_index())
+        self._latency.forget_unanswered()
         if self._jog is not None:
             self._jog = None        # the guard stops the machine; its reset re-synchronises
             self.get_logger().warning('guard halt (speed_scale 0): jog dropped')
@@ -258,6 +274,7 @@ class TrajectoryNode(SuiteNode):
         """The first positive speed_scale after 0: the guard was reset, which it allows only
         with the machine at rest where its stop left it; start from there."""
         self._guard_halted = False
+        self._latency.forget_unanswered()
         self._resync_if_settled(settled=True)
         self._planner.set_speed_scale(value, self._command_index())
 
@@ -340,6 +357,7 @@ class TrajectoryNode(SuiteNode):
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
+                self._latency.forget_unanswered()     # everything sent has been answered or lost
             action(self._command_index(from_rest=starting))
             self._check_start = starting
             self._start_chunks = 1 if starting else 0
@@ -410,7 +428,7 @@ class TrajectoryNode(SuiteNode):
         if self._jog is not None:
             source = self._jog
             self._jog.command(self._jog_velocity * self._planner.speed_factor)
-            horizon = now + int(values['trajectory.jog_lead'] * 1e9)
+            horizon = now + int(self._jog_lead() * 1e9)
         else:
             source = self._planner
             self._planner.advance(now // self._period_ns)
@@ -429,6 +447,7 @@ class TrajectoryNode(SuiteNode):
             if self._delay_ns:
                 chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
             self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+            self._latency.sent(self._clock_ns())
         jog = self._jog
         if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
             self._planner.reset(jog.position)    # the jog is over once its last sample is due
