@@ -53,6 +53,19 @@ def default_dds_profile_path() -> Path:
 
 
 DDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+_DDS_PROFILE_VARIABLES = (DDS_PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def ensure_dds_profile() -> None:
+    """Use the shipped Fast DDS profile (config/fastdds.xml: 3 s lease, UDP only) unless the
+    user set one of their own.
+
+    Called by every node executable before rclpy.init, so that a node started by hand or by a
+    launch file, not only by Suite, leaves its peers' graph 3 s after a SIGKILL instead of the
+    default 20 s: the driver refuses commands while a dead guard's publisher is still counted.
+    """
+    if not any(os.environ.get(name) for name in _DDS_PROFILE_VARIABLES):
+        os.environ[DDS_PROFILE_VARIABLE] = str(default_dds_profile_path())
 
 
 def ensure_ament_prefix_path() -> None:

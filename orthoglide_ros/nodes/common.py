@@ -28,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError, OrthoglideError
 from orthoglide_ros.core.machine import MachineDescription, load_parameters
-from orthoglide_ros.core.paths import ensure_ament_prefix_path
+from orthoglide_ros.core.paths import ensure_ament_prefix_path, ensure_dds_profile
 from orthoglide_ros.tools.process import set_realtime_priority
 
 RCLError = rclpy_implementation.RCLError
@@ -258,6 +258,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     A configuration error ends the process with exit code 2 and one line on stderr.
     """
     ensure_ament_prefix_path()
+    ensure_dds_profile()
     rclpy.init(args=args)
     node = None
     program = Path(sys.argv[0]).name

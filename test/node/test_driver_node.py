@@ -223,3 +223,23 @@ def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher)
     assert lines == ['driver_node: driver.quick_stop_deceleration: must be at least '
                      'limits.max_actuator_acceleration, or planned stops near a soft limit would '
                      'trip the limit governor']
+
+
+# Fast DDS's default participant lease (20 s, measured); config/fastdds.xml announces 3 s.
+DEFAULT_LEASE_S = 20.0
+
+
+def test_a_guard_restarted_by_hand_after_kill_9_leaves_one_publisher(launcher: Launcher,
+                                                                      ros_client: RosClient) -> None:
+    # Nodes started one by one, as the README shows (no Suite, no profile in the environment):
+    # every node executable uses the shipped profile, so the killed guard's joint_command
+    # publisher leaves the driver's graph on its 3 s lease, not the default 20 s.
+    driver = Driver(launcher, ros_client, 'driver.require_homing:=false')
+    assert driver.call('enable', True).success
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in launcher.lease.environment()
+    for attempt in range(2):
+        guard = launcher.start('guard_node', name=f'guard_{attempt}')
+        driver.wait_status(lambda v: v['publishers'] == '1', 'the guard as the one publisher')
+        guard.kill()
+        driver.wait_status(lambda v: v['publishers'] == '0', 'the killed guard gone',
+                           timeout=DEFAULT_LEASE_S - 8.0)
