@@ -62,7 +62,8 @@ from bench.bench_driver import _cpu_seconds
 from bench.bench_guard import RELAY, round_trips
 from bench.report import machine_line, table
 from orthoglide_ros.core.kinematics import forward_kinematics
-from orthoglide_ros.core.machine import JOINT_NAMES, load_machine, load_parameters
+from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.tools.process import ChildProcess, set_realtime_priority
@@ -85,7 +86,7 @@ JOG_SPEED = 0.03             # m/s per axis, towards the centre
 IDLE_S, QUICK_IDLE_S = 30.0, 10.0
 CLIENT_PRIORITY = 5
 MACHINE = load_machine()
-START_LEAD_MS = load_parameters()['trajectory.start_lead'] * 1e3
+START_LEAD_MS = load_settings().trajectory.start_lead * 1e3
 
 
 def _stamp_ns(header) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, TwistStamped
@@ -28,6 +28,7 @@ from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningEr
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
+from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.jog import Jog, jog_limits
 from orthoglide_ros.motion.lead import ChainLatency
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
@@ -42,6 +43,11 @@ _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging':
            'refused': Level.WARN, 'fault': Level.ERROR}
 
 
+def _without_feed_override(settings: Settings) -> Settings:
+    """``settings`` with the feed override left out of a comparison."""
+    return replace(settings, trajectory=replace(settings.trajectory, feed_override=0.0))
+
+
 def _point_text(point: FloatArray | None) -> str:
     return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
 
@@ -51,16 +57,18 @@ class TrajectoryNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('trajectory')
-        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
-                                                      on_change=self._on_parameter)
+        self._machine, self._settings = declare_machine(self, params.TRAJECTORY + params.GUARD,
+                                                        on_change=self._on_settings)
+        trajectory = self._settings.trajectory
         # A motion from rest starts start_lead after its first chunk: the time a short chunk
         # takes through the chain under SCHED_FIFO. Without real-time priority a hop can wait
         # 100-200 ms for the CPU (docs/architecture.md), so the start keeps the replan delay.
-        self._realtime = self.use_realtime_priority(self._values['trajectory.realtime_priority'])
-        settings = PlannerSettings.from_parameters(self._values)
-        self._planner = Planner(self._machine, GuardLimits.from_parameters(self._machine, self._values),
-                                settings)
-        self._period_ns = settings.period_ns
+        self._realtime = self.use_realtime_priority(trajectory.realtime_priority)
+        planner_settings = PlannerSettings.from_settings(trajectory)
+        self._planner = Planner(self._machine,
+                                GuardLimits.from_settings(self._machine, self._settings.guard),
+                                planner_settings)
+        self._period_ns = planner_settings.period_ns
         self._measured: FloatArray | None = None
         self._refusal = ''          # reason of the last refusal
         self._refused_now = False   # the next status says state=refused
@@ -93,11 +101,11 @@ class TrajectoryNode(SuiteNode):
         self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
         self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping',
                                                              stops_jog=True))
-        self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
+        self.create_timer(max(0.001, 0.5 * trajectory.chunk_duration), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
-            f'sampling every {settings.sample_period * 1e3:g} ms, '
-            f'{self._values["trajectory.lead_time"] * 1e3:g} ms ahead; waiting for joint_states')
+            f'sampling every {planner_settings.sample_period * 1e3:g} ms, '
+            f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for joint_states')
         self._report(force=True)
 
     # --- time ---------------------------------------------------------------------------------
@@ -112,23 +120,23 @@ class TrajectoryNode(SuiteNode):
         """s from a motion-from-rest's first chunk to its first sample (see __init__): at least
         start_lead, more when the chain's round trips (motion/lead.py) call for it, at most
         replan_delay."""
-        values = self._values
-        delay = values['trajectory.replan_delay']
+        trajectory = self._settings.trajectory
+        delay = trajectory.replan_delay
         if not self._realtime:
             return delay
-        return self._latency.lead_ns(int(values['trajectory.start_lead'] * 1e9), int(delay * 1e9)) * 1e-9
+        return self._latency.lead_ns(int(trajectory.start_lead * 1e9), int(delay * 1e9)) * 1e-9
 
     def _jog_lead(self) -> float:
         """s a jog stream is published ahead: jog_lead, or twice the start lead when the chain
         is slower, at most lead_time."""
-        values = self._values
-        return min(max(values['trajectory.jog_lead'], 2.0 * self._start_lead()), values['trajectory.lead_time'])
+        trajectory = self._settings.trajectory
+        return min(max(trajectory.jog_lead, 2.0 * self._start_lead()), trajectory.lead_time)
 
     def _command_index(self, from_rest: bool = False) -> int:
         """The first sample a command may change: now + replan_delay, on the sample grid;
         ``from_rest`` (idle: every sample sent is due, nothing buffered downstream to
         replace): now + start lead."""
-        delay = self._start_lead() if from_rest else self._values['trajectory.replan_delay']
+        delay = self._start_lead() if from_rest else self._settings.trajectory.replan_delay
         at_ns = self._now_ns() + int(delay * 1e9)
         return -(-at_ns // self._period_ns)
 
@@ -163,7 +171,7 @@ class TrajectoryNode(SuiteNode):
         setpoint_interval has passed since the last; ``poll``: from the tick)."""
         self._take_setpoints(poll)
         now = self._clock_ns()
-        interval_ns = int(self._values['trajectory.setpoint_interval'] * 1e9)
+        interval_ns = int(self._settings.trajectory.setpoint_interval * 1e9)
         if when_due and now - self._setpoint_planned_ns < interval_ns:
             return
         msg, self._pending_setpoint = self._pending_setpoint, None
@@ -214,7 +222,7 @@ class TrajectoryNode(SuiteNode):
                 raise PlanningError('the speed factor (feed override x speed scale) is 0')
             self._delay_ns = 0
             self._latency.forget_unanswered()
-            jog = Jog(self._machine, jog_limits(self._machine, self._values['trajectory.jog_speed']),
+            jog = Jog(self._machine, jog_limits(self._machine, self._settings.trajectory.jog_speed),
                       self._planner.position, self._command_index(from_rest=True), self._period_ns)
             if not np.any(jog.blocked(velocity)):
                 return                                   # into the face it rests against
@@ -223,7 +231,7 @@ class TrajectoryNode(SuiteNode):
 
     def _jog_deadman(self) -> None:
         """No jog message for jog_timeout while jogging: stop (jerk-limited)."""
-        timeout = self._values['trajectory.jog_timeout']
+        timeout = self._settings.trajectory.jog_timeout
         if (self._jog is not None and np.any(self._jog_velocity)
                 and self._clock_ns() - self._jog_heard_ns > timeout * 1e9):
             self._jog_velocity = np.zeros(3)
@@ -296,17 +304,20 @@ class TrajectoryNode(SuiteNode):
             self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
             self._report()
 
-    def _on_parameter(self, name: str, value: Any) -> None:
-        self._values[name] = value
-        if name == 'trajectory.feed_override':
+    def _on_settings(self, old: Settings, new: Settings) -> None:
+        """A ``ros2 param set``: the feed override re-plans the motion; limits.*, guard.* and
+        the other trajectory.* values apply to the moves planned from now on."""
+        self._settings = new
+        feed_override = new.trajectory.feed_override
+        if feed_override != old.trajectory.feed_override:
             self._act('feed_override', lambda: self._planner.set_feed_override(
-                value, self._command_index()))
-        else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
-            if name.startswith('limits.'):
-                self._machine = MachineDescription.from_parameters(self._values)
+                feed_override, self._command_index()))
+        if _without_feed_override(new) != _without_feed_override(old):
+            if new.limits != old.limits:
+                self._machine = MachineDescription.from_settings(new)
             self._planner.configure(self._machine,
-                                    GuardLimits.from_parameters(self._machine, self._values),
-                                    PlannerSettings.from_parameters(self._values))
+                                    GuardLimits.from_settings(self._machine, new.guard),
+                                    PlannerSettings.from_settings(new.trajectory))
 
     def _service(self, action: Callable[[int], None], done: str, stops_jog: bool = False
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -338,7 +349,7 @@ class TrajectoryNode(SuiteNode):
             raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
                                f'got {header.frame_id!r}')
         stamp = time_to_ns(header.stamp)
-        tolerance = self._values['trajectory.stamp_tolerance']
+        tolerance = self._settings.trajectory.stamp_tolerance
         if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
             raise MessageError(f'stamp is {(stamp - self._now_ns()) * 1e-9:+.3f} s off the '
                                f'clock (tolerance {tolerance:g} s)')
@@ -385,11 +396,11 @@ class TrajectoryNode(SuiteNode):
         if self._measured is None or rest is None or self._jog is not None:
             return
         settled_ns = (self._planner.next_index * self._period_ns
-                      + int(self._values['trajectory.lead_time'] * 1e9))
+                      + int(self._settings.trajectory.lead_time * 1e9))
         if not settled and self._now_ns() < settled_ns:
             return
         offset = float(np.linalg.norm(self._measured - rest))
-        if offset > self._values['trajectory.resync_tolerance']:
+        if offset > self._settings.trajectory.resync_tolerance:
             dropped = ', the held motion dropped' if self._planner.state == 'holding' else ''
             self._planner.reset(self._measured)
             self._resyncs += 1
@@ -421,8 +432,8 @@ class TrajectoryNode(SuiteNode):
         chunk up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per
         sample in Python), so every chunk reaches the driver before the previous one runs out.
         """
-        values = self._values
-        samples = max(1, int(round(values['trajectory.chunk_duration'] * 1e9 / self._period_ns)))
+        trajectory = self._settings.trajectory
+        samples = max(1, int(round(trajectory.chunk_duration * 1e9 / self._period_ns)))
         now = self._now_ns()
         source: Planner | Jog
         if self._jog is not None:
@@ -432,7 +443,7 @@ class TrajectoryNode(SuiteNode):
         else:
             source = self._planner
             self._planner.advance(now // self._period_ns)
-            horizon = now + int((values['trajectory.lead_time'] + values['trajectory.stall_margin']) * 1e9)
+            horizon = now + int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
         while source.next_index * self._period_ns <= horizon:
             due = (horizon - source.next_index * self._period_ns) // self._period_ns + 1
             count = max(samples, int(due))
@@ -467,7 +478,7 @@ class TrajectoryNode(SuiteNode):
         late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
         if late > 0:
             self._delay_ns = late
-            if late > self._values['trajectory.chunk_duration'] * 1e9:    # more than a chunk: log it
+            if late > self._settings.trajectory.chunk_duration * 1e9:    # more than a chunk: log it
                 self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
                                        'motion start delayed by as much')
 

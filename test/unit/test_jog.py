@@ -5,15 +5,16 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.core.machine import load_machine, load_parameters
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.motion.jog import FACE_MARGIN, Jog, jog_limits
 from support.reference import ReferenceStream, actuator_ratios, jump_sizes
 
 MACHINE = load_machine()
-VALUES = load_parameters()
-PERIOD = VALUES['trajectory.sample_period']
+TRAJECTORY = load_settings().trajectory
+PERIOD = TRAJECTORY.sample_period
 PERIOD_NS = int(round(PERIOD * 1e9))
-SPEED = VALUES['trajectory.jog_speed']
+SPEED = TRAJECTORY.jog_speed
 LIMITS = jog_limits(MACHINE, SPEED)
 CUBE = MACHINE.workspace
 START = 1_000
@@ -42,7 +43,7 @@ def assert_jog_ok(stream: ReferenceStream) -> np.ndarray:
     inside the cube, jerk-limited, starting and ending at rest; returns the positions."""
     _, p, v, a = stream.arrays()
     ratios = actuator_ratios(MACHINE, p, v, a, PERIOD)
-    assert ratios[0] <= 1.0 and ratios[1] <= 1.0 and ratios[2] <= 1.0 + VALUES['trajectory.jerk_tolerance'], ratios
+    assert ratios[0] <= 1.0 and ratios[1] <= 1.0 and ratios[2] <= 1.0 + TRAJECTORY.jerk_tolerance, ratios
     assert np.all(np.abs(v) <= LIMITS.velocity + 1e-12)
     assert np.all(np.abs(a) <= LIMITS.acceleration + 1e-9)
     assert np.all(p >= CUBE.cube_min) and np.all(p <= CUBE.cube_max), 'a sample left the cube'
