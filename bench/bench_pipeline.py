@@ -208,7 +208,8 @@ class Window:
     lost_setpoints: int = 0
     latencies: dict[str, list[float]] = field(default_factory=dict)   # ms
     events: dict[str, int] = field(default_factory=lambda: {
-        'guard halts (reset by the benchmark)': 0, 'driver left operation (reset, re-homed)': 0})
+        'guard halts (reset by the benchmark)': 0, 'driver left operation (reset, re-homed)': 0,
+        'recoveries that timed out': 0})
     counters: dict[str, int] = field(default_factory=dict)
     cpu: dict[str, float] = field(default_factory=dict)                # % of one core
     idle_cpu: dict[str, float] = field(default_factory=dict)           # % of one core, idle
@@ -268,15 +269,18 @@ class SetpointLoop:
 def recover(client: SuiteClient, window: Window) -> None:
     """After a lost setpoint: reset a halted guard, reset, re-enable and re-home a driver that
     left operation (each counted), so that one overload event does not end the run."""
-    guard = client.status['guard'].newest()
-    if guard is not None and status_value(guard, 'state') == 'halted':
-        window.events['guard halts (reset by the benchmark)'] += 1
-        client.call(Trigger, 'guard/reset', Trigger.Request())
-    driver = client.status['driver'].newest()
-    if driver is not None and status_value(driver, 'state') != 'operation':
-        window.events['driver left operation (reset, re-homed)'] += 1
-        client.call(Trigger, 'driver/reset', Trigger.Request())
-        client.enable_and_home(120.0)
+    try:
+        guard = client.status['guard'].newest()
+        if guard is not None and status_value(guard, 'state') == 'halted':
+            window.events['guard halts (reset by the benchmark)'] += 1
+            client.call(Trigger, 'guard/reset', Trigger.Request())
+        driver = client.status['driver'].newest()
+        if driver is not None and status_value(driver, 'state') != 'operation':
+            window.events['driver left operation (reset, re-homed)'] += 1
+            client.call(Trigger, 'driver/reset', Trigger.Request())
+            client.enable_and_home(120.0)
+    except SuiteError:      # an overloaded machine: counted, tried again after the next loss
+        window.events['recoveries that timed out'] += 1
 
 
 def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> None:
