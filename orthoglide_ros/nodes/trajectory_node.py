@@ -95,7 +95,10 @@ class TrajectoryNode(SuiteNode):
                                         on_arrival=self._take_jogs)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
+        # joint_states come at 500 Hz but only the newest matters here (the start state, the
+        # re-sync): polled each tick and before every command, not one executor wake-up each
+        # (~0.25 ms of a core per wake-up: a tenth of a core).
+        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS)
         self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding',
                                                              stops_jog=True))
         self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
@@ -286,6 +289,12 @@ class TrajectoryNode(SuiteNode):
         self._resync_if_settled(settled=True)
         self._planner.set_speed_scale(value, self._command_index())
 
+    def _take_joint_states(self) -> None:
+        """The newest joint_states since the last call, if any (older ones are superseded)."""
+        taken = self._joint_states.take()
+        if taken:
+            self._on_joint_states(taken[-1])
+
     def _on_joint_states(self, msg: JointState) -> None:
         try:
             if sorted(msg.name) != sorted(JOINT_NAMES) or len(msg.position) != len(msg.name):
@@ -331,6 +340,7 @@ class TrajectoryNode(SuiteNode):
                 response.message = 'stopping the jog' if stops_jog else 'jogging'
                 return response
             self._plan_pending_setpoint(when_due=False)
+            self._take_joint_states()
             self._resync_if_settled()
             try:
                 action(self._command_index())
@@ -375,6 +385,7 @@ class TrajectoryNode(SuiteNode):
         self._act(what, checked)
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
+        self._take_joint_states()
         self._resync_if_settled()
         try:
             action()
@@ -416,6 +427,7 @@ class TrajectoryNode(SuiteNode):
 
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
+        self._take_joint_states()
         self._plan_pending_setpoint(poll=True)
         self._take_jogs(poll=True)
         self._jog_deadman()
