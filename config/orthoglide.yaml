@@ -120,5 +120,5 @@
       resync_tolerance: 1.0e-4     # m
       start_lead: 0.01             # s from a motion-from-rest's first (short) chunk to its first sample (3 hops under SCHED_FIFO)
       jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
-      jog_lead: 0.06               # s a jog stream is published ahead (a new jog command acts within it)
+      jog_lead: 0.15               # s a jog stream is published ahead (a new jog command acts within it; 0.06 starved the driver under load)
       jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed
