@@ -121,6 +121,10 @@
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
+      start_lead: 0.01             # s from a motion-from-rest's first (short) chunk to its first sample (3 hops under SCHED_FIFO)
+      jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
+      jog_lead: 0.15               # s a jog stream is published ahead (a new jog command acts within it; 0.06 starved the driver under load)
+      jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed
     program:
       g54: [0.0, 0.0, 0.0]         # m, program origin of G54 in orthoglide_base (the isotropic point)
       g55: [0.0, 0.0, 0.0]
