@@ -12,7 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')
+         + glob('config/*.json')),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
     ],
     python_requires='>=3.11',
@@ -33,9 +34,13 @@ setup(
             'ros-jazzy-common-interfaces',
             'ros-jazzy-rmw-fastrtps-cpp',
         ],
-        'test': ['pytest', 'hypothesis', 'rosbags', 'scipy', 'toppra'],
+        # The operator panel (aiohttp) and the live Foxglove stream (foxglove-sdk).
+        'panel': ['aiohttp', 'foxglove-sdk'],
+        # websockets: the Foxglove test client; playwright drives Debian's chromium.
+        'test': ['pytest', 'hypothesis', 'rosbags', 'scipy', 'toppra', 'websockets', 'playwright'],
     },
-    zip_safe=True,
+    package_data={f'{PACKAGE}.panel': ['static/*']},
+    zip_safe=False,
     maintainer='orthoglide_ros developers',
     maintainer_email='dev@orthoglide-ros.invalid',
     description='ROS 2 controller for the Orthoglide parallel kinematic machine tool',
@@ -50,6 +55,7 @@ setup(
             'kinematics_node = orthoglide_ros.nodes.kinematics_node:main',
             'ik_node = orthoglide_ros.nodes.kinematics_node:main',   # the old name, kept for users
             'guard_node = orthoglide_ros.nodes.guard_node:main',
+            'foxglove_node = orthoglide_ros.nodes.foxglove_node:main',
         ],
     },
 )

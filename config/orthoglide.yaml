@@ -82,6 +82,15 @@
       subscription_depth: 1000     # messages, per topic
       niceness: 0                  # added to the nice value (5 delayed its log times by seconds under load: the checker then saw late chunks)
       discovery_period: 0.2        # s
+    foxglove:
+      host: 127.0.0.1              # another address serves the live stream beyond this machine
+      port: 8765
+      topics: [setpoint, path, jog, speed_scale, cartesian_reference, joint_command, joint_states,
+               tool_state, tool_twist, trajectory_status, guard_status, driver_status,
+               kinematics_status, /diagnostics]
+      scene_rate: 20.0             # Hz
+      path_points: 5000            # per path
+      discovery_period: 0.5        # s
     replay:
       bag: ''                      # required
       rate: 1.0

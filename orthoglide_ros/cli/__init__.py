@@ -57,12 +57,12 @@ def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from orthoglide_ros.cli import bag, kinematics, suite  # one module per group of subcommands
+    from orthoglide_ros.cli import bag, kinematics, panel, suite  # one module per group of subcommands
     parser = _Parser(prog='orthoglide', description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                        parser_class=_Parser)
     parent = common_options()
-    for module in (kinematics, bag, suite):
+    for module in (kinematics, bag, suite, panel):
         module.register(subparsers, parent)
     return parser
 

@@ -43,3 +43,8 @@ class ProgramError(OrthoglideError):
     def __init__(self, file: str, line: int, reason: str) -> None:
         super().__init__(f'{file}:{line}: {reason}')
         self.file, self.line, self.reason = file, line, reason
+
+
+class PanelError(OrthoglideError):
+    """An operator-panel request that cannot be served: a malformed command, a client without
+    control, a wrong access token (the nodes' own refusals come back as they are)."""

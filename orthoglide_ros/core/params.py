@@ -340,6 +340,21 @@ RECORDER: tuple[ParameterSpec, ...] = (
                   'the configured topics', 's', minimum=0.0, above=True, maximum=10.0),
 )
 
+FOXGLOVE: tuple[ParameterSpec, ...] = (
+    ParameterSpec('foxglove.host', Kind.STRING, 'Address the Foxglove WebSocket server binds '
+                  '(127.0.0.1: this machine only)', read_only=True),
+    ParameterSpec('foxglove.port', Kind.INTEGER, 'TCP port of the Foxglove WebSocket server '
+                  '(0 picks a free one)', minimum=0, maximum=65535, read_only=True),
+    ParameterSpec('foxglove.topics', Kind.STRING_ARRAY, 'Topics forwarded as ROS 2 channels '
+                  '(ros2msg schema, the CDR bytes as received)', read_only=True),
+    ParameterSpec('foxglove.scene_rate', Kind.DOUBLE, 'Rate of the 3D scene and transforms',
+                  'Hz', minimum=0.0, above=True, maximum=100.0, read_only=True),
+    ParameterSpec('foxglove.path_points', Kind.INTEGER, 'Tool-path points kept per path in the '
+                  'scene (commanded and measured)', minimum=2, read_only=True),
+    ParameterSpec('foxglove.discovery_period', Kind.DOUBLE, 'How often the graph is searched '
+                  'for the configured topics', 's', minimum=0.0, above=True, maximum=10.0),
+)
+
 REPLAY: tuple[ParameterSpec, ...] = (
     ParameterSpec('replay.bag', Kind.STRING, 'The MCAP bag to replay (required)'),
     ParameterSpec('replay.rate', Kind.DOUBLE, 'Playback speed factor (2 plays twice as fast)',
@@ -385,7 +400,7 @@ CHECK: tuple[ParameterSpec, ...] = (
 )
 
 ALL: tuple[ParameterSpec, ...] = (MACHINE + TRAJECTORY + KINEMATICS + GUARD + DRIVER + RECORDER
-                                  + REPLAY + CHECK)
+                                  + FOXGLOVE + REPLAY + CHECK)
 
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in ALL}
 

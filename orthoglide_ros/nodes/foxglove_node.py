@@ -1,0 +1,127 @@
+"""Shell only: the suite live in Foxglove (foxglove-sdk WebSocket server, docs/panel.md).
+
+Every configured topic that has a publisher becomes a channel with its ros2msg schema (the
+full definition, as in our bags) and ``cdr`` encoding; the bytes DDS delivers to a raw
+subscription are forwarded unchanged, logged at their receive time. On top, ``/scene``
+(foxglove.SceneUpdate: base, sliders, legs, platform, workspace cube, commanded and measured
+tool path, :mod:`orthoglide_ros.viz.scene`) and ``/tf`` (foxglove.FrameTransforms) at
+``foxglove.scene_rate``, from the newest joint_states and the cartesian_reference chunks.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import foxglove
+from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from orthoglide_ros.bag import DefinitionNotFoundError
+from orthoglide_ros.bag.definitions import full_definition
+from orthoglide_ros.bag.qos import subscription_request
+from orthoglide_ros.core import params
+from orthoglide_ros.core.errors import KinematicsError, MessageError
+from orthoglide_ros.core.kinematics import forward_kinematics
+from orthoglide_ros.nodes.common import COMMAND_QOS, STATE_QOS, SuiteNode, declare_machine, run
+from orthoglide_ros.nodes.messages import cartesian_chunk_from_msg, joint_state_from_msg
+from orthoglide_ros.nodes.recorder_node import bag_qos, message_class
+from orthoglide_ros.viz.scene import ToolPath, machine_scene, machine_transforms
+
+SUBSCRIPTION_DEPTH = 100      # messages per forwarded topic
+
+
+class FoxgloveNode(SuiteNode):
+    """Serves the configured topics and the machine's scene to Foxglove."""
+
+    def __init__(self) -> None:
+        super().__init__('foxglove')
+        self.machine, self._values = declare_machine(self, params.FOXGLOVE)
+        values = self._values
+        self._server = foxglove.start_server(name='orthoglide', host=values['foxglove.host'],
+                                             port=values['foxglove.port'])
+        self._wanted = {self.resolve_topic_name(topic) for topic in values['foxglove.topics']}
+        self._forwarding: dict[str, tuple[Any, foxglove.Channel]] = {}
+        self._skipped: set[str] = set()
+        self._scene = SceneUpdateChannel('/scene')
+        self._tf = FrameTransformsChannel('/tf')
+        self._commanded = ToolPath(size=values['foxglove.path_points'])
+        self._measured = ToolPath(size=values['foxglove.path_points'])
+        self._joint_state: bytes | None = None
+        # Our own decoded views (the forwarded copies stay raw): only the newest joint_states is
+        # decoded, once per scene update.
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state, STATE_QOS, raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference', self._on_reference,
+                                 COMMAND_QOS)
+        self.create_timer(values['foxglove.discovery_period'], self._discover)
+        self.create_timer(1.0 / values['foxglove.scene_rate'], self._publish_scene)
+        self._discover()
+        self.get_logger().info(f'foxglove server ready at ws://{values["foxglove.host"]}:'
+                               f'{self._server.port}')
+
+    def _on_joint_state(self, data: bytes) -> None:
+        self._joint_state = data
+
+    def _on_reference(self, message: MultiDOFJointTrajectory) -> None:
+        try:
+            chunk = cartesian_chunk_from_msg(message, self.machine.frame_id)
+        except MessageError:
+            return              # refused by the kinematics node, which says why
+        self._commanded.extend(chunk.positions)
+
+    def _discover(self) -> None:
+        """A channel and a raw subscription for every configured topic that has a publisher."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in self._wanted or topic in self._forwarding or topic in self._skipped:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            type_name = types[0]
+            try:
+                msg_type = message_class(type_name)
+                definition = full_definition(type_name)
+            except DefinitionNotFoundError as error:
+                self.get_logger().error(f'not forwarding {topic}: {error}')
+                self._skipped.add(topic)
+                continue
+            reliability, durability = subscription_request([bag_qos(p.qos_profile) for p in publishers])
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                             reliability=ReliabilityPolicy[reliability.upper()],
+                             durability=DurabilityPolicy[durability.upper()])
+            channel = foxglove.Channel(topic, message_encoding='cdr', schema=foxglove.Schema(
+                name=type_name, encoding='ros2msg', data=definition.encode()))
+            subscription = self.create_subscription(
+                msg_type, topic, lambda data, channel=channel: self._forward(channel, data),
+                qos, raw=True)
+            self._forwarding[topic] = (subscription, channel)
+            self.get_logger().info(f'forwarding {topic} ({type_name})')
+
+    @staticmethod
+    def _forward(channel: foxglove.Channel, data: bytes) -> None:
+        channel.log(data, log_time=time.time_ns())
+
+    def _publish_scene(self) -> None:
+        if self._joint_state is None:
+            return
+        try:
+            stamp, actuators, _ = joint_state_from_msg(deserialize_message(self._joint_state, JointState))
+            scene_time = time.time_ns()
+            self._measured.add(forward_kinematics(actuators, self.machine.leg_length))
+            transforms = machine_transforms(self.machine, actuators, stamp)
+            scene = machine_scene(self.machine, actuators, stamp, self._commanded.array(),
+                                  self._measured.array())
+        except (MessageError, KinematicsError):
+            return              # the driver and guard report such states
+        self._tf.log(transforms, log_time=scene_time)
+        self._scene.log(scene, log_time=scene_time)
+
+    def destroy_node(self) -> None:
+        self._server.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(FoxgloveNode, args)

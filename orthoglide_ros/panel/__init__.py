@@ -1,0 +1,1 @@
+"""The operator panel: a web server that is a ROS client of the suite, and its page."""

@@ -1,0 +1,1 @@
+"""Visualisation streams: the Foxglove scene of the machine (pure)."""
