@@ -7,6 +7,7 @@ are up, enable and home the driver; ``demo`` then runs the pocket job of
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 import tempfile
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.core.paths import default_config_path
+from orthoglide_ros.core.paths import default_config_path, foxglove_layout_path
 from orthoglide_ros.cli import EXIT_CHECK_FAILED, EXIT_OK, emit, machine_from_args
 
 STARTUP_TIMEOUT_S = 60.0
@@ -64,6 +65,50 @@ def _progress(args: argparse.Namespace, line: str) -> None:
     print(f'[orthoglide {args.command}] {line}', file=sys.stderr, flush=True)
 
 
+def _start_viewer(executable: str, arguments: list[str], log: Path, ready: re.Pattern[str],
+                  what: str) -> tuple[Any, str]:
+    """Start the panel or the Foxglove node as a child process; (process, URL) once it
+    printed ``ready`` (SuiteError if it exits or takes longer than STARTUP_TIMEOUT_S)."""
+    import os
+    from orthoglide_ros.tools.process import ChildProcess
+    from orthoglide_ros.tools.suite import SuiteError
+    process = ChildProcess(executable, arguments, dict(os.environ, PYTHONUNBUFFERED='1'), log, what)
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while (match := ready.search(process.output())) is None:
+        if not process.alive() or time.monotonic() > deadline:
+            process.stop(5.0)
+            raise SuiteError(f'the {what} did not start: {process.output().strip()[-300:]}')
+        time.sleep(0.1)
+    return process, match.group(1)
+
+
+def _viewers(args: argparse.Namespace, log_dir: Path) -> list[Any]:
+    """``--panel`` and ``--foxglove``: started after the suite is up, their URLs printed."""
+    from orthoglide_ros.cli.panel import READY
+    started = []
+    try:
+        if args.foxglove:
+            ros_args = ['--ros-args', '--params-file', str(args.config or default_config_path()),
+                        '-p', f'foxglove.port:={args.foxglove_port}', *_ros_args(args)]
+            process, url = _start_viewer('foxglove_node', ros_args, log_dir / 'foxglove.log',
+                                         re.compile(r'foxglove server ready at (\S+)'), 'Foxglove server')
+            started.append(process)
+            _progress(args, f'Foxglove: {url} (layout: {foxglove_layout_path()})')
+        if args.panel:
+            options = ['panel', '--port', str(args.panel_port)]
+            if args.config:
+                options += ['--config', args.config]
+            process, url = _start_viewer('orthoglide', options, log_dir / 'panel.log',
+                                         re.compile(re.escape(READY) + r'(\S+)'), 'panel')
+            started.append(process)
+            _progress(args, f'panel: {url}')
+    except BaseException:
+        for process in started:
+            process.stop(10.0)
+        raise
+    return started
+
+
 def _bringup(args: argparse.Namespace) -> int:
     machine_from_args(args)     # validate the configuration before starting anything
     stop = threading.Event()
@@ -71,13 +116,17 @@ def _bringup(args: argparse.Namespace) -> int:
         signal.signal(signum, lambda *_: stop.set())
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='orthoglide_bringup_'))
     suite, client = _start(args, Path(args.bag) if args.bag else None, not args.no_record, log_dir)
-    _progress(args, 'ready; Ctrl-C to stop')
+    viewers: list[Any] = []
     try:
+        viewers = _viewers(args, log_dir)
+        _progress(args, 'ready; Ctrl-C to stop')
         while not stop.wait(0.2):
             if suite.dead():
                 _progress(args, f'node process exited: {", ".join(suite.dead())}; stopping')
                 break
     finally:
+        for viewer in viewers:
+            viewer.stop(10.0)
         client.close()
         codes = _stop(args, suite)
     died = not stop.is_set()
@@ -132,6 +181,14 @@ def register(subparsers: argparse._SubParsersAction, parent: argparse.ArgumentPa
     bringup.add_argument('--bag', metavar='PATH', help='recorder output (default bags/<prefix>_<time>.mcap)')
     bringup.add_argument('--no-record', action='store_true', help='do not start the recorder')
     bringup.add_argument('--log-dir', metavar='DIR', help='node logs (default a temporary directory)')
+    bringup.add_argument('--panel', action='store_true',
+                         help='also serve the operator panel on 127.0.0.1 (docs/panel.md); prints its URL')
+    bringup.add_argument('--panel-port', type=int, default=8080, metavar='PORT',
+                         help='the panel\'s port (default 8080; 0 picks a free one)')
+    bringup.add_argument('--foxglove', action='store_true',
+                         help='also start the live Foxglove server (foxglove_node); prints its URL')
+    bringup.add_argument('--foxglove-port', type=int, default=8765, metavar='PORT',
+                         help='the Foxglove server\'s port (default 8765; 0 picks a free one)')
     bringup.set_defaults(handler=_bringup)
 
     demo = subparsers.add_parser(

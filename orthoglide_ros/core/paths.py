@@ -64,3 +64,8 @@ def ensure_ament_prefix_path() -> None:
     listed = os.environ.get('AMENT_PREFIX_PATH', '')
     if sys.prefix not in listed.split(os.pathsep):
         os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(p for p in (listed, sys.prefix) if p)
+
+
+def foxglove_layout_path() -> Path:
+    """The shipped Foxglove layout (3D scene, actuator plots, diagnostics, state transitions)."""
+    return share_directory() / 'config' / 'foxglove_layout.json'

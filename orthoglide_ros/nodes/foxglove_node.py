@@ -4,7 +4,7 @@ Every configured topic that has a publisher becomes a channel with its ros2msg s
 full definition, as in our bags) and ``cdr`` encoding; the bytes DDS delivers to a raw
 subscription are forwarded unchanged, logged at their receive time. On top, ``/scene``
 (foxglove.SceneUpdate: base, sliders, legs, platform, workspace cube, commanded and measured
-tool path, :mod:`orthoglide_ros.viz.scene`) and ``/tf`` (foxglove.FrameTransforms) at
+tool path, :mod:`orthoglide_ros.viz.scene`) and ``/tf`` (foxglove.FrameTransforms) and ``/actuator_limits`` (JSON) at
 ``foxglove.scene_rate``, from the newest joint_states and the cartesian_reference chunks.
 """
 from __future__ import annotations
@@ -28,7 +28,8 @@ from orthoglide_ros.core.kinematics import forward_kinematics
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATE_QOS, SuiteNode, declare_machine, run
 from orthoglide_ros.nodes.messages import cartesian_chunk_from_msg, joint_state_from_msg
 from orthoglide_ros.nodes.recorder_node import bag_qos, message_class
-from orthoglide_ros.viz.scene import ToolPath, machine_scene, machine_transforms
+from orthoglide_ros.viz.scene import (LIMITS_SCHEMA, ToolPath, actuator_limits, machine_scene,
+                                     machine_transforms)
 
 SUBSCRIPTION_DEPTH = 100      # messages per forwarded topic
 
@@ -47,6 +48,9 @@ class FoxgloveNode(SuiteNode):
         self._skipped: set[str] = set()
         self._scene = SceneUpdateChannel('/scene')
         self._tf = FrameTransformsChannel('/tf')
+        # The limits as a topic, so that Foxglove's plots can draw them next to the signals.
+        self._limits = foxglove.Channel('/actuator_limits', schema=LIMITS_SCHEMA)
+        self._limit_values = actuator_limits(self.machine)
         self._commanded = ToolPath(size=values['foxglove.path_points'])
         self._measured = ToolPath(size=values['foxglove.path_points'])
         self._joint_state: bytes | None = None
@@ -116,6 +120,7 @@ class FoxgloveNode(SuiteNode):
         except (MessageError, KinematicsError):
             return              # the driver and guard report such states
         self._tf.log(transforms, log_time=scene_time)
+        self._limits.log(self._limit_values, log_time=scene_time)
         self._scene.log(scene, log_time=scene_time)
 
     def destroy_node(self) -> None:

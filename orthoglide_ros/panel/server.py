@@ -167,7 +167,7 @@ class PanelServer:
         except OrthoglideError as error:      # PanelError, SuiteError (service not there)
             ok, text = False, str(error)
         if command not in ('jog', 'jog_stop') or not ok:
-            self.bridge.note('info' if ok else 'alarm',
+            self.bridge.note('info' if ok and command != 'quick_stop' else 'alarm',
                              f'{command}: ' + (text or ('done' if ok else 'refused')))
         return {'id': ident, 'cmd': command, 'ok': ok, 'message': text}
 

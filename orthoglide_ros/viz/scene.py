@@ -118,3 +118,20 @@ def machine_transforms(machine: MachineDescription, actuators: FloatArray, stamp
     return FrameTransforms(transforms=[transform(name, slider) for name, slider in
                                        zip(SLIDER_FRAMES, geometry.sliders)]
                            + [transform(TOOL_FRAME, geometry.platform)])
+
+
+# JSON schema of /actuator_limits: the largest actuator velocity (m/s) and acceleration (m/s^2)
+# and their negatives, plotted as lines next to the measured and commanded signals.
+LIMITS_SCHEMA = {
+    'type': 'object',
+    'properties': {name: {'type': 'number'} for name in
+                   ('velocity', 'velocity_min', 'acceleration', 'acceleration_min')},
+}
+
+
+def actuator_limits(machine: MachineDescription) -> dict[str, float]:
+    """The /actuator_limits message: the strictest actuator's limits, with both signs."""
+    velocity = float(np.min(machine.max_actuator_velocity))
+    acceleration = float(np.min(machine.max_actuator_acceleration))
+    return {'velocity': velocity, 'velocity_min': -velocity,
+            'acceleration': acceleration, 'acceleration_min': -acceleration}

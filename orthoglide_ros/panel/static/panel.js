@@ -164,10 +164,10 @@ function drawPlot() {
   const now = Math.max(...['measured', 'commanded'].map((k) => history[k].length ? history[k][history[k].length - 1][0] : 0));
   const x = (t) => canvas.width - (now - t) / 10 * canvas.width;
   const panel = (top, limits, samples, label) => {
-    const limit = Math.max(...limits) * 1.25;
+    const limit = Math.min(...limits) * 1.25;
     const y = (v) => top + half / 2 - v / limit * (half / 2 - 6);
     g.strokeStyle = '#999'; g.setLineDash([5, 4]); g.beginPath();
-    for (const sign of [1, -1]) { g.moveTo(0, y(sign * Math.max(...limits))); g.lineTo(canvas.width, y(sign * Math.max(...limits))); }
+    for (const sign of [1, -1]) { g.moveTo(0, y(sign * Math.min(...limits))); g.lineTo(canvas.width, y(sign * Math.min(...limits))); }
     g.stroke(); g.setLineDash([]);
     g.fillStyle = '#333'; g.fillText(label, 4, top + 12);
     for (const [series, dash] of samples) {
@@ -182,9 +182,9 @@ function drawPlot() {
   const commandedV = history.commanded.map(([t, v]) => [t, v]);
   const commandedA = history.commanded.map(([t, , a]) => [t, a]);
   panel(0, machine.max_velocity, [[history.measured, []], [commandedV, [2, 2]]],
-        `velocity (±${Math.max(...machine.max_velocity).toFixed(2)} m/s); solid measured, dotted commanded`);
+        `velocity (±${Math.min(...machine.max_velocity).toFixed(2)} m/s); solid measured, dotted commanded`);
   panel(half, machine.max_acceleration, [[commandedA, []]],
-        `commanded acceleration (±${Math.max(...machine.max_acceleration).toFixed(1)} m/s²)`);
+        `commanded acceleration (±${Math.min(...machine.max_acceleration).toFixed(1)} m/s²)`);
 }
 
 // --- 3D view: the workspace cube, the tool and its path, the program's preview ------------

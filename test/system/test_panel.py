@@ -1,0 +1,141 @@
+"""The operator panel in a real browser (Debian's headless chromium, Playwright) against the live
+suite: buttons move the machine (seen in joint_states), a feed hold holds, an alarm shows up,
+one page holds control and the others are refused."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pytest
+from websockets.sync.client import connect
+
+from support.panel import browser_context, start_panel
+from support.ros import wait_until
+from support.running_suite import RunningSuite
+
+TIMEOUT_MS = 30_000
+
+
+@pytest.fixture(scope='module')
+def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
+    suite = RunningSuite(tmp_path_factory.mktemp('panel'))
+    yield suite
+    suite.close()
+
+
+@pytest.fixture(scope='module')
+def panel(running: RunningSuite) -> Iterator[str]:
+    process, url = start_panel(running.lease.environment(), running.directory)
+    yield url
+    assert process.stop(15.0) == 0, process.output()
+    assert 'Traceback' not in process.output(), process.output()
+
+
+@pytest.fixture(scope='module')
+def page(panel: str, tmp_path_factory: pytest.TempPathFactory):
+    for context in browser_context(tmp_path_factory.mktemp('chromium-profile')):
+        page = context.new_page()
+        page.set_default_timeout(TIMEOUT_MS)
+        errors: list[str] = []
+        page.on('pageerror', lambda error: errors.append(str(error)))
+        page.goto(panel)
+        page.wait_for_selector('#connection.good')
+        page.click('#take-control')
+        page.wait_for_selector('#control-state.good')
+        yield page
+        assert errors == []
+
+
+def test_a_step_jog_from_the_page_moves_the_machine(running: RunningSuite, page) -> None:
+    start = running.tool()
+    page.check('input[name="jog-mode"][value="step"]')
+    page.select_option('#jog-step', '0.001')
+    page.click('button.jog[data-axis="0"][data-dir="1"]')
+    running.wait_arrived(start + [1e-3, 0.0, 0.0])
+    page.click('button.jog[data-axis="2"][data-dir="-1"]')
+    running.wait_arrived(start + [1e-3, 0.0, -1e-3])
+    # The DRO shows where the machine is (mm, three decimals).
+    expected = f'{(start[2] - 1e-3) * 1e3:.3f}'
+    page.wait_for_function(f'document.getElementById("tool-2").textContent === "{expected}"')
+
+
+def test_feed_hold_and_resume_from_the_page(running: RunningSuite, page) -> None:
+    running.set_feed_override(0.003)     # 10 mm take seconds: time to hold on the way
+    try:
+        start = running.tool()
+        page.check('input[name="jog-mode"][value="step"]')
+        page.select_option('#jog-step', '0.01')
+        page.click('button.jog[data-axis="1"][data-dir="1"]')
+        running.wait_status('trajectory', lambda v: v['state'] == 'moving', 'the step jog moving')
+        page.click('button[data-cmd="hold"]')
+        running.wait_status('trajectory', lambda v: v['state'] == 'holding', 'the feed hold')
+        held = running.wait_at_rest()
+        assert np.linalg.norm(running.tool() - start) < 9e-3        # stopped short of the step
+        page.wait_for_selector('#state-trajectory:has-text("holding")')
+        page.click('button[data-cmd="resume"]')
+        running.set_feed_override(1.0)
+        running.wait_arrived(start + [0.0, 1e-2, 0.0])
+        assert not np.allclose(held, running.actuators())
+    finally:
+        running.set_feed_override(1.0)
+
+
+def test_another_page_is_read_only_and_its_commands_are_refused(running: RunningSuite,
+                                                                page, panel: str) -> None:
+    other = page.context.new_page()
+    other.goto(panel)
+    other.wait_for_selector('#connection.good')
+    assert other.inner_text('#control-state') == 'read-only'
+    assert other.is_disabled('#take-control')
+
+    # A client of its own (the sync websockets client: Playwright's loop runs in this thread).
+    url = panel.replace('http://', 'ws://').rstrip('/') + '/ws'
+    with connect(url) as socket:
+        assert json.loads(socket.recv(timeout=10))['type'] == 'hello'
+        socket.send(json.dumps({'id': 1, 'cmd': 'home'}))
+        while (refused := json.loads(socket.recv(timeout=10)))['type'] != 'reply':
+            pass
+    assert refused['ok'] is False and 'read-only' in refused['message']
+    other.close()
+
+
+def test_a_refusal_shows_as_an_alarm_with_the_nodes_reason(running: RunningSuite, page) -> None:
+    page.click('button[data-cmd="resume"]')            # nothing is held: the node refuses
+    alarm = page.wait_for_selector('#events li.alarm:has-text("resume:")')
+    assert 'not holding' in alarm.inner_text()
+    assert 'refused' in page.inner_text('#last-reply')
+
+
+def test_quick_stop_raises_an_alarm_and_enable_recovers(running: RunningSuite, page) -> None:
+    page.click('#quick-stop')
+    running.wait_status('driver', lambda v: v['state'] in ('quick_stop', 'enabled'),
+                        'the driver quick stop')
+    page.wait_for_selector('#events li.alarm:has-text("panel: quick_stop")')
+    page.click('button[data-cmd="enable"]')
+    running.wait_status('driver', lambda v: v['state'] == 'operation', 'the driver back in operation')
+    page.wait_for_selector('#state-driver:has-text("operation")')
+    start = running.tool()
+    page.check('input[name="jog-mode"][value="step"]')
+    page.select_option('#jog-step', '0.001')
+    page.click('button.jog[data-axis="0"][data-dir="-1"]')
+    running.wait_arrived(start - [1e-3, 0.0, 0.0])
+
+
+def test_the_panel_refuses_a_page_without_the_token_when_bound_elsewhere(running: RunningSuite,
+                                                                         tmp_path: Path) -> None:
+    import urllib.error
+    import urllib.request
+    process, url = start_panel(running.lease.environment(), tmp_path, '--host', '0.0.0.0')
+    try:
+        assert '?token=' in url
+        local = url.replace('0.0.0.0', '127.0.0.1')
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(local.split('?')[0], timeout=10)
+        assert refused.value.code == 403
+        with urllib.request.urlopen(local, timeout=10) as answer:
+            assert b'Orthoglide operator panel' in answer.read()
+    finally:
+        assert process.stop(15.0) == 0, process.output()
+    wait_until(lambda: not process.alive(), 10.0, 'the second panel to exit')
