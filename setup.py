@@ -15,6 +15,7 @@ setup(
         (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')
          + glob('config/*.json')),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
+        (f'share/{PACKAGE}/programs', glob('programs/*.ngc')),
     ],
     python_requires='>=3.11',
     install_requires=[

@@ -122,6 +122,7 @@
       setpoint_interval: 0.1       # s between re-plans by setpoints (latest wins in between)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
+      rapid_override: 1.0          # [0, 1], dynamic: G0 moves of a part program
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners
       max_path_segments: 10000
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
@@ -131,3 +132,12 @@
       jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
       jog_lead: 0.06               # s a jog stream is published ahead (a new jog command acts within it)
       jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed
+    program:
+      g54: [0.0, 0.0, 0.0]         # m, program origin of G54 in orthoglide_base (the isotropic point)
+      g55: [0.0, 0.0, 0.0]
+      g56: [0.0, 0.0, 0.0]
+      g57: [0.0, 0.0, 0.0]
+      g58: [0.0, 0.0, 0.0]
+      g59: [0.0, 0.0, 0.0]
+      g28_position: [0.0, 0.0, 0.0]  # m, G28 goes here (the isotropic point, where homing ends)
+      path_tolerance: 1.0e-4       # m from the programmed toolpath without G64 P

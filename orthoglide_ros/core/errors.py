@@ -48,3 +48,7 @@ class ProgramError(OrthoglideError):
 class PanelError(OrthoglideError):
     """An operator-panel request that cannot be served: a malformed command, a client without
     control, a wrong access token (the nodes' own refusals come back as they are)."""
+
+
+class JobError(OrthoglideError):
+    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""

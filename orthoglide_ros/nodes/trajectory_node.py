@@ -1,10 +1,13 @@
-"""trajectory_node (node ``trajectory``): setpoints, paths and jog in, cartesian_reference out.
+"""trajectory_node (node ``trajectory``): setpoints, paths, jog and part programs in,
+cartesian_reference out.
 
 A thin shell around :class:`orthoglide_ros.motion.planner.Planner`: it turns messages into planner
 commands at the sample index ``now + replan_delay`` (``now + start_lead`` from rest), publishes
 the planner's chunks until the reference is ``lead_time + stall_margin`` ahead of the clock, and
 reports the planner's state. A jog (:class:`orthoglide_ros.motion.jog.Jog`) takes the planner's
 place while it runs, published only ``jog_lead`` ahead so that a new jog command acts soon.
+Part programs (G-code jobs) run through the same planner:
+:class:`orthoglide_ros.nodes.program_interface.ProgramInterface` wires the job runner.
 The timer only decides how far ahead to fill; every sample comes from the planner or the jog at
 its exact time on the grid n * sample_period.
 """
@@ -24,7 +27,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningError
+from orthoglide_ros.core.errors import JobError, KinematicsError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES, MachineDescription
@@ -35,6 +38,7 @@ from orthoglide_ros.nodes.common import (
     declare_machine, run,
 )
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, time_to_ns
+from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
 _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging': Level.OK,
@@ -50,8 +54,8 @@ class TrajectoryNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('trajectory')
-        self._machine, self._values = declare_machine(self, params.TRAJECTORY + params.GUARD,
-                                                      on_change=self._on_parameter)
+        self._machine, self._values = declare_machine(
+            self, params.TRAJECTORY + params.GUARD + params.PROGRAM, on_change=self._on_parameter)
         # A motion from rest starts start_lead after its first chunk: the time a short chunk
         # takes through the chain under SCHED_FIFO. Without real-time priority a hop can wait
         # 100-200 ms for the CPU (docs/architecture.md), so the start keeps the replan delay.
@@ -86,11 +90,13 @@ class TrajectoryNode(SuiteNode):
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding',
-                                                             stops_jog=True))
-        self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
-        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping',
-                                                             stops_jog=True))
+        self._program = ProgramInterface(
+            self, self._planner, self._machine, self._values,
+            clock=lambda: (self._now_ns() // self._period_ns, self._command_index()),
+            prepare=self._resync_if_settled, started=self._motion_started)
+        self.create_service(Trigger, '~/hold', self._service(self._hold, 'holding', stops_jog=True))
+        self.create_service(Trigger, '~/resume', self._service(self._resume, 'resumed'))
+        self.create_service(Trigger, '~/stop', self._service(self._stop, 'stopping', stops_jog=True))
         self.create_timer(max(0.001, 0.5 * self._values['trajectory.chunk_duration']), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
@@ -249,6 +255,8 @@ class TrajectoryNode(SuiteNode):
             self.get_logger().warning('guard halt (speed_scale 0): jog dropped')
         if not self._guard_halted:
             self._guard_halted = True
+            if self._program.active:
+                self._program.abort(self._command_index(), 'guard halt (speed_scale 0)')
             if self._planner.state != 'idle':
                 self._planner.abandon()
                 self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
@@ -284,12 +292,16 @@ class TrajectoryNode(SuiteNode):
         if name == 'trajectory.feed_override':
             self._act('feed_override', lambda: self._planner.set_feed_override(
                 value, self._command_index()))
+        elif name == 'trajectory.rapid_override':
+            self._act('rapid_override', lambda: self._planner.set_rapid_override(
+                value, self._command_index()))
         else:   # limits.*, guard.* or trajectory.*: the moves planned from now on use them
             if name.startswith('limits.'):
                 self._machine = MachineDescription.from_parameters(self._values)
             self._planner.configure(self._machine,
                                     GuardLimits.from_parameters(self._machine, self._values),
                                     PlannerSettings.from_parameters(self._values))
+            self._program.configure(self._machine, self._values)
 
     def _service(self, action: Callable[[int], None], done: str, stops_jog: bool = False
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -307,12 +319,32 @@ class TrajectoryNode(SuiteNode):
             try:
                 action(self._command_index())
                 response.success, response.message = True, done
-            except PlanningError as error:
+            except (PlanningError, JobError) as error:
                 response.success, response.message = False, str(error)
             self._fill()
             self._report()
+            self._program.publish(force=True)
             return response
         return serve
+
+    def _hold(self, at: int) -> None:
+        """Feed hold of the job when one is active, else of the planner's motion."""
+        if self._program.active:
+            self._program.hold(at)
+        else:
+            self._planner.hold(at)
+
+    def _resume(self, at: int) -> None:
+        if self._program.active:
+            self._program.resume(self._now_ns() // self._period_ns, at)
+        else:
+            self._planner.resume(at)
+
+    def _stop(self, at: int) -> None:
+        if self._program.active:
+            self._program.abort(at, 'stopped (~/stop)')
+        else:
+            self._planner.stop(at)
 
     # --- acting on commands -------------------------------------------------------------------
     def _check_header(self, header: Header) -> None:
@@ -333,6 +365,8 @@ class TrajectoryNode(SuiteNode):
         self._plan_pending_setpoint(when_due=False)
 
         def checked() -> None:
+            if self._program.active:
+                raise JobError('a program is running')
             if header is not None:
                 self._check_header(header)
             if self._jog is not None:
@@ -345,11 +379,15 @@ class TrajectoryNode(SuiteNode):
             self._start_chunks = 1 if starting else 0
         self._act(what, checked)
 
+    def _motion_started(self) -> None:
+        """The job runner started a motion from rest: check that it is not late downstream."""
+        self._check_start = True
+
     def _act(self, what: str, action: Callable[[], None]) -> None:
         self._resync_if_settled()
         try:
             action()
-        except (PlanningError, MessageError) as error:
+        except (PlanningError, MessageError, JobError) as error:
             self._refuse(f'{what}: {error}')
             return
         self._fill()
@@ -390,6 +428,7 @@ class TrajectoryNode(SuiteNode):
         self._plan_pending_setpoint(poll=True)
         self._take_jogs(poll=True)
         self._jog_deadman()
+        self._program.tick()
         self._fill()
 
     def _fill(self) -> None:
