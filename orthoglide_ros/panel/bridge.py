@@ -12,10 +12,14 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, TwistStamped
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -27,6 +31,8 @@ from orthoglide_ros.panel.model import EventLog, readout, status_dict
 from orthoglide_ros.tools.suite import RosSession
 
 NODES = ('trajectory', 'driver', 'guard', 'kinematics')
+# Status topics the panel shows: the nodes' and the trajectory node's program_status.
+STATUS_TOPICS = {**{name: f'{name}_status' for name in NODES}, 'program': 'program_status'}
 # Trigger services the page may call, by command name (the node answers success/refusal).
 TRIGGERS = {
     'home': 'driver/home',
@@ -36,7 +42,18 @@ TRIGGERS = {
     'hold': 'trajectory/hold',
     'resume': 'trajectory/resume',
     'stop': 'trajectory/stop',
+    'program_run': 'trajectory/program/start',
+    'program_abort': 'trajectory/program/abort',
 }
+# SetBool switches of the program interface, by command name.
+SWITCHES = {
+    'single_block': 'trajectory/program/single_block',
+    'optional_stop': 'trajectory/program/optional_stop',
+}
+# Dynamic parameters of the trajectory node the page's sliders set.
+OVERRIDES = {'feed_override': 'trajectory.feed_override',
+             'rapid_override': 'trajectory.rapid_override'}
+PREVIEW_POINTS = 20000      # most program_path poses sent to the page (every n-th beyond)
 SERVICE_TIMEOUT_S = 5.0
 PLOT_PERIOD_S = 0.02        # one plot sample per 20 ms of machine time
 PLOT_KEEP = 1500            # samples of each series kept (30 s)
@@ -57,10 +74,14 @@ class PanelBridge(RosSession):
         self._measured: deque[tuple[float, list[float]]] = deque(maxlen=PLOT_KEEP)
         self._commanded: deque[tuple[float, list[float], list[float]]] = deque(maxlen=PLOT_KEEP)
         self._latest: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
-        for name in NODES:
-            self.node.create_subscription(DiagnosticStatus, f'{name}_status',
+        self.program: dict[str, Any] = {'name': '', 'lines': [], 'preview': [], 'version': 0}
+        for name, topic in STATUS_TOPICS.items():
+            self.node.create_subscription(DiagnosticStatus, topic,
                                           lambda msg, name=name: self._on_status(name, msg),
                                           STATUS_QOS)
+        self.node.create_subscription(PathMsg, 'program_path', self._on_program_path, STATUS_QOS)
+        self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
+        self._mdi = self.node.create_publisher(String, 'mdi', INPUT_QOS)
         # Raw: 500 Hz decoded in Python would cost this process a large part of a core; the
         # newest are decoded when the page is refreshed.
         self.node.create_subscription(JointState, 'joint_states', lambda data: self._joint_states.append(data),
@@ -75,6 +96,14 @@ class PanelBridge(RosSession):
         with self._lock:
             self._statuses[node] = values
             self.events.status(node, values)
+
+    def _on_program_path(self, message: PathMsg) -> None:
+        """The loaded program's tool path (the trajectory node's preview), for the 3D view."""
+        points = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in message.poses]
+        stride = max(1, len(points) // PREVIEW_POINTS)
+        with self._lock:
+            self.program['preview'] = points[::stride] + ([points[-1]] if stride > 1 else [])
+            self.program['version'] += 1
 
     def _on_command(self, message: JointTrajectory) -> None:
         """Commanded actuator velocity and acceleration every PLOT_PERIOD_S of the chunk."""
@@ -122,7 +151,14 @@ class PanelBridge(RosSession):
                 'commanded': [s for s in self._commanded if s[0] > since],
             }
             events = self.events.to_json()
-        return {'dro': dro, 'statuses': statuses, 'events': events, 'plot': plot}
+            version = self.program['version']
+        return {'dro': dro, 'statuses': statuses, 'events': events, 'plot': plot,
+                'program': statuses.get('program', {}), 'program_version': version}
+
+    def program_view(self) -> dict[str, Any]:
+        """The loaded program's name, lines and preview (sent to a page when they change)."""
+        with self._lock:
+            return {key: self.program[key] for key in ('name', 'lines', 'preview', 'version')}
 
     def note(self, level: str, text: str) -> None:
         """An event of the panel's own (a command and its answer)."""
@@ -138,6 +174,31 @@ class PanelBridge(RosSession):
     def enable(self, on: bool) -> tuple[bool, str]:
         response = self.call(SetBool, 'driver/enable', SetBool.Request(data=on), SERVICE_TIMEOUT_S)
         return response.success, response.message
+
+    def switch(self, command: str, on: bool) -> tuple[bool, str]:
+        """Set one of the program interface's SWITCHES."""
+        response = self.call(SetBool, SWITCHES[command], SetBool.Request(data=on), SERVICE_TIMEOUT_S)
+        return response.success, response.message
+
+    def override(self, command: str, value: float) -> tuple[bool, str]:
+        """Set a trajectory override parameter (OVERRIDES); the node validates the value."""
+        request = SetParameters.Request(parameters=[Parameter(
+            name=OVERRIDES[command],
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+        result = self.call(SetParameters, 'trajectory/set_parameters', request,
+                           SERVICE_TIMEOUT_S).results[0]
+        return result.successful, result.reason or f'{OVERRIDES[command]} = {value:g}'
+
+    def load_program(self, name: str, text: str) -> None:
+        """Send a part program to the trajectory node, which interprets and checks it; the
+        answer comes on program_status (loaded, or refused with name:line: reason)."""
+        with self._lock:
+            self.program.update(name=name, lines=text.splitlines(), preview=[])
+            self.program['version'] += 1
+        self._program.publish(KeyValue(key=name, value=text))
+
+    def mdi(self, line: str) -> None:
+        self._mdi.publish(String(data=line))
 
     def setpoint(self, point: list[float]) -> None:
         message = PointStamped()

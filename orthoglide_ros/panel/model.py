@@ -27,6 +27,7 @@ ALARM_STATES = {
     'guard': {'halted'},
     'trajectory': {'refused', 'fault'},
     'kinematics': {'refused'},
+    'program': {'refused', 'aborted'},
 }
 # Incremental jog steps offered (m).
 JOG_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
@@ -131,7 +132,7 @@ class EventLog:
         if refusal and refusal != previous[2]:
             return self.add(node, 'alarm', f'refused: {refusal}', when)
         if previous[0] and state != previous[0]:
-            return self.add(node, 'info', state, when)
+            return self.add(node, 'info', f'{state}: {reason}' if reason else state, when)
         return None
 
     def to_json(self, limit: int = 50) -> list[dict[str, Any]]:

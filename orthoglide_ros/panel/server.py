@@ -22,7 +22,7 @@ from typing import Any, Awaitable, Callable
 from aiohttp import WSMsgType, web
 
 from orthoglide_ros.core.errors import OrthoglideError, PanelError
-from orthoglide_ros.panel.bridge import TRIGGERS, PanelBridge
+from orthoglide_ros.panel.bridge import OVERRIDES, SWITCHES, TRIGGERS, PanelBridge
 from orthoglide_ros.panel.model import (JOG_STEPS, ControlLock, jog_step_target, jog_velocity,
                                         token_ok)
 
@@ -32,6 +32,9 @@ JOG_PERIOD_S = 0.02           # jog twists to the trajectory node while a jog is
 JOG_DEADMAN_S = 0.3           # no repeat from the page for this long: the jog stops
 JOG_REPEAT_S = 0.1            # how often the page repeats a held jog (told to the page)
 JOG_MAX_SPEED = 0.05          # m/s, the fastest jog the page offers (trajectory.jog_speed)
+MAX_PROGRAM_BYTES = 5_000_000
+# Program buttons that are the trajectory node's own hold and resume.
+ALIASES = {'program_hold': 'hold', 'program_resume': 'resume'}
 
 
 @dataclass
@@ -51,6 +54,7 @@ class PanelServer:
         self._jog: _Jog | None = None
         self._ids = itertools.count(1)
         self._sockets: dict[str, web.WebSocketResponse] = {}
+        self._program_sent: dict[str, int] = {}      # client -> program version it has
         self.app = web.Application(middlewares=[self._access])
         self.app.add_routes([web.get('/', self._index), web.get('/ws', self._socket),
                              web.get('/api/health', self._health),
@@ -100,6 +104,10 @@ class PanelServer:
                 message = dict(view, type='state', control=self.control.has(client),
                                controlled=self.control.holder is not None)
                 try:
+                    if self._program_sent.get(client, 0) != view['program_version']:
+                        self._program_sent[client] = view['program_version']
+                        await socket.send_str(json.dumps(dict(self.bridge.program_view(),
+                                                              type='program')))
                     await socket.send_str(json.dumps(message))
                 except (ConnectionError, RuntimeError):
                     pass            # the socket's own handler cleans up
@@ -140,6 +148,10 @@ class PanelServer:
                         'max_acceleration': machine.max_actuator_acceleration.tolist(),
                         'jog_steps': list(JOG_STEPS), 'jog_max_speed': JOG_MAX_SPEED,
                         'jog_repeat': JOG_REPEAT_S}}))
+        view = self.bridge.program_view()
+        if view['version']:
+            self._program_sent[client] = view['version']
+            await socket.send_str(json.dumps(dict(view, type='program')))
         try:
             async for message in socket:
                 if message.type != WSMsgType.TEXT:
@@ -148,6 +160,7 @@ class PanelServer:
                 await socket.send_str(json.dumps(dict(reply, type='reply')))
         finally:
             del self._sockets[client]
+            self._program_sent.pop(client, None)
             self._end_jog('the page disconnected', client)
             if self.control.release(client):
                 self.bridge.note('info', f'{client} disconnected; control released')
@@ -166,6 +179,8 @@ class PanelServer:
             ok, text = await self._command(client, command, request)
         except OrthoglideError as error:      # PanelError, SuiteError (service not there)
             ok, text = False, str(error)
+        except (TypeError, ValueError) as error:     # a malformed argument
+            ok, text = False, f'{command}: bad argument ({error})'
         if command not in ('jog', 'jog_stop') or not ok:
             self.bridge.note('info' if ok and command != 'quick_stop' else 'alarm',
                              f'{command}: ' + (text or ('done' if ok else 'refused')))
@@ -190,8 +205,29 @@ class PanelServer:
             return True, ''
         if not self.control.has(client):
             raise PanelError(f'{command}: this page has no control (read-only view)')
+        command = ALIASES.get(command, command)
         if command in TRIGGERS:
             return await loop.run_in_executor(None, self.bridge.trigger, command)
+        if command in SWITCHES:
+            return await loop.run_in_executor(None, self.bridge.switch, command,
+                                              bool(request.get('value')))
+        if command in OVERRIDES:
+            return await loop.run_in_executor(None, self.bridge.override, command,
+                                              float(request.get('value', -1.0)))
+        if command == 'program_load':
+            name, text = request.get('name') or 'program', request.get('text')
+            if not isinstance(text, str) or not isinstance(name, str):
+                raise PanelError('program_load: needs a name and the program text')
+            if len(text.encode()) > MAX_PROGRAM_BYTES:
+                raise PanelError(f'program_load: larger than {MAX_PROGRAM_BYTES // 1_000_000} MB')
+            self.bridge.load_program(name, text)
+            return True, f'{name} sent ({len(text.splitlines())} lines); checking'
+        if command == 'mdi':
+            line = request.get('line')
+            if not isinstance(line, str) or not line.strip():
+                raise PanelError('mdi: needs one line of G-code')
+            self.bridge.mdi(line)
+            return True, line
         if command in ('enable', 'disable'):
             return await loop.run_in_executor(None, self.bridge.enable, command == 'enable')
         if command == 'jog_step':

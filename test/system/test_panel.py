@@ -108,6 +108,76 @@ def test_a_refusal_shows_as_an_alarm_with_the_nodes_reason(running: RunningSuite
     assert 'refused' in page.inner_text('#last-reply')
 
 
+def _jogging(running: RunningSuite, start: np.ndarray) -> bool:
+    return (running.status('trajectory')['state'] == 'jogging'
+            and np.linalg.norm(running.tool() - start) > 1e-3)
+
+
+def test_releasing_a_held_jog_button_stops_the_machine(running: RunningSuite, page) -> None:
+    page.check('input[name="jog-mode"][value="continuous"]')
+    page.fill('#jog-speed', '10')                                # mm/s
+    button = page.locator('button.jog[data-axis="0"][data-dir="1"]')
+    start = running.tool()
+    button.hover()
+    page.mouse.down()
+    wait_until(lambda: _jogging(running, start), 30.0, 'the tool jogging along +x')
+    page.mouse.up()
+    stopped = running.wait_at_rest()
+    running.wait_status('trajectory', lambda v: v['state'] == 'idle', 'the jog over')
+    moved = running.tool() - start
+    assert moved[0] > 1e-3 and abs(moved[1]) < 1e-4 and abs(moved[2]) < 1e-4
+    assert np.allclose(running.actuators(), stopped, atol=1e-6)     # still at rest
+
+
+def test_a_page_losing_focus_stops_its_jog(running: RunningSuite, page) -> None:
+    button = page.locator('button.jog[data-axis="0"][data-dir="-1"]')
+    start = running.tool()
+    button.hover()
+    page.mouse.down()
+    wait_until(lambda: _jogging(running, start), 30.0, 'the tool jogging along -x')
+    page.evaluate('window.dispatchEvent(new Event("blur"))')     # the button is still held
+    running.wait_at_rest()
+    running.wait_status('trajectory', lambda v: v['state'] == 'idle', 'the jog over')
+    page.mouse.up()
+
+
+def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
+        running: RunningSuite, page, tmp_path: Path) -> None:
+    bad = tmp_path / 'outside.ngc'
+    bad.write_text('G21 G90\nG1 X1 F600\nG1 X500 F600\n')
+    page.set_input_files('#program-file', str(bad))
+    page.wait_for_selector('#program-check.alarm:has-text("not runnable")')
+    assert page.inner_text('#program-lines li.offending') == 'G1 X500 F600'
+
+    good = tmp_path / 'square.ngc'
+    good.write_text('G21 G90 G94\nG1 X10 F120\nG1 Y10\nG1 X0\nG1 Y0\nM2\n')  # 2 mm/s
+    page.set_input_files('#program-file', str(good))
+    page.wait_for_selector('#program-check:has-text("square.ngc: runnable")')
+    assert int(page.get_attribute('#view3d', 'data-preview-points')) >= 5
+    start = running.tool()
+    page.click('button[data-cmd="program_run"]')
+    page.wait_for_selector('#program-time:has-text("running")')
+    page.wait_for_selector('#program-lines li.current')
+    wait_until(lambda: np.linalg.norm(running.tool() - start) > 1e-3, 30.0, 'the program moving')
+    page.click('button[data-cmd="program_hold"]')
+    page.wait_for_selector('#program-time:has-text("held")')
+    held = running.wait_at_rest()
+    page.click('button[data-cmd="program_resume"]')
+    page.wait_for_selector('#program-time:has-text("running")')
+    wait_until(lambda: np.linalg.norm(running.actuators() - held) > 1e-4, 30.0, 'moving again')
+    page.click('button[data-cmd="program_abort"]')
+    page.wait_for_selector('#program-time:has-text("aborted")')
+    running.wait_at_rest()
+    alarm = page.wait_for_selector('#events li.alarm:has-text("program: aborted")')
+    assert alarm is not None
+
+
+def test_an_mdi_line_moves_the_machine(running: RunningSuite, page) -> None:
+    page.fill('#mdi', 'G1 X2 Y-1 Z0.5 F1200')
+    page.click('#mdi-send')
+    running.wait_arrived([2e-3, -1e-3, 0.5e-3])
+
+
 def test_quick_stop_raises_an_alarm_and_enable_recovers(running: RunningSuite, page) -> None:
     page.click('#quick-stop')
     running.wait_status('driver', lambda v: v['state'] in ('quick_stop', 'enabled'),

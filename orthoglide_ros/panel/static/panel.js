@@ -40,6 +40,7 @@ function connect() {
     if (message.type === 'hello') hello(message);
     else if (message.type === 'state') update(message);
     else if (message.type === 'reply') reply(message);
+    else if (message.type === 'program') showProgram(message);
   };
 }
 
@@ -55,8 +56,6 @@ function hello(message) {
   select.value = machine.jog_steps[2];
   $('jog-speed').max = Math.round(machine.jog_max_speed * 1e3);
   $('psi-band').textContent = `[${machine.psi_band[0].toFixed(3)}, ${machine.psi_band[1].toFixed(3)}]`;
-  $('program-unavailable').hidden = !!machine.program;
-  $('program-controls').hidden = !machine.program;
 }
 
 function setControl(control) {
@@ -72,7 +71,6 @@ function reply(message) {
   if (message.cmd === 'jog' && message.ok) return;
   $('last-reply').textContent = `${message.cmd}: ${message.ok ? 'ok' : 'refused'}${message.message ? ' — ' + message.message : ''}`;
   $('last-reply').className = message.ok ? '' : 'alarm';
-  if (message.cmd === 'program_load' && message.program) showProgram(message.program);
 }
 
 // --- the live view ------------------------------------------------------------------------
@@ -127,29 +125,47 @@ function showEvents(events) {
   }
 }
 
-// --- programs (shown when the suite has the program interface) ----------------------------
-function showProgram(program) {
+// --- programs: the trajectory node interprets, checks and runs them ---------------------
+let program = { name: '', lines: [] };
+
+function showProgram(message) {
+  program = message;
   const list = $('program-lines');
   list.innerHTML = '';
-  program.lines.forEach((text, index) => {
+  message.lines.forEach((text) => {
     const item = document.createElement('li');
     item.textContent = text;
-    if (program.offending_line === index + 1) item.className = 'offending';
     list.appendChild(item);
   });
-  $('program-check').textContent = program.check;
-  $('program-check').className = program.runnable ? '' : 'alarm';
-  programPath = program.preview || [];
+  programPath = message.preview;
+  $('view3d').dataset.previewPoints = programPath.length;
 }
 
-function showProgramStatus(program) {
+function showProgramStatus(status) {
+  if (!status.state) return;
   const items = $('program-lines').children;
-  for (let i = 0; i < items.length; i++) items[i].classList.toggle('current', i + 1 === program.line);
-  const current = items[program.line - 1];
-  if (current && program.state === 'running') current.scrollIntoView({ block: 'nearest' });
-  $('program-progress').value = program.progress || 0;
-  $('program-time').textContent = program.time_left === null || program.time_left === undefined
-    ? program.state : `${program.state}, ${program.time_left.toFixed(1)} s left`;
+  const line = +status.line || 0;
+  // A refusal names the offending line as name:line: reason (LinuxCNC wording).
+  const offending = status.state === 'refused' ? +((status.reason || '').match(/^[^:]*:(\d+):/) || [0, 0])[1] : 0;
+  for (let i = 0; i < items.length; i++) {
+    items[i].classList.toggle('current', i + 1 === line && status.state !== 'refused');
+    items[i].classList.toggle('offending', i + 1 === offending);
+  }
+  const current = items[(offending || line) - 1];
+  if (current && (status.state === 'running' || offending)) current.scrollIntoView({ block: 'nearest' });
+  const check = $('program-check');
+  if (status.state === 'refused') {
+    check.textContent = `not runnable: ${status.reason}`; check.className = 'alarm';
+  } else if (status.loaded) {
+    check.textContent = `${status.loaded}: runnable, about ${(+status.estimate).toFixed(1)} s` +
+      (status.warning ? ` (${status.warning})` : ''); check.className = '';
+  }
+  $('program-progress').value = +status.progress || 0;
+  $('program-time').textContent = `${status.state}` + (status.line && line ? `, line ${line}` : '') +
+    (status.remaining ? `, ${(+status.remaining).toFixed(1)} s left` : '') +
+    (status.reason && status.state !== 'refused' ? ` (${status.reason})` : '');
+  $('single-block').checked = status.single_block === 'true';
+  $('optional-stop').checked = status.optional_stop === 'true';
 }
 
 // --- plot: actuator velocity and acceleration against the limits -------------------------
@@ -283,7 +299,7 @@ function wireButtons() {
   $('take-control').addEventListener('click', () => send('take_control'));
   $('release-control').addEventListener('click', () => send('release_control'));
   for (const button of document.querySelectorAll('button[data-cmd]')) {
-    button.addEventListener('click', () => send(button.dataset.cmd, programOptions()));
+    button.addEventListener('click', () => send(button.dataset.cmd));
   }
   $('program-file').addEventListener('change', async (e) => {
     const file = e.target.files[0];
@@ -293,11 +309,10 @@ function wireButtons() {
     $(input).addEventListener('input', () => { $(label).textContent = $(input).value; });
     $(input).addEventListener('change', () => send(cmd, { value: +$(input).value / 100 }));
   }
+  for (const [input, cmd] of [['single-block', 'single_block'], ['optional-stop', 'optional_stop']]) {
+    $(input).addEventListener('change', () => send(cmd, { value: $(input).checked }));
+  }
   $('mdi-send').addEventListener('click', () => send('mdi', { line: $('mdi').value }));
-}
-
-function programOptions() {
-  return { single_block: $('single-block').checked, optional_stop: $('optional-stop').checked };
 }
 
 wireButtons();
