@@ -157,7 +157,10 @@ class PanelServer:
                 if message.type != WSMsgType.TEXT:
                     continue
                 reply = await self._handle(client, message.data)
-                await socket.send_str(json.dumps(dict(reply, type='reply')))
+                try:
+                    await socket.send_str(json.dumps(dict(reply, type='reply')))
+                except ConnectionError:          # the page left while its command ran
+                    break
         finally:
             del self._sockets[client]
             self._program_sent.pop(client, None)

@@ -91,8 +91,9 @@ function update(state) {
   $('speed-scale').textContent = dro.speed_scale === null ? '—' : dro.speed_scale.toFixed(3);
   for (const node of ['driver', 'guard', 'trajectory']) {
     const cell = $(`state-${node}`);
-    cell.textContent = dro.states[node] + (dro.reasons[node] ? ` (${dro.reasons[node]})` : '');
-    cell.className = ['fault', 'quick_stop', 'halted', 'refused'].includes(dro.states[node]) ? 'alarm' : '';
+    const alarm = ['fault', 'quick_stop', 'halted', 'refused'].includes(dro.states[node]);
+    cell.textContent = dro.states[node] + (alarm && dro.reasons[node] ? ` (${dro.reasons[node]})` : '');
+    cell.className = alarm ? 'alarm' : '';
   }
   $('homed').textContent = dro.homed ? 'yes' : 'no';
   if (dro.tool) {
@@ -152,7 +153,11 @@ function showProgramStatus(status) {
     items[i].classList.toggle('offending', i + 1 === offending);
   }
   const current = items[(offending || line) - 1];
-  if (current && (status.state === 'running' || offending)) current.scrollIntoView({ block: 'nearest' });
+  if (current && (status.state === 'running' || offending)) {
+    // Scroll the list only, never the page (a moving page would move the buttons).
+    const list = $('program-lines');
+    list.scrollTop = current.offsetTop - list.offsetTop - list.clientHeight / 2;
+  }
   const check = $('program-check');
   if (status.state === 'refused') {
     check.textContent = `not runnable: ${status.reason}`; check.className = 'alarm';
@@ -217,7 +222,7 @@ function draw3d(tool) {
   g.clearRect(0, 0, canvas.width, canvas.height);
   if (!machine) return;
   const [a, b] = machine.cube;
-  const scale = Math.min(canvas.width, canvas.height) / ((b - a) * 2.0);
+  const scale = Math.min(canvas.width, canvas.height) / ((b - a) * 1.5);
   const screen = (p) => { const [u, v] = project(p); return [canvas.width / 2 + u * scale, canvas.height / 2 - v * scale]; };
   const line = (points, colour, width = 1) => {
     if (points.length < 2) return;
