@@ -88,6 +88,7 @@ class Job:
     times: tuple[float, ...]      # s, each command's planner estimate at override 1
     origin: FloatArray
     warnings: tuple[str, ...]
+    settings: ProgramSettings     # what it was interpreted with (work offsets, G28, tolerance)
 
     @property
     def estimate(self) -> float:
@@ -117,7 +118,7 @@ def prepare(name: str, text: str, position: FloatArray, settings: RunnerSettings
         raise JobError(str(report.failure))
     commands = sequence(program, settings.check.sequence)
     return Job(name, program, commands, _command_times(commands, report.cycle_time or 0.0),
-               position, report.warnings)
+               position, report.warnings, settings.program)
 
 
 def _command_times(commands: tuple[Command, ...], cycle_time: float) -> tuple[float, ...]:
@@ -202,12 +203,14 @@ class Runner:
         self._lengths = np.zeros(1)           # cumulative segment lengths of the current run
         self._dwell_end: int | None = None    # sample index a dwell ends at
         self._dwell_left = 0                  # samples of a dwell left while held
-        self._after: int | None = None        # earliest sample of the next motion (a dwell)
+        self._stopping: str | None = None     # stop (M0, M1, single block) once at rest
+        self._quiet = 0                       # sample from which the job's motion is at rest
         self._started: int | None = None      # sample index the job started at
         self._ended: int | None = None
         self._done = 0.0                      # s of the estimate done by finished commands
         self._notices: deque[Notice] = deque()
         self._source: Source | None = None
+        self._from_line = 0
 
     # --- what is reported ---------------------------------------------------------------------
     @property
@@ -218,6 +221,16 @@ class Runner:
     @property
     def loaded(self) -> Job | None:
         return self._loaded
+
+    @property
+    def job(self) -> Job | None:
+        """The job running (or the last one run)."""
+        return self._job
+
+    @property
+    def from_line(self) -> int:
+        """The line the job was started from (0: the beginning)."""
+        return self._from_line
 
     def status(self, now: int) -> JobStatus:
         """The status at sample ``now`` (locates the tool on the current run)."""
@@ -278,10 +291,11 @@ class Runner:
             # The machine moved since the program was loaded: its first move starts elsewhere.
             job = self.load(job.name, job.program.text, position)
         if line > 1:
-            work, done = self._from_line(job, line, position)
+            work, done = self._work_from_line(job, line, position)
         else:
             work, done = deque(_Work(c, i) for i, c in enumerate(job.commands)), 0.0
         self._begin(job, work, done, now, at)
+        self._from_line = max(line, 0)
 
     def hold(self, at: int) -> None:
         """Feed hold: decelerate to rest on the path (a dwell's clock pauses)."""
@@ -329,14 +343,20 @@ class Runner:
             self._finish(JobState.ABORTED, planner.fault, now)
             return
         while self.state == JobState.RUNNING:
-            if self._current is None:
-                if not self._pending:
-                    self._finish(JobState.DONE, '', self._rest_index(now))
+            if self._current is None and (self._stopping or not self._pending):
+                # A stop or the end is reported once the motion is over (its last sample due).
+                if planner.state != 'idle':
                     return
+                if self._stopping:
+                    self.state, self.reason, self._stopping = JobState.STOPPED, self._stopping, None
+                else:
+                    self._finish(JobState.DONE, '', max(self._quiet, self._started or 0))
+                return
+            if self._current is None:
                 self._current = self._pending.popleft()
                 try:
                     self._issue(self._current, now, at)
-                except PlanningError as error:
+                except (PlanningError, JobError) as error:
                     self._planner.stop(at)
                     self._finish(JobState.ABORTED, f'{self._source}: {error}', now)
                     return
@@ -359,8 +379,10 @@ class Runner:
 
     def _begin(self, job: Job, work: deque[_Work], done: float, now: int, at: int) -> None:
         self._job, self._pending, self._current = job, work, None
+        self._from_line = 0
         self._done, self._started, self._ended = done, at, None
-        self._dwell_end = self._after = None
+        self._dwell_end = self._stopping = None
+        self._quiet = at
         self._notices = deque(job.program.notices)
         self._source = None
         self.state, self.reason = JobState.RUNNING, ''
@@ -369,7 +391,7 @@ class Runner:
     def _finish(self, state: JobState, reason: str, index: int) -> None:
         self.state, self.reason = state, reason
         self._pending.clear()
-        self._current, self._dwell_end, self._after = None, None, None
+        self._current, self._dwell_end, self._stopping = None, None, None
         self._ended = index
         if state == JobState.DONE and self._job is not None and self._job.program.end is not None:
             self._source = self._job.program.end
@@ -380,12 +402,9 @@ class Runner:
 
     def _next_at(self, now: int, at: int) -> int:
         """Where the next motion may begin: right after the last sample produced when the stream
-        has ended at rest but is not yet over (no gap, as the estimate), at the end of a dwell
-        just over, else ``at``."""
-        if self._after is not None:
-            after, self._after = self._after, None
-            return max(after, now, self._planner.next_index)
-        return self._planner.next_index if self._planner.state == 'moving' else at
+        has ended at rest but is not yet over (no gap, as the estimate), never before ``at``
+        (the node's replan delay: the time planning and the hops downstream may take)."""
+        return max(self._planner.next_index, at) if self._planner.state == 'moving' else at
 
     def _issue(self, work: _Work, now: int, at: int) -> None:
         command = work.command
@@ -399,11 +418,17 @@ class Runner:
             if command.optional and not self.optional_stop:
                 self.warning = f'{command.source}: M1 skipped (optional stop off)'
             else:
-                self.state, self.reason = JobState.STOPPED, 'M1' if command.optional else 'M0'
+                self._stopping = 'M1' if command.optional else 'M0'
 
     def _follow(self, run: PathRun, first: int, at: int) -> None:
         """Follow the run from segment ``first``: to its end, or to the end of that segment's
         block in single-block mode."""
+        expected = run.start if first == 0 else run.points[first - 1]
+        rest = self._planner.rest_position
+        if rest is not None and np.linalg.norm(rest - expected) > _AT_END:
+            # Moved since the job left it there (re-synchronised to where the machine is).
+            raise JobError(f'the machine is at {", ".join(f"{v:.6f}" for v in rest)} m, not where '
+                           f'the program left it ({", ".join(f"{v:.6f}" for v in expected)} m)')
         end = len(run.points)
         if self.single_block:
             line = run.sources[first].line
@@ -423,7 +448,7 @@ class Runner:
         """Is the current command over (a run at rest at its end, a dwell's time up)?"""
         command = self._current.command
         if isinstance(command, ProgramStop):
-            return True
+            return True         # consumed: a stop it asks for waits for rest (_stopping)
         if isinstance(command, Dwell):
             return at >= self._dwell_end
         planner = self._planner
@@ -443,14 +468,16 @@ class Runner:
         self._current = None
         command = work.command
         if isinstance(command, Dwell):
-            # The next motion starts when the dwell ends, not a replan delay after.
-            self._after, self._dwell_end = self._dwell_end, None
+            # Over once ``at`` reaches its end: the next motion starts then (within a tick).
+            self._quiet, self._dwell_end = self._dwell_end, None
+        elif isinstance(command, PathRun):
+            self._quiet = self._rest_index(now)
         if isinstance(command, PathRun) and self._issued[1] < len(command.points):
             self._pending.appendleft(replace(work, first=self._issued[1]))
         elif work.index is not None:
             self._done += self._job.times[work.index]
-        if self.single_block and self.state == JobState.RUNNING and not isinstance(command, ProgramStop):
-            self.state, self.reason = JobState.STOPPED, 'single block'
+        if self.single_block and not isinstance(command, ProgramStop):
+            self._stopping = self._stopping or 'single block'
 
     def _locate(self, now: int) -> float:
         """Estimated seconds of the job done at ``now``; updates the current block (source) and
@@ -485,7 +512,8 @@ class Runner:
                 self.warning = f'{notice.source}: {notice.message}'
         return done
 
-    def _from_line(self, job: Job, line: int, position: FloatArray) -> tuple[deque[_Work], float]:
+    def _work_from_line(self, job: Job, line: int, position: FloatArray
+                        ) -> tuple[deque[_Work], float]:
         """The work to run the job from ``line``: the approach, then the rest; and the seconds
         of the estimate skipped."""
         for index, command in enumerate(job.commands):
