@@ -7,6 +7,7 @@ rclpy context, spun in a background thread (:class:`orthoglide_ros.tools.suite.R
 """
 from __future__ import annotations
 
+import json
 import threading
 from collections import deque
 from typing import Any
@@ -80,6 +81,8 @@ class PanelBridge(RosSession):
                                           lambda msg, name=name: self._on_status(name, msg),
                                           STATUS_QOS)
         self.node.create_subscription(PathMsg, 'program_path', self._on_program_path, STATUS_QOS)
+        self.node.create_subscription(DiagnosticStatus, 'program_job', self._on_job, STATUS_QOS)
+        self._work_offset: np.ndarray | None = None
         self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
         self._mdi = self.node.create_publisher(String, 'mdi', INPUT_QOS)
         # Raw: 500 Hz decoded in Python would cost this process a large part of a core; the
@@ -104,6 +107,17 @@ class PanelBridge(RosSession):
         with self._lock:
             self.program['preview'] = points[::stride] + ([points[-1]] if stride > 1 else [])
             self.program['version'] += 1
+
+    def _on_job(self, message: DiagnosticStatus) -> None:
+        """The G54 origin of the latest job (program_job ``work_offsets``, m): the DRO's work
+        coordinates are relative to it (G55-G59 inside a program are not shown)."""
+        try:
+            offsets = np.asarray(json.loads(status_dict(message.values)['work_offsets']), dtype=float)
+        except (KeyError, ValueError, TypeError):
+            return
+        if offsets.ndim == 2 and offsets.shape[1] == 3 and len(offsets) >= 1:
+            with self._lock:
+                self._work_offset = offsets[0]
 
     def _on_command(self, message: JointTrajectory) -> None:
         """Commanded actuator velocity and acceleration every PLOT_PERIOD_S of the chunk."""
@@ -145,7 +159,7 @@ class PanelBridge(RosSession):
         with self._lock:
             positions, velocities = self._measured_state()
             statuses = {name: dict(values) for name, values in self._statuses.items()}
-            dro = readout(self.machine, statuses, positions, velocities)
+            dro = readout(self.machine, statuses, positions, velocities, self._work_offset)
             plot = {
                 'measured': [s for s in self._measured if s[0] > since],
                 'commanded': [s for s in self._commanded if s[0] > since],
