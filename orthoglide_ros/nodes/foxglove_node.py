@@ -14,20 +14,16 @@ from typing import Any
 
 import foxglove
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from orthoglide_ros.bag import DefinitionNotFoundError
-from orthoglide_ros.bag.definitions import full_definition
-from orthoglide_ros.bag.qos import subscription_request
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import KinematicsError, MessageError
 from orthoglide_ros.core.kinematics import forward_kinematics
 from orthoglide_ros.nodes.common import COMMAND_QOS, STATE_QOS, SuiteNode, declare_machine, run
 from orthoglide_ros.nodes.messages import cartesian_chunk_from_msg, joint_state_from_msg
-from orthoglide_ros.nodes.recorder_node import bag_qos, message_class
+from orthoglide_ros.nodes.discovery import discover
 from orthoglide_ros.viz.scene import (LIMITS_SCHEMA, ToolPath, actuator_limits, machine_scene,
                                      machine_transforms)
 
@@ -77,31 +73,15 @@ class FoxgloveNode(SuiteNode):
 
     def _discover(self) -> None:
         """A channel and a raw subscription for every configured topic that has a publisher."""
-        for topic, types in self.get_topic_names_and_types():
-            if topic not in self._wanted or topic in self._forwarding or topic in self._skipped:
-                continue
-            publishers = self.get_publishers_info_by_topic(topic)
-            if not publishers:
-                continue
-            type_name = types[0]
-            try:
-                msg_type = message_class(type_name)
-                definition = full_definition(type_name)
-            except DefinitionNotFoundError as error:
-                self.get_logger().error(f'not forwarding {topic}: {error}')
-                self._skipped.add(topic)
-                continue
-            reliability, durability = subscription_request([bag_qos(p.qos_profile) for p in publishers])
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
-                             reliability=ReliabilityPolicy[reliability.upper()],
-                             durability=DurabilityPolicy[durability.upper()])
-            channel = foxglove.Channel(topic, message_encoding='cdr', schema=foxglove.Schema(
-                name=type_name, encoding='ros2msg', data=definition.encode()))
+        for found in discover(self, self._wanted, self._forwarding, self._skipped, 'forwarding'):
+            channel = foxglove.Channel(found.topic, message_encoding='cdr', schema=foxglove.Schema(
+                name=found.type_name, encoding='ros2msg', data=found.definition.encode()))
             subscription = self.create_subscription(
-                msg_type, topic, lambda data, channel=channel: self._forward(channel, data),
-                qos, raw=True)
-            self._forwarding[topic] = (subscription, channel)
-            self.get_logger().info(f'forwarding {topic} ({type_name})')
+                found.msg_type, found.topic,
+                lambda data, channel=channel: self._forward(channel, data),
+                found.qos(SUBSCRIPTION_DEPTH), raw=True)
+            self._forwarding[found.topic] = (subscription, channel)
+            self.get_logger().info(f'forwarding {found.topic} ({found.type_name})')
 
     @staticmethod
     def _forward(channel: foxglove.Channel, data: bytes) -> None:

@@ -8,50 +8,28 @@ publish time, so nothing is deserialized on the hot path.
 """
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from datetime import datetime
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
 from orthoglide_ros.core import params
-from orthoglide_ros.bag import BagError, BagWriter, DefinitionNotFoundError
-from orthoglide_ros.bag.definitions import full_definition, split_type_name
-from orthoglide_ros.bag.qos import QosProfile, subscription_request
+from orthoglide_ros.bag import BagError, BagWriter
+from orthoglide_ros.bag.qos import QosProfile
 from orthoglide_ros.core.machine import load_parameters
 from orthoglide_ros.bag.metadata import (
     bag_path, parameter_files, program_record_name, run_metadata, run_parameters, METADATA_NAME,
 )
 from orthoglide_ros.tools.process import lower_priority
 from orthoglide_ros.nodes.common import STATUS_QOS, SuiteNode, declare_machine, run
+from orthoglide_ros.nodes.discovery import discover
 
 _DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
 _DRAIN_LIMIT = 3.0    # s at most
-
-
-def bag_qos(profile: QoSProfile) -> QosProfile:
-    """An rclpy QoS profile (as the graph reports a publisher's offer) in the bag's terms."""
-    return QosProfile(
-        history=profile.history.name.lower(), depth=int(profile.depth),
-        reliability=profile.reliability.name.lower(), durability=profile.durability.name.lower(),
-        deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
-        liveliness=profile.liveliness.name.lower(),
-        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
-
-
-def message_class(type_name: str) -> type:
-    """The Python message class of 'pkg/msg/Type' (DefinitionNotFoundError if not installed)."""
-    package, name = split_type_name(type_name)
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError):
-        raise DefinitionNotFoundError(f'message type {type_name} is not installed') from None
 
 
 class RecorderNode(SuiteNode):
@@ -92,33 +70,17 @@ class RecorderNode(SuiteNode):
 
     def _discover(self) -> None:
         """Subscribe to every configured topic that now has a publisher."""
-        for topic, types in self.get_topic_names_and_types():
-            if topic not in self._wanted or topic in self._recording or topic in self._skipped:
-                continue
-            publishers = self.get_publishers_info_by_topic(topic)
-            if not publishers:
-                continue
-            type_name = types[0]
-            try:
-                msg_type = message_class(type_name)
-                definition = full_definition(type_name)
-            except DefinitionNotFoundError as error:
-                self.get_logger().error(f'not recording {topic}: {error}')
-                self._skipped.add(topic)
-                continue
-            offers = [bag_qos(info.qos_profile) for info in publishers]
-            reliability, durability = subscription_request(offers)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                             depth=self._values['recorder.subscription_depth'],
-                             reliability=ReliabilityPolicy[reliability.upper()],
-                             durability=DurabilityPolicy[durability.upper()])
-            channel = (topic, type_name, definition, offers, str(publishers[0].topic_type_hash))
+        for found in discover(self, self._wanted, self._recording, self._skipped, 'recording'):
+            channel = (found.topic, found.type_name, found.definition, found.offers, found.type_hash)
             self._channels.append(channel)
             channel_id = self._writer.add_channel(*channel).id
             callback = self._recorder(channel_id)
-            subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
-            self._recording[topic] = (subscription, callback)
-            self.get_logger().info(f'recording {topic} ({type_name}, {reliability}, {durability})')
+            subscription = self.create_subscription(
+                found.msg_type, found.topic, callback,
+                found.qos(self._values['recorder.subscription_depth']), raw=True)
+            self._recording[found.topic] = (subscription, callback)
+            self.get_logger().info(f'recording {found.topic} ({found.type_name}, '
+                                   f'{found.reliability}, {found.durability})')
 
     def _on_job(self, msg: DiagnosticStatus) -> None:
         self._jobs += 1

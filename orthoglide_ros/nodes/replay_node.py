@@ -23,7 +23,7 @@ from orthoglide_ros.bag.qos import INFINITE_NS, QosProfile, replay_offer
 from orthoglide_ros.core.errors import ConfigError
 from orthoglide_ros.bag.playback import PlaybackClock, parse_remaps, parse_topics, remapped
 from orthoglide_ros.nodes.common import SuiteNode, declare_machine, run
-from orthoglide_ros.nodes.recorder_node import message_class
+from orthoglide_ros.nodes.discovery import message_class
 
 _ACK_TIMEOUT = Duration(seconds=5.0)
 
