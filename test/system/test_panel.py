@@ -4,6 +4,9 @@ one page holds control and the others are refused."""
 from __future__ import annotations
 
 import json
+import re
+import urllib.error
+import urllib.request
 from pathlib import Path
 from typing import Iterator
 
@@ -11,7 +14,7 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect
 
-from support.panel import browser_context, start_panel
+from support.panel import browser_context, free_port, start_panel
 from support.ros import wait_until
 from support.running_suite import RunningSuite
 
@@ -195,8 +198,6 @@ def test_quick_stop_raises_an_alarm_and_enable_recovers(running: RunningSuite, p
 
 def test_the_panel_refuses_a_page_without_the_token_when_bound_elsewhere(running: RunningSuite,
                                                                          tmp_path: Path) -> None:
-    import urllib.error
-    import urllib.request
     process, url = start_panel(running.lease.environment(), tmp_path, '--host', '0.0.0.0')
     try:
         assert '?token=' in url
@@ -209,3 +210,24 @@ def test_the_panel_refuses_a_page_without_the_token_when_bound_elsewhere(running
     finally:
         assert process.stop(15.0) == 0, process.output()
     wait_until(lambda: not process.alive(), 10.0, 'the second panel to exit')
+
+
+def test_bringup_with_panel_and_foxglove_prints_both_urls_and_stops_cleanly(launcher,
+                                                                            tmp_path: Path) -> None:
+    bringup = launcher.start('orthoglide', 'bringup', '--no-record', '--log-dir', str(tmp_path),
+                             '--panel', '--panel-port', '0',
+                             '--foxglove', '--foxglove-port', str(free_port()), name='bringup')
+    wait_until(lambda: 'ready; Ctrl-C to stop' in bringup.output() or not bringup.alive(), 180.0,
+               'bringup to report ready')
+    output = bringup.output()
+    assert bringup.alive(), output
+    panel_url = re.search(r'panel: (http://127\.0\.0\.1:\d+/)', output).group(1)
+    foxglove_url = re.search(r'Foxglove: (ws://127\.0\.0\.1:\d+)', output).group(1)
+    with urllib.request.urlopen(panel_url, timeout=10) as answer:
+        assert b'Orthoglide operator panel' in answer.read()
+    with connect(foxglove_url, subprotocols=['foxglove.sdk.v1']) as socket:
+        assert json.loads(socket.recv(timeout=10))['op'] == 'serverInfo'
+    assert bringup.stop(timeout=60.0) == 0, bringup.output()
+    assert re.search(r'stopped: (.*)', bringup.output()).group(1).count('exit 0') == 4
+    for log in ('panel.log', 'foxglove.log'):
+        assert 'Traceback' not in (tmp_path / log).read_text()
