@@ -210,6 +210,8 @@ class TrajectoryNode(SuiteNode):
         if self._jog is None:
             if not np.any(velocity):
                 return                                   # a release while at rest
+            if self._program.active:                     # also stopped at M0/M1, single block
+                raise JobError('a program is running (abort it first)')
             if self._planner.state != 'idle':
                 raise PlanningError('busy with a motion (stop it first)')
             if self._guard_halted:

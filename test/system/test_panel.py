@@ -175,6 +175,25 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     assert alarm is not None
 
 
+def test_a_jog_is_refused_while_a_program_waits_at_m0(running: RunningSuite, page,
+                                                     tmp_path: Path) -> None:
+    program = tmp_path / 'pause.ngc'
+    program.write_text('G21 G90\nG1 X2 F600\nM0\nG1 X0\nM2\n')
+    page.set_input_files('#program-file', str(program))
+    page.wait_for_selector('#program-check:has-text("pause.ngc: runnable")')
+    page.click('button[data-cmd="program_run"]')
+    page.wait_for_selector('#program-time:has-text("stopped")')
+    at_m0 = running.wait_at_rest()
+    page.check('input[name="jog-mode"][value="continuous"]')
+    page.locator('button.jog[data-axis="1"][data-dir="1"]').hover()
+    page.mouse.down()
+    page.wait_for_selector('#events li.alarm:has-text("jog: a program is running")')
+    page.mouse.up()
+    assert np.allclose(running.wait_at_rest(), at_m0, atol=1e-6)
+    page.click('button[data-cmd="program_resume"]')
+    page.wait_for_selector('#program-time:has-text("done")')
+
+
 def test_an_mdi_line_moves_the_machine(running: RunningSuite, page) -> None:
     page.fill('#mdi', 'G1 X2 Y-1 Z0.5 F1200')
     page.click('#mdi-send')
