@@ -194,7 +194,10 @@ class PanelServer:
         if command == 'quick_stop':        # from every page, control or not
             self._end_jog('quick stop')
             ok, text = await loop.run_in_executor(None, self.bridge.trigger, 'quick_stop')
-            await loop.run_in_executor(None, self.bridge.trigger, 'stop')
+            try:        # the planner's stop only keeps its stream from being refused
+                await loop.run_in_executor(None, self.bridge.trigger, 'stop')
+            except OrthoglideError as error:
+                text += f' (trajectory/stop: {error})'
             return ok, text
         if command == 'take_control':
             if self.control.take(client):
