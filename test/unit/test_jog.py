@@ -34,7 +34,7 @@ def run(jog: Jog, steps: list[tuple[float, np.ndarray]], chunk: int = 20) -> Ref
     jog.command(np.zeros(3))
     while (piece := jog.sample(chunk)) is not None:
         stream.add(piece)
-        assert len(stream.p) < 10 ** 6, 'the jog never ended'
+        assert len(stream.buffer) < 10 ** 6, 'the jog never ended'
     return stream
 
 
@@ -67,7 +67,7 @@ def test_jog_follows_the_velocity_and_stops_at_rest() -> None:
     _, _, v, _ = stream.arrays()
     assert np.allclose(v[400], [0.03, -0.02, 0.01])      # at the wanted speed after the ramp
     assert jog.ended and jog.sample(20) is None
-    assert min(stream.p) == START
+    assert stream.arrays()[0].min() == START
     assert np.allclose(jog.position, p[-1])
 
 
