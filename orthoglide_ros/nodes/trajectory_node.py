@@ -303,19 +303,29 @@ class TrajectoryNode(SuiteNode):
         self._planner.set_speed_scale(value, self._command_index())
 
     def _take_joint_states(self) -> None:
-        """The newest joint_states since the last call, if any (older ones are superseded)."""
-        taken = self._joint_states.take()
-        if taken:
-            self._on_joint_states(taken[-1])
+        """The newest valid joint_states since the last call (older ones are superseded); each
+        malformed one is refused by itself, also when good ones follow it."""
+        newest = None
+        for msg in self._joint_states.take():
+            try:
+                _, rho, _ = joint_state_from_msg(msg)
+            except MessageError as error:
+                self._refuse_joint_states(error)
+                continue
+            newest = rho
+        if newest is not None:
+            self._on_measured(newest)
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _refuse_joint_states(self, error: Exception) -> None:
+        reason = f'joint_states: {error}'
+        if reason != self._refusal:
+            self._refuse(reason)
+
+    def _on_measured(self, rho: FloatArray) -> None:
         try:
-            _, rho, _ = joint_state_from_msg(msg)
             self._measured = forward_kinematics(rho, self._machine.leg_length)
-        except (MessageError, KinematicsError) as error:
-            reason = f'joint_states: {error}'
-            if reason != self._refusal:
-                self._refuse(reason)
+        except KinematicsError as error:
+            self._refuse_joint_states(error)
             return
         if not self._planner.ready:
             self._planner.reset(self._measured)

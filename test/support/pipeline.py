@@ -6,6 +6,7 @@ from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
+from orthoglide_ros.core.errors import SuiteError
 from support.ros import Inbox
 
 
@@ -37,5 +38,5 @@ def prime(publish: Callable[[], Any], inbox: Inbox, timeout: float = 30.0) -> No
         publish()
         try:
             inbox.wait_for(bool, 1.0, 'the priming message to come through')
-        except AssertionError:
+        except SuiteError:      # not through yet: publish again
             continue
