@@ -1,0 +1,227 @@
+"""Path benchmark: dense contours against the TOPP-RA bound on the analytic curve.
+
+Each curve is programmed as chords (a polyline through points of the analytic curve) and run
+through the engines; the bound is TOPP-RA (``toppra``) on the analytic curve itself, actuator
+velocity and acceleration limits through the exact IK, no jerk limit, rest to rest: no
+jerk-limited planner can be faster. The cornered wave (the demo's 3D contour) is bounded by
+TOPP-RA on each of its four sides with a stop at every 90 degree corner: at a path tolerance of
+0.01 mm a corner blend has a radius of 0.024 mm, which passes at most sqrt(a r) = 0.02 m/s, so
+stopping there is what that tolerance allows to within a fraction of a millisecond.
+
+Engines:
+- planner: :class:`orthoglide_ros.motion.planner.Planner` ``follow()`` (what the node runs);
+- engine: :func:`orthoglide_ros.motion.pathfeed.plan_path` (the fitted curve and its feed).
+Per curve: motion time / bound, the worst actuator v, a, j ratios over every 1 ms sample (jerk:
+forward difference of the accelerations, as a receiver sees it), the largest distance of a
+sample from the programmed polyline, and the CPU per second of motion.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+import toppra
+import toppra.algorithm
+import toppra.constraint
+
+from bench.report import machine_line, table
+from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
+from orthoglide_ros.core.machine import MachineDescription, load_machine, load_parameters
+from orthoglide_ros.motion import pathfeed
+from orthoglide_ros.motion.planner import Planner, PlannerSettings
+from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.tools.jobs import pocket_job
+
+CHUNK = 20
+TOLERANCE = 1e-5          # m, the path tolerance the engine is given
+BIG = 100_000             # segments of the time-to-first-sample path
+Curve = Callable[[np.ndarray], np.ndarray]   # u in [0, 1] -> points (N, 3), m
+
+
+def _circle(radius: float) -> Curve:
+    return lambda u: np.stack([radius * np.cos(2 * np.pi * u) - radius,
+                               radius * np.sin(2 * np.pi * u), np.zeros_like(u)], axis=1)
+
+
+def _helix(radius: float, pitch: float, turns: float) -> Curve:
+    return lambda u: np.stack([radius * np.cos(2 * np.pi * turns * u) - radius,
+                               radius * np.sin(2 * np.pi * turns * u), -pitch * turns * u], axis=1)
+
+
+def _lissajous(half: float) -> Curve:
+    return lambda u: half * np.stack([np.sin(2 * np.pi * 3 * u), np.sin(2 * np.pi * 2 * u),
+                                      np.sin(2 * np.pi * 5 * u)], axis=1)
+
+
+def curves(machine: MachineDescription) -> list[tuple[str, list[Curve], int]]:
+    """(name, analytic pieces each rest to rest in the bound, chords per piece)."""
+    half = 0.45 * machine.workspace.side
+    helix_length = 3 * math.hypot(2 * np.pi * 0.015, 0.005)
+    return [
+        ('circle r 40 mm, 3000 chords', [_circle(0.04)], 3000),
+        ('circle r 10 mm, 1 mm chords', [_circle(0.01)], int(round(2 * np.pi * 10))),
+        ('helix r 15 mm, pitch 5 mm, 3 turns, 0.5 mm chords', [_helix(0.015, 0.005, 3)],
+         int(round(helix_length / 0.0005))),
+        ('3D Lissajous through the cube, 2000 chords', [_lissajous(half)], 2000),
+        ('circle r 20 mm, 0.08 mm chords', [_circle(0.02)], int(round(2 * np.pi * 20 / 0.08))),
+    ]
+
+
+def wave_sides(machine: MachineDescription) -> tuple[np.ndarray, list[Curve]]:
+    """The demo's 3D contour (1 mm chords, ``jobs.pocket_job``) and its four analytic sides."""
+    contour = [s for s in pocket_job(machine.workspace) if s.name == '3D contour'][0].points
+    span = machine.workspace.side
+    middle = 0.5 * (machine.workspace.cube_min + machine.workspace.cube_max)
+    half = np.array([0.21, 0.15]) * span          # as pocket_job: half + 0.01 span
+    z0, amplitude, waves = middle + 0.07 * span, 0.02 * span, 4
+    corners = middle + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * half
+    lengths = np.linalg.norm(np.diff(corners, axis=0), axis=1)
+    starts = np.concatenate([[0.0], np.cumsum(lengths)])
+    perimeter = starts[-1]
+    sides = []
+    for k in range(4):
+        def side(u: np.ndarray, k: int = k) -> np.ndarray:
+            xy = corners[k] + np.outer(u, corners[k + 1] - corners[k])
+            z = z0 + amplitude * np.sin(2 * np.pi * waves * (starts[k] + u * lengths[k]) / perimeter)
+            return np.column_stack([xy, z])
+        sides.append(side)
+    return contour, sides
+
+
+def toppra_bound(machine: MachineDescription, curve: Curve, points: int = 3000) -> float:
+    """Time-optimal duration along the analytic curve, rest to rest, no jerk limit, s."""
+    u = np.linspace(0.0, 1.0, points + 1)
+    joints = inverse_kinematics(curve(u), machine.leg_length)
+    path = toppra.SplineInterpolator(u, joints)
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(
+            np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)),
+        toppra.constraint.JointAccelerationConstraint(
+            np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration], axis=1)),
+    ]
+    solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(0.0, 1.0, 2001),
+                                     parametrizer='ParametrizeConstAccel')
+    return float(solver.compute_trajectory(0.0, 0.0).duration)
+
+
+def ratios(machine: MachineDescription, p: np.ndarray, v: np.ndarray, a: np.ndarray,
+           period: float) -> np.ndarray:
+    """Worst actuator |v|, |a|, |j| (jerk: forward difference) as fractions of the limits."""
+    j = np.vstack([np.diff(a, axis=0) / period, np.zeros((1, 3))])
+    _, rho_v, rho_a, rho_j = actuator_derivatives(p, v, a, j, machine.leg_length)
+    return np.array([np.max(np.abs(rho_v) / machine.max_actuator_velocity),
+                     np.max(np.abs(rho_a) / machine.max_actuator_acceleration),
+                     np.max(np.abs(rho_j) / machine.max_actuator_jerk)])
+
+
+def deviation(polyline: np.ndarray, p: np.ndarray) -> float:
+    """Largest distance of the samples p from the polyline, m (nearest of all chords)."""
+    worst = 0.0
+    a, b = polyline[:-1], polyline[1:]
+    d = b - a
+    length2 = np.maximum(np.sum(d * d, axis=1), 1e-30)
+    for block in np.array_split(p, max(1, len(p) // 200)):
+        t = np.clip(np.einsum('nk,mk->nm', block, d) - np.sum(a * d, axis=1), 0.0, length2) / length2
+        closest = a[None] + t[..., None] * d[None]
+        worst = max(worst, float(np.max(np.min(np.linalg.norm(block[:, None] - closest, axis=2),
+                                               axis=1))))
+    return worst
+
+
+def run_planner(planner: Planner, vertices: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Samples (p, v, a) of Planner.follow through the polyline, and the CPU it took (s)."""
+    planner.reset(vertices[0])
+    began = time.process_time()
+    planner.follow(vertices[1:], planner.next_index + 1)
+    chunks = []
+    while (chunk := planner.sample(CHUNK)) is not None:
+        chunks.append(chunk)
+    cpu = time.process_time() - began
+    planner.advance(planner.next_index)
+    p, v, a = (np.concatenate([getattr(c, name) for c in chunks])
+               for name in ('positions', 'velocities', 'accelerations'))
+    return p, v, a, cpu
+
+
+def run_engine(machine: MachineDescription, vertices: np.ndarray, period: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Samples (p, v, a) of the path engine through the polyline, and the CPU it took (s)."""
+    began = time.process_time()
+    parts = list(pathfeed.plan_path(machine, vertices, pathfeed.PathSettings(
+        tolerance=TOLERANCE, sample_period=period)))
+    cpu = time.process_time() - began
+    p, v, a = (np.concatenate([getattr(c, name) for c in parts]) for name in ('p', 'v', 'a'))
+    return p, v, a, cpu
+
+
+def first_sample(machine: MachineDescription, planner: Planner, period: float
+                 ) -> tuple[float, float]:
+    """Wall time from a 100,000-segment circle to its first 20 ms of samples: planner, engine."""
+    radius = 0.02
+    angles = np.linspace(0.0, 2 * np.pi * BIG / 3000, BIG + 1)
+    vertices = np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
+                         np.zeros_like(angles)], axis=1)
+    planner.reset(vertices[0])
+    began = time.perf_counter()
+    planner.follow(vertices[1:], planner.next_index + 1)
+    planner.sample(CHUNK)
+    ours = time.perf_counter() - began
+    planner.stop(planner.next_index)
+    began = time.perf_counter()
+    next(iter(pathfeed.plan_path(machine, vertices, pathfeed.PathSettings(
+        tolerance=TOLERANCE, sample_period=period))))
+    return ours, time.perf_counter() - began
+
+
+def main() -> str:
+    machine = load_machine()
+    values = load_parameters()
+    settings = dataclasses.replace(PlannerSettings.from_parameters(values),
+                                   max_path_segments=BIG + 1)
+    period = settings.sample_period
+    planner = Planner(machine, GuardLimits.from_parameters(machine, values), settings)
+    cases = []
+    for name, (curve,), chords in curves(machine):
+        cases.append((name, curve(np.linspace(0.0, 1.0, chords + 1)),
+                      sum(toppra_bound(machine, c) for c in (curve,))))
+    contour, sides = wave_sides(machine)
+    cases.append(('demo 3D wave, 90 deg corners, 1 mm chords', contour,
+                  sum(toppra_bound(machine, side) for side in sides)))
+    rows = []
+    for name, vertices, bound in cases:
+        for engine in ('planner', 'engine'):
+            if engine == 'planner':
+                p, v, a, cpu = run_planner(planner, vertices)
+            else:
+                p, v, a, cpu = run_engine(machine, vertices, period)
+            motion = (len(p) - 1) * period
+            worst = ratios(machine, p, v, a, period)
+            rows.append([name, engine, motion, bound, motion / bound, *map(float, worst),
+                         deviation(vertices, p) * 1e6, cpu / motion])
+            print(rows[-1], flush=True)
+    ours_first, engine_first = first_sample(machine, planner, period)
+    results = table(['curve', 'engine', 'motion s', 'TOPP-RA bound s', 'ratio', 'worst v/limit',
+                     'worst a/limit', 'worst j/limit', 'max deviation um', 'CPU s per s'], rows)
+    first = table(['100,000-segment circle', 'planner', 'engine'],
+                  [['follow to first 20 ms of samples (ms)', ours_first * 1e3, engine_first * 1e3]])
+    print(results, first, sep='\n\n')
+    return '\n\n'.join([
+        '## Dense paths against the TOPP-RA bound (`bench/bench_path.py`)',
+        machine_line(),
+        'Each curve starts at the home point, programmed as chords through points of the '
+        'analytic curve; the bound is TOPP-RA on the analytic curve (no jerk limit, rest to '
+        'rest; the wave: its four sides with a stop at each corner). `planner` is '
+        '`Planner.follow` (junction_tolerance 0.1 mm); `engine` is `motion.pathfeed` '
+        f'(tolerance {TOLERANCE * 1e3:g} mm). Ratios over every 1 ms sample through the exact '
+        'IK derivatives (jerk: forward difference of the accelerations); deviation: largest '
+        'distance of a sample from the programmed polyline.',
+        results, first,
+    ])
+
+
+if __name__ == '__main__':
+    main()

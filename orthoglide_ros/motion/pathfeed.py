@@ -1,0 +1,334 @@
+"""The feed along a fitted path from the actuator limits: reachability passes, then a jerk filter.
+
+Along the curve p(u) of :mod:`orthoglide_ros.motion.pathfit` (u the vertex count, not the arc
+length: any monotone parameter will do), with rho' = d rho/du and rho'' from the exact IK
+derivatives (``actuator_derivatives`` fed with dp/du, d2p/du2), x = u_dot^2 and y = u_ddot:
+
+    rho_dot = rho' u_dot,   rho_ddot = rho' y + rho'' x,
+    rho_dddot = rho' u_dddot + 3 rho'' u_dot u_ddot + rho''' u_dot^3.
+
+Velocity and acceleration are linear in (y, x), so on a grid u_0 < u_1 < ... (about
+``grid_step`` of arc length apart) TOPP-RA's reachability analysis (Pham & Pham 2018) is exact and
+closed form for 3 actuators: each actuator's acceleration bound is a band
+y in [c_k x - h_k, c_k x + h_k] (c_k = -rho''_k / rho'_k, h_k = a_k / |rho'_k|), the largest x
+with a non-empty band and within the velocity limits is the velocity-limit curve, the backward
+pass gives the largest x_i from which x_(i+1) stays controllable (x_i (1 + 2 du c_k) <=
+K_(i+1) + 2 du h_k for every k), the forward pass takes the largest y each step (constant
+u_ddot between grid points, x_(i+1) = x_i + 2 du y). The passes run over a bounded look-ahead
+window of ``window`` grid points that ends in a stop; its first ``commit`` points are kept and the
+window slides (a longer window only enlarges the controllable sets, so the kept state stays
+controllable).
+
+Jerk. The time-optimal profile has bang-bang u_ddot. It is made jerk-limited by a moving average
+of u(t) over T = 2 a / j (the largest actuator a / j ratio): u_f(t) = (1/T) int_(t-T)^t u, so
+u_f_dot is the mean of u_dot, u_f_ddot = (u_dot(t) - u_dot(t - T)) / T and
+u_f_dddot = (u_ddot(t) - u_ddot(t - T)) / T, at most 2 max|u_ddot| / T. The filter moves the tool
+only along the same curve (u_f is monotone), so the geometry, and the tolerance, are untouched;
+it adds T to the motion time (and a dwell of T at every exact stop, where the raw profile waits
+so that the filtered one passes the corner at rest). The filtered samples are then checked
+through the exact IK derivatives: a sample beyond a limit tightens the limits of the grid points
+its moving average covered (velocity by the excess squared, acceleration by the excess, jerk by
+both) and the window is planned again; only samples that passed are returned.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.motion.pathfit import FittedPath, fit_path
+
+_VELOCITY_MARGIN = 0.995 ** 2     # initial scale of the velocity-limit curve x
+_ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
+_TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
+_ATTEMPTS = 12                    # re-plans of one window before giving up
+_TINY = 1e-12
+_JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
+_CHECK_AHEAD = 60              # grid points checked beyond the kept ones
+
+
+@dataclass(frozen=True)
+class PathSettings:
+    """How a path is followed (SI units)."""
+
+    tolerance: float = 1e-5          # m from the programmed polyline
+    sample_period: float = 1e-3      # s between samples
+    feed_override: float = 1.0       # scales the velocity limits
+    jerk_tolerance: float = 0.05     # allowed relative jerk excess on a sample
+    exact_stop: bool = False         # stop at every vertex (G61)
+    grid_step: float = 5e-4          # m of arc length between grid points
+    window: int = 400                # grid points of look-ahead
+    commit: int = 150                # grid points kept per window
+
+
+@dataclass(frozen=True)
+class PathSamples:
+    """Consecutive samples from sample index ``first``: p m, v m/s, a m/s^2, j m/s^3 (N, 3)."""
+
+    first: int
+    p: FloatArray
+    v: FloatArray
+    a: FloatArray
+    j: FloatArray
+
+
+def _grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
+    """Grid values of u about ``step`` of chord length apart; a mask of the exact stops."""
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path.vertices, axis=0),
+                                                              axis=1))])
+    parts = []
+    for a, b in zip(path.stops[:-1], path.stops[1:]):
+        count = max(2, int(math.ceil((lengths[b] - lengths[a]) / step)))
+        target = np.linspace(lengths[a], lengths[b], count + 1)
+        parts.append(np.interp(target, lengths[a:b + 1], np.arange(a, b + 1, dtype=np.float64))[:-1])
+    u = np.concatenate(parts + [[path.end]])
+    return u, np.isin(u, path.stops.astype(np.float64))
+
+
+class _Raw:
+    """The unfiltered profile u(t): pieces of constant u_ddot, kept from ``keep`` s on."""
+
+    def __init__(self) -> None:
+        # start time s, u, u_dot, u_ddot, integral of u before the piece; a piece runs until the
+        # next one starts; the last one (at rest or not) runs on at its acceleration.
+        self.t = np.array([-1e9, 0.0])
+        self.u = np.zeros(2)
+        self.v = np.zeros(2)
+        self.acc = np.zeros(2)
+        self.area = np.zeros(2)
+
+    def extended(self, t0: FloatArray, u0: FloatArray, v0: FloatArray, acc: FloatArray,
+                 end: float) -> '_Raw':
+        """This profile with pieces appended from its last piece's start (replacing it)."""
+        out = _Raw.__new__(_Raw)
+        t = np.concatenate([self.t[:-1], t0, [end]])
+        u = np.concatenate([self.u[:-1], u0, [0.0]])
+        v = np.concatenate([self.v[:-1], v0, [0.0]])
+        a = np.concatenate([self.acc[:-1], acc, [0.0]])
+        dt = np.diff(t[-len(t0) - 2:])
+        last = slice(len(t) - len(t0) - 2, len(t) - 1)
+        ends_u = u[last] + v[last] * dt + 0.5 * a[last] * dt ** 2
+        u[-1] = ends_u[-1]
+        segment_area = u[last] * dt + 0.5 * v[last] * dt ** 2 + a[last] * dt ** 3 / 6.0
+        area = np.concatenate([self.area[:-1], np.zeros(len(t0) + 1)])
+        area[last.start + 1:] = area[last.start] + np.cumsum(segment_area)
+        out.t, out.u, out.v, out.acc, out.area = t, u, v, a, area
+        return out
+
+    def trimmed(self, before: float) -> '_Raw':
+        """Drop the pieces that end before ``before`` s (keep one piece at rest before them)."""
+        first = min(int(np.searchsorted(self.t, before, side='right')) - 2, len(self.t) - 2)
+        if first <= 1:
+            return self
+        out = _Raw.__new__(_Raw)
+        out.t = np.concatenate([[-1e9], self.t[first:]])
+        out.u = np.concatenate([[self.u[first]], self.u[first:]])
+        out.v = np.concatenate([[0.0], self.v[first:]])
+        out.acc = np.concatenate([[0.0], self.acc[first:]])
+        out.area = np.concatenate([[self.area[first]], self.area[first:]])
+        return out
+
+    def at(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """u, u_dot, u_ddot and the integral of u at times t."""
+        i = np.searchsorted(self.t, t, side='right') - 1
+        tau = t - self.t[i]
+        u0, v0, a0 = self.u[i], self.v[i], self.acc[i]
+        u = u0 + v0 * tau + 0.5 * a0 * tau ** 2
+        area = self.area[i] + u0 * tau + 0.5 * v0 * tau ** 2 + a0 * tau ** 3 / 6.0
+        return u, v0 + a0 * tau, a0, area
+
+
+class _Envelope:
+    """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
+
+    def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
+                 stop: np.ndarray, feed_override: float) -> None:
+        p, d1, d2, d3 = path.evaluate(u)
+        _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
+        self.du2 = 2.0 * np.diff(u)
+        self.stop = stop
+        self.vmax = machine.max_actuator_velocity * feed_override
+        self.amax = machine.max_actuator_acceleration
+        absr1 = np.abs(r1)
+        flat = absr1 < _TINY
+        self.slope = np.where(flat, 0.0, -r2 / np.where(flat, 1.0, r1))
+        self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
+        # x-only bounds: velocity, the Cartesian feed cap, actuators with rho' = 0.
+        speed = np.linalg.norm(d1, axis=1)
+        feed = machine.max_feed_velocity * feed_override
+        x_cap = np.min((self.vmax * self.inverse) ** 2, axis=1, initial=np.inf,
+                       where=~flat) if np.any(~flat) else np.full(len(u), np.inf)
+        x_cap = np.minimum(x_cap, (feed / np.maximum(speed, _TINY)) ** 2)
+        x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
+        # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too.
+        x_jerk = np.min((_JERK_SHARE * machine.max_actuator_jerk
+                         / np.maximum(np.abs(r3), _TINY)) ** (2.0 / 3.0), axis=1)
+        self.x_fixed = np.minimum(np.minimum(x_cap, np.min(x_flat, axis=1)), x_jerk)
+        self.eta_x = np.full(len(u), _VELOCITY_MARGIN)
+        self.eta_a = np.full(len(u), _ACCELERATION_MARGIN)
+
+    def bands(self, lo: int, hi: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """slope c_k, half-width h_k of the y band, and the largest x, for points lo..hi."""
+        half = self.amax * self.inverse[lo:hi + 1] * self.eta_a[lo:hi + 1, None]
+        half = np.where(self.inverse[lo:hi + 1] > 0.0, half, np.inf)
+        slope = self.slope[lo:hi + 1]
+        x = self.x_fixed[lo:hi + 1]
+        for k in range(3):
+            for m in range(3):
+                gap = slope[:, k] - slope[:, m]
+                with np.errstate(invalid='ignore', divide='ignore'):
+                    bound = np.where(gap > _TINY, (half[:, k] + half[:, m]) / gap, np.inf)
+                x = np.minimum(x, bound)
+        x = np.where(self.stop[lo:hi + 1], 0.0, x * self.eta_x[lo:hi + 1])
+        return slope, half, x
+
+
+def _passes(env: _Envelope, lo: int, hi: int, x0: float) -> FloatArray:
+    """Backward (stop at ``hi``) then forward (from x0 at ``lo``) pass: x at points lo..hi."""
+    slope, half, xmax = env.bands(lo, hi)
+    du2 = env.du2[lo:hi].tolist()
+    c, h, cap = slope.tolist(), half.tolist(), xmax.tolist()
+    count = hi - lo + 1
+    reach = [0.0] * count
+    for i in range(count - 2, -1, -1):
+        d, bound, x = du2[i], reach[i + 1], cap[i]
+        for ck, hk in zip(c[i], h[i]):
+            den = 1.0 + d * ck
+            if den > 0.0:
+                x = min(x, (bound + d * hk) / den)
+        reach[i] = max(x, 0.0)
+    out = [0.0] * count
+    out[0] = x = x0
+    stop = env.stop[lo:hi + 1].tolist()
+    for i in range(count - 1):
+        d = du2[i]
+        fastest = x + d * min(ck * x + hk for ck, hk in zip(c[i], h[i]))
+        slowest = x + d * max(ck * x - hk for ck, hk in zip(c[i], h[i]))
+        # The largest x that stays controllable, never braking beyond the bands (after a
+        # tightening the kept state may lie above the new controllable set).
+        x = max(min(fastest, reach[i + 1]), slowest) if slowest <= fastest else reach[i + 1]
+        x = 0.0 if stop[i + 1] else max(x, _TINY)
+        out[i + 1] = x
+    return np.array(out)
+
+
+def _pieces(u: FloatArray, x: FloatArray, waits: np.ndarray, start: float, dwell: float
+            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    """Constant-u_ddot pieces between grid points, and a dwell after each point of ``waits``
+    (the interior stops, mask of u[1:]): t0, u0, v0, acc, and the end time, s."""
+    v = np.sqrt(x)
+    du = np.diff(u)
+    duration = 2.0 * du / np.maximum(v[:-1] + v[1:], _TINY)
+    acc = (x[1:] - x[:-1]) / (2.0 * du)
+    extra = np.where(waits, dwell, 0.0)
+    starts = start + np.concatenate([[0.0], np.cumsum(duration + extra)[:-1]])
+    t0 = np.concatenate([starts, starts[waits] + duration[waits]])
+    u0 = np.concatenate([u[:-1], u[1:][waits]])
+    v0 = np.concatenate([v[:-1], np.zeros(int(waits.sum()))])
+    a0 = np.concatenate([acc, np.zeros(int(waits.sum()))])
+    order = np.argsort(t0, kind='stable')
+    end = float(starts[-1] + duration[-1] + extra[-1]) if len(starts) else start
+    return t0[order], u0[order], v0[order], a0[order], end
+
+
+def _waits(stop: np.ndarray, lo: int, hi: int, last: int) -> np.ndarray:
+    """The interior stops among grid points lo + 1..hi (the path's end has no dwell)."""
+    waits = stop[lo + 1:hi + 1].copy()
+    waits[-1] &= hi != last
+    return waits
+
+
+def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSettings
+              ) -> Iterator[PathSamples]:
+    """Samples of the motion through ``points`` (N, 3) m, rest to rest, window by window.
+
+    Every sample is within the actuator velocity and acceleration limits and within
+    (1 + jerk_tolerance) of the jerk limit, and on the fitted curve (within ``tolerance`` of the
+    polyline). Raises PlanningError when a window cannot be made to pass.
+    """
+    path = fit_path(points, settings.tolerance, settings.exact_stop)
+    u, stop = _grid(path, settings.grid_step)
+    env = _Envelope(machine, path, u, stop, settings.feed_override)
+    window = 2.0 * float(np.max(machine.max_actuator_acceleration / machine.max_actuator_jerk))
+    dt = settings.sample_period
+    jmax = machine.max_actuator_jerk * (1.0 + settings.jerk_tolerance)
+    last = len(u) - 1
+    raw, lo, x0, now, n = _Raw(), 0, 0.0, 0.0, 0
+    while lo < last:
+        hi = min(lo + settings.window, last)
+        keep = hi if hi == last else lo + settings.commit
+        for _ in range(_ATTEMPTS):
+            x = _passes(env, lo, hi, x0)
+            t0, u0, v0, a0, end = _pieces(u[lo:keep + 1], x[:keep - lo + 1],
+                                          _waits(stop, lo, keep, last), now, window)
+            trial = raw.extended(t0, u0, v0, a0, end)
+            upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
+                    else math.ceil(end / dt) - 1)
+            times = np.arange(n, upto + 1) * dt
+            # Checked a little beyond what is kept (with the rest of this window's plan), so that
+            # a sample whose average reaches into the kept part can still change it.
+            ahead = min(keep + _CHECK_AHEAD, hi)
+            if ahead > keep:
+                more = _pieces(u[lo:ahead + 1], x[:ahead - lo + 1], _waits(stop, lo, ahead, last),
+                               now, window)
+                checked = np.arange(n, math.ceil(more[4] / dt)) * dt
+                longer = raw.extended(*more)
+            else:
+                checked, longer = times, trial
+            samples, worst = _filtered(path, longer, checked, window, machine, jmax)
+            if worst is None:
+                samples = tuple(s[:len(times)] for s in samples)
+                break
+            _tighten(env, u, longer, checked, window, worst, lo, hi)
+        else:
+            raise PlanningError(f'the path could not be planned within the limits near '
+                                f'vertex {int(u[lo])}')
+        raw, lo, x0, now = trial.trimmed(n * dt - 2 * window), keep, float(x[keep - lo]), end
+        if len(times):
+            yield PathSamples(n, *samples)
+            n += len(times)
+
+
+def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float,
+              machine: MachineDescription, jmax: FloatArray
+              ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
+    """The moving-average samples at ``times``; None or (violating samples, their excess)."""
+    u1, v1, a1, area1 = raw.at(times)
+    u0, v0, a0, area0 = raw.at(times - window)
+    uf = np.clip((area1 - area0) / window, 0.0, path.end)
+    uf1, uf2, uf3 = (u1 - u0) / window, (v1 - v0) / window, (a1 - a0) / window
+    p, d1, d2, d3 = path.evaluate(uf)
+    v = d1 * uf1[:, None]
+    a = d2 * (uf1 ** 2)[:, None] + d1 * uf2[:, None]
+    j = d3 * (uf1 ** 3)[:, None] + 3.0 * d2 * (uf1 * uf2)[:, None] + d1 * uf3[:, None]
+    _, rv, ra, rj = actuator_derivatives(p, v, a, j, machine.leg_length)
+    excess = np.stack([np.max(np.abs(rv) / machine.max_actuator_velocity, axis=1),
+                       np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
+                       np.max(np.abs(rj) / jmax, axis=1)], axis=1)
+    bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]
+    return (p, v, a, j), (None if bad.size == 0 else (bad, excess[bad]))
+
+
+def _tighten(env: _Envelope, u: FloatArray, raw: _Raw, times: FloatArray, window: float,
+             worst: tuple[np.ndarray, FloatArray], lo: int, hi: int) -> None:
+    """Scale the limits of the grid points each violating sample's average covered."""
+    bad, excess = worst
+    begin = raw.at(times[bad] - window)[0]
+    finish = raw.at(times[bad])[0]
+    first = np.clip(np.searchsorted(u, begin, side='right') - 2, lo, hi)
+    after = np.clip(np.searchsorted(u, finish, side='left') + 2, lo, hi)
+    rv, ra, rj = (np.maximum(excess[:, k], 1.0) for k in range(3))
+    scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
+    scale_a = 1.0 / (np.maximum(ra, np.sqrt(rj)) * _TIGHTEN)
+    fx, fa = np.ones(len(u)), np.ones(len(u))
+    for k in range(len(first)):
+        segment = slice(int(first[k]), int(after[k]) + 1)
+        fx[segment] = np.minimum(fx[segment], scale_x[k])
+        fa[segment] = np.minimum(fa[segment], scale_a[k])
+    env.eta_x *= fx
+    env.eta_a *= fa

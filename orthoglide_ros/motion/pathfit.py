@@ -1,0 +1,144 @@
+"""A dense polyline as a smooth curve within a path tolerance: runs of uniform cubic B-splines.
+
+The programmed vertices P_0..P_n are split into runs at exact stops (the ends, corners too sharp
+for the tolerance). Inside a run the curve is the uniform cubic B-spline of control points
+
+    Q_i = P_i - k (P_(i-1) - 2 P_i + P_(i+1)),   k = 5/48,
+
+with the run's ends reflected (P_(-1) = 2 P_0 - P_1): the spline of the vertices themselves
+passes (P_(i-1) + 4 P_i + P_(i+1)) / 6, i.e. d2 / 6 inside the vertex (d2 the second difference);
+the shift by k d2 brings that to d2 / 16, half of a circle's sagitta d2 / 8, so that on a
+uniformly chorded curve the spline runs between the vertices and the chord middles, about
+d2 / 16 from each (0.006 mm for 1 mm chords on a 10 mm radius). At a run's ends the curve
+starts exactly at the vertex along the chord, with zero curvature. A single chord is exactly
+straight.
+
+Every span is checked against its own chord at 9 points (distance, and moving forward along
+it); a span that fails makes both of its vertices exact stops and the runs are fitted again, so
+the returned curve is within the tolerance of the polyline by construction (a straight span
+between two stops deviates by 0). The curve parameter u counts vertices: u = i at the point
+that stands for P_i (exactly P_i at a stop), over all runs together.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.kinematics import FloatArray
+
+_SHIFT = 5.0 / 48.0          # k above
+_DUPLICATE = 1e-9            # m: vertices closer than this to the previous one are dropped
+_MAX_TURN = np.radians(60.0)  # a sharper corner is an exact stop whatever the tolerance
+_CHECKS = np.linspace(0.0, 1.0, 9)
+
+
+@dataclass(frozen=True)
+class FittedPath:
+    """The curve p(u), u in [0, n]: the vertices, the control points and the exact stops.
+
+    vertices: (n + 1, 3) m, the programmed points (duplicates dropped).
+    stops: sorted vertex indices where the tool stops (0 and n included); runs lie between.
+    control: (n + 1 + 2 r, 3) m, each run's control points with its two reflected ends, run
+        after run (r runs).
+    offset: (r,) index into ``control`` of each run's first reflected point.
+    """
+
+    vertices: FloatArray
+    stops: np.ndarray
+    control: FloatArray
+    offset: np.ndarray
+
+    @property
+    def end(self) -> float:
+        """The last value of the parameter u (the number of chords)."""
+        return float(len(self.vertices) - 1)
+
+    def evaluate(self, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """p(u) m and dp/du, d2p/du2, d3p/du3 (m per unit of u), each (N, 3)."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, self.end)
+        run = np.clip(np.searchsorted(self.stops, u, side='right') - 1, 0, len(self.offset) - 1)
+        span = np.minimum(np.floor(u), self.stops[run + 1] - 1)
+        t = (u - span)[:, None]
+        base = (self.offset[run] + span - self.stops[run]).astype(np.int64)
+        q0, q1, q2, q3 = (self.control[base + k] for k in range(4))
+        s = 1.0 - t
+        p = (s ** 3 * q0 + (3 * t ** 3 - 6 * t ** 2 + 4) * q1
+             + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * q2 + t ** 3 * q3) / 6.0
+        d1 = (-s ** 2 * q0 + (3 * t ** 2 - 4 * t) * q1 + (-3 * t ** 2 + 2 * t + 1) * q2
+              + t ** 2 * q3) / 2.0
+        d2 = s * q0 + (3 * t - 2) * q1 + (1 - 3 * t) * q2 + t * q3
+        d3 = np.broadcast_to(-q0 + 3 * q1 - 3 * q2 + q3, p.shape)
+        return p, d1, d2, d3
+
+
+def _dedupe(points: FloatArray) -> FloatArray:
+    keep = [0]
+    for i in range(1, len(points)):
+        if np.linalg.norm(points[i] - points[keep[-1]]) > _DUPLICATE:
+            keep.append(i)
+    return points[keep]
+
+
+def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+    """Each run's control points with its reflected ends, concatenated; and where each starts."""
+    parts, offsets, at = [], [], 0
+    for a, b in zip(stops[:-1], stops[1:]):
+        run = vertices[a:b + 1]
+        padded = np.vstack([2 * run[0] - run[1], run, 2 * run[-1] - run[-2]])
+        q = run - _SHIFT * (padded[:-2] - 2 * run + padded[2:])
+        parts.append(np.vstack([2 * q[0] - q[1], q, 2 * q[-1] - q[-2]]))
+        offsets.append(at)
+        at += len(run) + 2
+    return np.vstack(parts), np.array(offsets, dtype=np.int64)
+
+
+def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
+    """Chords whose span leaves the tolerance of the chord or does not move forward along it."""
+    count = len(path.vertices) - 1
+    u = (np.arange(count)[:, None] + _CHECKS[None, :]).ravel()
+    u[_CHECKS.size - 1::_CHECKS.size] -= 1e-12     # the end of span i, not the start of i + 1
+    p, d1, _, _ = path.evaluate(u)
+    a = np.repeat(path.vertices[:-1], _CHECKS.size, axis=0)
+    chord = np.repeat(np.diff(path.vertices, axis=0), _CHECKS.size, axis=0)
+    length2 = np.sum(chord * chord, axis=1)
+    t = np.clip(np.sum((p - a) * chord, axis=1) / length2, 0.0, 1.0)
+    distance = np.linalg.norm(p - a - t[:, None] * chord, axis=1)
+    forward = np.sum(d1 * chord, axis=1) > 0.0
+    bad = (distance > tolerance) | ~forward
+    return np.nonzero(bad.reshape(count, _CHECKS.size).any(axis=1))[0]
+
+
+def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False) -> FittedPath:
+    """The smooth curve through ``points`` (N, 3), m, within ``tolerance`` m of the polyline.
+
+    ``exact_stop`` stops at every vertex (each chord exactly straight, G61).
+    """
+    if not tolerance > 0.0:
+        raise PlanningError(f'path tolerance must be positive, got {tolerance}')
+    vertices = _dedupe(np.asarray(points, dtype=np.float64))
+    if len(vertices) < 2:
+        raise PlanningError('a path needs at least two distinct points')
+    count = len(vertices) - 1
+    stop = np.zeros(count + 1, dtype=bool)
+    stop[[0, -1]] = True
+    if exact_stop:
+        stop[:] = True
+    else:
+        chords = np.diff(vertices, axis=0)
+        cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (
+            np.linalg.norm(chords[:-1], axis=1) * np.linalg.norm(chords[1:], axis=1))
+        second = np.linalg.norm(chords[1:] - chords[:-1], axis=1)
+        stop[1:-1] = (cosine < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
+    while True:
+        stops = np.nonzero(stop)[0]
+        control, offset = _controls(vertices, stops)
+        path = FittedPath(vertices, stops, control, offset)
+        bad = _failing_spans(path, tolerance)
+        if bad.size == 0:
+            return path
+        if np.all(stop[bad]) and np.all(stop[bad + 1]):
+            raise PlanningError('a straight chord between two stops failed the tolerance check')
+        stop[bad] = True
+        stop[bad + 1] = True
