@@ -13,7 +13,7 @@ closed form for 3 actuators: each actuator's acceleration bound is a band
 y in [c_k x - h_k, c_k x + h_k] (c_k = -rho''_k / rho'_k, h_k = a_k / |rho'_k|), the largest x
 with a non-empty band and within the velocity limits is the velocity-limit curve, the backward
 pass gives the largest x_i from which x_(i+1) stays controllable (x_i (1 + 2 du c_k) <=
-K_(i+1) + 2 du h_k for every k), the forward pass takes the largest y each step (constant
+K_(i+1) + 2 du h_k for every k, and x_i (1 + 2 du c_k) + 2 du h_k >= 0), the forward pass takes the largest y each step (constant
 u_ddot between grid points, x_(i+1) = x_i + 2 du y). The passes run over a bounded look-ahead
 window of ``window`` grid points that ends in a stop; its first ``commit`` points are kept and the
 window slides (a longer window only enlarges the controllable sets, so the kept state stays
@@ -48,6 +48,8 @@ _ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
 _TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
 _ATTEMPTS = 12                    # re-plans of one window before giving up
 _TINY = 1e-12
+_SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
+_MOST_SAMPLES = 10_000_000       # samples of one window: beyond, the feed has stalled
 _JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
 _CHECK_AHEAD = 60              # grid points checked beyond the kept ones
 
@@ -87,6 +89,19 @@ def _grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
         target = np.linspace(lengths[a], lengths[b], count + 1)
         parts.append(np.interp(target, lengths[a:b + 1], np.arange(a, b + 1, dtype=np.float64))[:-1])
     u = np.concatenate(parts + [[path.end]])
+    # Where the parameter speed |dp/du| changes fast, a step is split so that it changes by at
+    # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 du y is a first-order step of a profile
+    # that must change with |dp/du|, and overshoots (to a standstill) when the step is too long.
+    for _ in range(2):
+        _, d1, d2, _ = path.evaluate(u)
+        rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
+        pieces = np.ceil(np.diff(u) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
+        pieces = np.clip(pieces, 1, 64).astype(np.int64)
+        if np.all(pieces == 1):
+            break
+        fractions = np.concatenate([np.arange(m) / m for m in pieces])
+        u = np.concatenate([np.repeat(u[:-1], pieces) + fractions * np.repeat(np.diff(u), pieces),
+                            [path.end]])
     return u, np.isin(u, path.stops.astype(np.float64))
 
 
@@ -199,8 +214,10 @@ def _passes(env: _Envelope, lo: int, hi: int, x0: float) -> FloatArray:
         d, bound, x = du2[i], reach[i + 1], cap[i]
         for ck, hk in zip(c[i], h[i]):
             den = 1.0 + d * ck
-            if den > 0.0:
+            if den > 0.0:       # the slowest step must not overshoot K_(i+1)
                 x = min(x, (bound + d * hk) / den)
+            elif den < 0.0:     # the fastest step must not fall below 0
+                x = min(x, d * hk / -den)
         reach[i] = max(x, 0.0)
     out = [0.0] * count
     out[0] = x = x0
@@ -269,6 +286,8 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
             trial = raw.extended(t0, u0, v0, a0, end)
             upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
                     else math.ceil(end / dt) - 1)
+            if upto - n > _MOST_SAMPLES:
+                raise PlanningError(f'the feed near vertex {int(u[lo])} came to a standstill')
             times = np.arange(n, upto + 1) * dt
             # Checked a little beyond what is kept (with the rest of this window's plan), so that
             # a sample whose average reaches into the kept part can still change it.
@@ -280,7 +299,7 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
                 longer = raw.extended(*more)
             else:
                 checked, longer = times, trial
-            samples, worst = _filtered(path, longer, checked, window, machine, jmax)
+            samples, worst = _filtered(path, longer, checked, window, dt, machine, env.vmax, jmax)
             if worst is None:
                 samples = tuple(s[:len(times)] for s in samples)
                 break
@@ -294,10 +313,15 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
             n += len(times)
 
 
-def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float,
-              machine: MachineDescription, jmax: FloatArray
+def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float, dt: float,
+              machine: MachineDescription, vmax: FloatArray, jmax: FloatArray
               ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
-    """The moving-average samples at ``times``; None or (violating samples, their excess)."""
+    """The moving-average samples at ``times``; None or (violating samples, their excess).
+
+    The jerk counted is the larger of the instantaneous one and the forward difference of the
+    accelerations from the sample before (what a receiver sees, which catches a jerk pulse
+    between samples)."""
+    times = np.concatenate([[times[0] - dt], times])    # the one before, for the difference
     u1, v1, a1, area1 = raw.at(times)
     u0, v0, a0, area0 = raw.at(times - window)
     uf = np.clip((area1 - area0) / window, 0.0, path.end)
@@ -307,9 +331,13 @@ def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float,
     a = d2 * (uf1 ** 2)[:, None] + d1 * uf2[:, None]
     j = d3 * (uf1 ** 3)[:, None] + 3.0 * d2 * (uf1 * uf2)[:, None] + d1 * uf3[:, None]
     _, rv, ra, rj = actuator_derivatives(p, v, a, j, machine.leg_length)
-    excess = np.stack([np.max(np.abs(rv) / machine.max_actuator_velocity, axis=1),
+    # What a receiver sees of the jerk: the forward difference of the accelerations.
+    seen = actuator_derivatives(p[1:], v[1:], a[1:], np.diff(a, axis=0) / dt,
+                                machine.leg_length)[3]
+    p, v, a, j, rv, ra, rj = (x[1:] for x in (p, v, a, j, rv, ra, rj))
+    excess = np.stack([np.max(np.abs(rv) / vmax, axis=1),
                        np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
-                       np.max(np.abs(rj) / jmax, axis=1)], axis=1)
+                       np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)
     bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]
     return (p, v, a, j), (None if bad.size == 0 else (bad, excess[bad]))
 

@@ -13,8 +13,9 @@ d2 / 16 from each (0.006 mm for 1 mm chords on a 10 mm radius). At a run's ends 
 starts exactly at the vertex along the chord, with zero curvature. A single chord is exactly
 straight.
 
-Every span is checked against its own chord at 9 points (distance, and moving forward along
-it); a span that fails makes both of its vertices exact stops and the runs are fitted again, so
+Every span is checked against its own chord at 9 points (distance, and the speed along the
+chord dp/du . chord / |chord|^2 within [1/2, 2]: moving forward, neither crawling nor rushing); a
+span that fails makes both of its vertices exact stops and the runs are fitted again, so
 the returned curve is within the tolerance of the polyline by construction (a straight span
 between two stops deviates by 0). The curve parameter u counts vertices: u = i at the point
 that stands for P_i (exactly P_i at a stop), over all runs together.
@@ -74,11 +75,9 @@ class FittedPath:
 
 
 def _dedupe(points: FloatArray) -> FloatArray:
-    keep = [0]
-    for i in range(1, len(points)):
-        if np.linalg.norm(points[i] - points[keep[-1]]) > _DUPLICATE:
-            keep.append(i)
-    return points[keep]
+    """Drop each vertex within _DUPLICATE of the one before it."""
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return points[np.concatenate([[True], step > _DUPLICATE])]
 
 
 def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.ndarray]:
@@ -95,7 +94,7 @@ def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.n
 
 
 def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
-    """Chords whose span leaves the tolerance of the chord or does not move forward along it."""
+    """Chords whose span leaves the tolerance of the chord or moves unevenly along it."""
     count = len(path.vertices) - 1
     u = (np.arange(count)[:, None] + _CHECKS[None, :]).ravel()
     u[_CHECKS.size - 1::_CHECKS.size] -= 1e-12     # the end of span i, not the start of i + 1
@@ -105,8 +104,10 @@ def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
     length2 = np.sum(chord * chord, axis=1)
     t = np.clip(np.sum((p - a) * chord, axis=1) / length2, 0.0, 1.0)
     distance = np.linalg.norm(p - a - t[:, None] * chord, axis=1)
-    forward = np.sum(d1 * chord, axis=1) > 0.0
-    bad = (distance > tolerance) | ~forward
+    # The parameter speed |dp/du| stays within a factor 2 of the chord length (uneven chords
+    # make a uniform spline crawl or rush, which the grid of the feed cannot follow).
+    rate = np.sum(d1 * chord, axis=1) / length2
+    bad = (distance > tolerance) | (rate < 0.5) | (rate > 2.0)
     return np.nonzero(bad.reshape(count, _CHECKS.size).any(axis=1))[0]
 
 

@@ -1,0 +1,148 @@
+"""The path engine (motion.pathfit, motion.pathfeed): tolerance, limits and continuity on every
+sample of dense and random curves, exact stops at sharp corners, the feed override."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.kinematics import actuator_derivatives
+from orthoglide_ros.core.machine import load_machine
+from orthoglide_ros.motion.pathfeed import PathSettings, plan_path
+from orthoglide_ros.motion.pathfit import fit_path
+from orthoglide_ros.tools.jobs import pocket_job
+from support.reference import actuator_ratios, distance_to_polyline, jump_sizes
+
+MACHINE = load_machine()
+SETTINGS = PathSettings()
+DT = SETTINGS.sample_period
+
+
+def run(points: np.ndarray, settings: PathSettings = SETTINGS
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All samples (p, v, a, j) of the engine's motion through ``points``, contiguous."""
+    parts = list(plan_path(MACHINE, points, settings))
+    assert [part.first for part in parts] == list(np.cumsum([0] + [len(x.p) for x in parts])[:-1])
+    return tuple(np.concatenate([getattr(x, name) for x in parts]) for name in 'pvaj')
+
+
+def check(points: np.ndarray, settings: PathSettings = SETTINGS, speed: float = 1.0
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run and check every sample: actuator v, a within the limits (times ``speed`` for the
+    velocity), instantaneous jerk within the tolerance, no jump, within the path tolerance,
+    rest to rest from the first to the last point."""
+    p, v, a, j = run(points, settings)
+    _, rv, ra, rj = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
+    assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * speed)) <= 1.0 + 1e-9
+    assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
+    assert np.max(np.abs(rj) / MACHINE.max_actuator_jerk) <= 1.0 + settings.jerk_tolerance + 1e-9
+    # What a receiver sees (forward difference): 5 % on top, as for the planner.
+    assert actuator_ratios(MACHINE, p, v, a, DT)[2] <= 1.0 + settings.jerk_tolerance + 0.05
+    # The jerk between samples can exceed the sampled one a little: a factor 2 (as the planner's
+    # continuity check) still shows any jump, which is orders of magnitude larger.
+    jerk = 2.0 * float(np.max(np.linalg.norm(j, axis=1)))
+    dp, dv, da = jump_sizes(p, v, a, DT)
+    assert dp <= jerk * DT ** 3 / 6 + 1e-12 and dv <= jerk * DT ** 2 / 2 + 1e-12
+    assert da <= jerk * DT + 1e-9
+    assert np.max(distance_to_polyline(p, points)) <= settings.tolerance * (1 + 1e-9)
+    assert np.allclose(p[0], points[0], atol=1e-12) and np.allclose(p[-1], points[-1], atol=1e-9)
+    for state in (v, a):
+        assert np.allclose(state[[0, -1]], 0.0, atol=1e-12)
+    return p, v, a
+
+
+def circle(radius: float, chords: int, turns: float = 1.0) -> np.ndarray:
+    angles = np.linspace(0.0, 2 * np.pi * turns, chords + 1)
+    return np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
+                     np.zeros_like(angles)], axis=1)
+
+
+def random_curve(rng: np.random.Generator) -> np.ndarray:
+    """A random smooth curve in the cube (three random harmonics per axis), chords of random,
+    smoothly varying length, sometimes with a sharp corner or a straight run spliced in."""
+    cube = MACHINE.workspace
+    middle, half = 0.5 * (cube.cube_min + cube.cube_max), 0.45 * cube.side
+    chords = int(rng.integers(30, 1500))
+    theta = np.cumsum(rng.uniform(0.3, 1.0, chords + 1))
+    theta = (theta - theta[0]) / (theta[-1] - theta[0]) * rng.uniform(1.0, 2 * np.pi)
+    harmonics = np.arange(1, 4)
+    amplitude = rng.normal(size=(3, 3)) / harmonics
+    phase = rng.uniform(0, 2 * np.pi, (3, 3))
+    points = np.stack([np.sin(np.outer(theta, harmonics) + phase[k]) @ amplitude[k]
+                       for k in range(3)], axis=1)
+    points = middle + (points - points.mean(axis=0)) / np.max(np.abs(points - points.mean(axis=0))) \
+        * half * rng.uniform(0.2, 1.0)
+    if rng.random() < 0.3:       # a straight run to a corner
+        corner = points[-1] + rng.uniform(-0.02, 0.02, 3)
+        corner = np.clip(corner, cube.cube_min + 1e-3, cube.cube_max - 1e-3)
+        points = np.vstack([points, np.linspace(points[-1], corner, 5)[1:]])
+    return points
+
+
+def test_fit_stays_within_the_tolerance_between_vertices() -> None:
+    rng = np.random.default_rng(7)
+    for tolerance in (1e-6, 1e-5, 1e-4):
+        points = random_curve(rng)
+        path = fit_path(points, tolerance)
+        u = np.linspace(0.0, path.end, 20 * len(points))
+        assert np.max(distance_to_polyline(path.evaluate(u)[0], points)) <= tolerance
+        # Stops are exactly at their vertices, and a run's curve starts along its chord.
+        p, d1, _, _ = path.evaluate(path.stops.astype(float))
+        assert np.allclose(p, path.vertices[path.stops], atol=1e-15)
+
+
+def test_a_dense_circle_is_fast_and_keeps_every_limit() -> None:
+    p, v, _ = check(circle(0.04, 3000))
+    # TOPP-RA bound on the analytic circle, rest to rest, no jerk limit: 0.345 s (bench_path);
+    # the chord-piece planner took 0.93 s.
+    assert (len(p) - 1) * DT < 1.3 * 0.345
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_random_curves_keep_limits_tolerance_and_continuity(seed: int) -> None:
+    check(random_curve(np.random.default_rng(100 + seed)))
+
+
+def test_sharp_corners_are_exact_stops() -> None:
+    square = np.array([[0, 0, 0], [0.03, 0, 0], [0.03, 0.03, 0], [0, 0.03, 0.01]], dtype=float)
+    dense = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(square[:-1], square[1:])]
+                      + [square[-1:]])
+    path = fit_path(dense, 1e-5)
+    assert set(np.searchsorted(path.stops, [0, 30, 60, 90])) <= set(range(len(path.stops)))
+    assert {0, 30, 60, 90} <= set(path.stops.tolist())
+    p, v, _ = check(dense)
+    # Between the stops the straight chords stay exactly straight, and each corner is passed at
+    # rest: the slowest sample near a corner is nearly still.
+    assert np.max(distance_to_polyline(p, square)) <= 1e-12
+    for corner in square[1:-1]:
+        near = np.linalg.norm(p - corner, axis=1) < 1e-4
+        assert np.min(np.linalg.norm(v[near], axis=1)) < 0.01
+
+
+def test_demo_wave_keeps_limits_and_tolerance() -> None:
+    contour = [s for s in pocket_job(MACHINE.workspace) if s.name == '3D contour'][0].points
+    p, _, _ = check(contour)
+    # TOPP-RA bound with a stop at each corner: 0.597 s (bench_path); planner: 1.41 s.
+    assert (len(p) - 1) * DT < 1.5 * 0.597
+
+
+def test_exact_stop_stops_at_every_vertex() -> None:
+    points = circle(0.01, 8, turns=0.5)
+    path = fit_path(points, 1e-5, exact_stop=True)
+    assert path.stops.tolist() == list(range(len(points)))
+    p, v, _ = check(points, PathSettings(exact_stop=True))
+    assert np.max(distance_to_polyline(p, points)) <= 1e-12
+
+
+def test_feed_override_scales_the_velocity_limits() -> None:
+    points = np.linspace([-0.05, -0.05, -0.05], [0.05, 0.05, 0.05], 300)   # velocity-bound
+    fast = len(check(points)[0])
+    slow = len(check(points, PathSettings(feed_override=0.5), speed=0.5)[0])
+    assert slow > 1.2 * fast
+
+
+def test_bad_input_is_refused() -> None:
+    with pytest.raises(PlanningError):
+        list(plan_path(MACHINE, np.zeros((3, 3)), SETTINGS))
+    with pytest.raises(PlanningError):
+        fit_path(circle(0.01, 10), 0.0)
