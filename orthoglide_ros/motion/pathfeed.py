@@ -80,29 +80,25 @@ class PathSamples:
 
 
 def _grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
-    """Grid values of u about ``step`` of chord length apart; a mask of the exact stops."""
-    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path.vertices, axis=0),
-                                                              axis=1))])
-    parts = []
-    for a, b in zip(path.stops[:-1], path.stops[1:]):
-        count = max(2, int(math.ceil((lengths[b] - lengths[a]) / step)))
-        target = np.linspace(lengths[a], lengths[b], count + 1)
-        parts.append(np.interp(target, lengths[a:b + 1], np.arange(a, b + 1, dtype=np.float64))[:-1])
-    u = np.concatenate(parts + [[path.end]])
-    # Where the parameter speed |dp/du| changes fast, a step is split so that it changes by at
-    # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 du y is a first-order step of a profile
-    # that must change with |dp/du|, and overshoots (to a standstill) when the step is too long.
+    """Grid values of w about ``step`` apart (w is about the arc length); a mask of the stops."""
+    origin = path.stop_w
+    parts = [np.linspace(a, b, max(2, int(math.ceil((b - a) / step))) + 1)[:-1]
+             for a, b in zip(origin[:-1], origin[1:])]
+    w = np.concatenate(parts + [origin[-1:]])
+    # Where the parameter speed |dp/dw| changes fast, a step is split so that it changes by at
+    # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 dw y is a first-order step of a profile
+    # that must change with |dp/dw|, and overshoots (to a standstill) when the step is too long.
     for _ in range(2):
-        _, d1, d2, _ = path.evaluate(u)
+        _, d1, d2, _ = path.at(w)
         rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
-        pieces = np.ceil(np.diff(u) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
+        pieces = np.ceil(np.diff(w) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
         pieces = np.clip(pieces, 1, 64).astype(np.int64)
         if np.all(pieces == 1):
             break
         fractions = np.concatenate([np.arange(m) / m for m in pieces])
-        u = np.concatenate([np.repeat(u[:-1], pieces) + fractions * np.repeat(np.diff(u), pieces),
-                            [path.end]])
-    return u, np.isin(u, path.stops.astype(np.float64))
+        w = np.concatenate([np.repeat(w[:-1], pieces) + fractions * np.repeat(np.diff(w), pieces),
+                            origin[-1:]])
+    return w, np.isin(w, origin)
 
 
 class _Raw:
@@ -163,7 +159,7 @@ class _Envelope:
 
     def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
                  stop: np.ndarray, feed_override: float) -> None:
-        p, d1, d2, d3 = path.evaluate(u)
+        p, d1, d2, d3 = path.at(u)
         _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
         self.du2 = 2.0 * np.diff(u)
         self.stop = stop
@@ -287,7 +283,7 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
             upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
                     else math.ceil(end / dt) - 1)
             if upto - n > _MOST_SAMPLES:
-                raise PlanningError(f'the feed near vertex {int(u[lo])} came to a standstill')
+                raise PlanningError(f'the feed came to a standstill {u[lo]:.4f} m along the path')
             times = np.arange(n, upto + 1) * dt
             # Checked a little beyond what is kept (with the rest of this window's plan), so that
             # a sample whose average reaches into the kept part can still change it.
@@ -306,7 +302,7 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
             _tighten(env, u, longer, checked, window, worst, lo, hi)
         else:
             raise PlanningError(f'the path could not be planned within the limits near '
-                                f'vertex {int(u[lo])}')
+                                f'{u[lo]:.4f} m along it')
         raw, lo, x0, now = trial.trimmed(n * dt - 2 * window), keep, float(x[keep - lo]), end
         if len(times):
             yield PathSamples(n, *samples)
@@ -324,9 +320,9 @@ def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float, dt:
     times = np.concatenate([[times[0] - dt], times])    # the one before, for the difference
     u1, v1, a1, area1 = raw.at(times)
     u0, v0, a0, area0 = raw.at(times - window)
-    uf = np.clip((area1 - area0) / window, 0.0, path.end)
+    uf = np.clip((area1 - area0) / window, 0.0, path.stop_w[-1])
     uf1, uf2, uf3 = (u1 - u0) / window, (v1 - v0) / window, (a1 - a0) / window
-    p, d1, d2, d3 = path.evaluate(uf)
+    p, d1, d2, d3 = path.at(uf)
     v = d1 * uf1[:, None]
     a = d2 * (uf1 ** 2)[:, None] + d1 * uf2[:, None]
     j = d3 * (uf1 ** 3)[:, None] + 3.0 * d2 * (uf1 * uf2)[:, None] + d1 * uf3[:, None]

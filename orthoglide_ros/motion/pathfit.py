@@ -56,6 +56,30 @@ class FittedPath:
         """The last value of the parameter u (the number of chords)."""
         return float(len(self.vertices) - 1)
 
+    @property
+    def scale(self) -> FloatArray:
+        """Each run's mean chord length, m: the run's w = its u times this."""
+        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.vertices, axis=0),
+                                                                  axis=1))])
+        return np.diff(lengths[self.stops]) / np.diff(self.stops)
+
+    @property
+    def stop_w(self) -> FloatArray:
+        """The parameter w (about the arc length, m) at each stop."""
+        return np.concatenate([[0.0], np.cumsum(np.diff(self.stops) * self.scale)])
+
+    def at(self, w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """p and its derivatives in w, which runs like u scaled by each run's mean chord length
+        (so about the arc length, m, and comparable across runs; smooth inside a run, and at a
+        stop the tool is at rest anyway)."""
+        origin, scale = self.stop_w, self.scale
+        w = np.clip(np.asarray(w, dtype=np.float64), 0.0, origin[-1])
+        run = np.clip(np.searchsorted(origin, w, side='right') - 1, 0, len(scale) - 1)
+        u = self.stops[run] + (w - origin[run]) / scale[run]
+        p, d1, d2, d3 = self.evaluate(np.minimum(u, self.stops[run + 1]))
+        k = (1.0 / scale[run])[:, None]
+        return p, d1 * k, d2 * k ** 2, d3 * k ** 3
+
     def evaluate(self, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """p(u) m and dp/du, d2p/du2, d3p/du3 (m per unit of u), each (N, 3)."""
         u = np.clip(np.asarray(u, dtype=np.float64), 0.0, self.end)

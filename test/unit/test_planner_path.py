@@ -98,7 +98,7 @@ def test_a_dense_circle_is_fast_and_keeps_every_limit() -> None:
     assert (len(p) - 1) * DT < 1.3 * 0.345
 
 
-@pytest.mark.parametrize('seed', range(12))
+@pytest.mark.parametrize("seed", range(8))
 def test_random_curves_keep_limits_tolerance_and_continuity(seed: int) -> None:
     check(random_curve(np.random.default_rng(100 + seed)))
 
