@@ -29,7 +29,8 @@ import toppra.constraint
 
 from bench.report import machine_line, table
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
-from orthoglide_ros.core.machine import MachineDescription, load_machine, load_parameters
+from orthoglide_ros.core.machine import MachineDescription, load_machine
+from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.motion import pathfeed
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.safety.rules import GuardLimits
@@ -58,7 +59,9 @@ def _lissajous(half: float) -> Curve:
 
 def curves(machine: MachineDescription) -> list[tuple[str, list[Curve], int]]:
     """(name, analytic pieces each rest to rest in the bound, chords per piece)."""
-    half = 0.45 * machine.workspace.side
+    # The cube is not centred on the home point (the isotropic point): the Lissajous figure
+    # about the home point spans 90 % of the nearer cube face.
+    half = 0.9 * float(min(-machine.workspace.cube_min, machine.workspace.cube_max))
     helix_length = 3 * math.hypot(2 * np.pi * 0.015, 0.005)
     return [
         ('circle r 40 mm, 3000 chords', [_circle(0.04)], 3000),
@@ -179,11 +182,11 @@ def first_sample(machine: MachineDescription, planner: Planner, period: float
 
 def main() -> str:
     machine = load_machine()
-    values = load_parameters()
-    settings = dataclasses.replace(PlannerSettings.from_parameters(values),
+    loaded = load_settings()
+    settings = dataclasses.replace(PlannerSettings.from_settings(loaded.trajectory),
                                    max_path_segments=BIG + 1)
     period = settings.sample_period
-    planner = Planner(machine, GuardLimits.from_parameters(machine, values), settings)
+    planner = Planner(machine, GuardLimits.from_settings(machine, loaded.guard), settings)
     cases = []
     for name, (curve,), chords in curves(machine):
         cases.append((name, curve(np.linspace(0.0, 1.0, chords + 1)),

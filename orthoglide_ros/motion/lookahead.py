@@ -28,7 +28,7 @@ from typing import Callable, Sequence, Union
 import numpy as np
 
 from orthoglide_ros.core.kinematics import FloatArray
-from orthoglide_ros.motion.moves import CartesianLimits
+from orthoglide_ros.motion.types import CartesianLimits
 
 BLEND_DEVIATION_FACTOR = 1.0 / 12.0   # integral of w over the half blend
 _SMOOTHSTEP_SLOPE = 4.0               # |w''| of the piecewise-quadratic smoothstep

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import TYPE_CHECKING, Protocol, Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization,
@@ -25,9 +25,9 @@ from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigErro
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.motion.lookahead import PathPiece
+from orthoglide_ros.motion.types import CartesianLimits
 
-if TYPE_CHECKING:
-    from orthoglide_ros.motion.lookahead import PathPiece
 
 LIMIT_POINTS = 33            # points along a segment where the IK derivatives are sampled
 _CENTRIPETAL_SHARE = 0.5      # at most this share of a_max goes to h sigma_dot^2
@@ -35,24 +35,6 @@ _JERK_SHARE = 0.5             # the jerk left for sigma_dddot must be at least t
 _CURVE_JERK_SHARE = 0.25      # the same on a curved piece (a blend), where speed matters more
 _CURVE_MIN_ACCELERATION_SHARE = 0.1  # sigma_ddot on a curve is cut down to this share first
 _JERK_STEP = 1e-7             # s, forward difference of the piecewise-linear acceleration
-
-
-@dataclass(frozen=True)
-class CartesianLimits:
-    """Limits Ruckig plans with along a line (or per axis for a 3-DoF move): m/s, m/s^2, m/s^3."""
-
-    velocity: float
-    acceleration: float
-    jerk: float
-
-    def capped(self, caps: 'CartesianLimits') -> 'CartesianLimits':
-        return CartesianLimits(min(self.velocity, caps.velocity),
-                               min(self.acceleration, caps.acceleration), min(self.jerk, caps.jerk))
-
-    def time_scaled(self, factor: float) -> 'CartesianLimits':
-        """The limits of the same motion run ``factor`` times slower."""
-        return CartesianLimits(self.velocity / factor, self.acceleration / factor ** 2,
-                               self.jerk / factor ** 3)
 
 
 @dataclass(frozen=True)
@@ -100,13 +82,6 @@ def line_limits(machine: MachineDescription, start: FloatArray, end: FloatArray,
     units = np.broadcast_to(direction, points.shape)
     zeros = np.zeros_like(points)
     return path_limits(machine, (points, units, zeros, zeros), speed_factor, speed_floor)
-
-
-def curve_limits(machine: MachineDescription, curve: Curve, begin: float, speed_factor: float,
-                 speed_floor: float = 0.0) -> CartesianLimits:
-    """Limits on sigma along ``curve`` from sigma = ``begin`` to its end (see path_limits)."""
-    sigma = np.linspace(begin, curve.length, LIMIT_POINTS)
-    return path_limits(machine, curve.frames(sigma), speed_factor, speed_floor)
 
 
 def path_limits(machine: MachineDescription,
@@ -217,10 +192,6 @@ class Move:
     piece: PathPiece | None = None
     curve: Curve | None = None
     curve_from: float = 0.0
-
-    @property
-    def is_line(self) -> bool:
-        return self.basis.shape[1] == 1 and self.curve is None
 
     @property
     def duration(self) -> float:
@@ -355,12 +326,3 @@ def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: Cartesia
     if result not in (Result.Working, Result.Finished):
         raise PlanningError(f'Ruckig found no trajectory ({result.name})')
     return trajectory
-
-
-def distance_to_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
-    """Distance of each point (N, 3) to the segment start-end, m."""
-    span = end - start
-    length2 = float(span @ span)
-    fraction = np.clip((points - start) @ span / length2, 0.0, 1.0) if length2 > 0 else 0.0
-    closest = start + np.multiply.outer(fraction, span)
-    return np.linalg.norm(points - closest, axis=-1)

@@ -50,9 +50,9 @@ from orthoglide_ros.motion.lookahead import (
     speed_change_distance,
 )
 from orthoglide_ros.motion.moves import (
-    LIMIT_POINTS, CartesianLimits, Move, States, limits_from_frames, line_limits,
-    ruckig_trajectory,
+    LIMIT_POINTS, Move, States, limits_from_frames, line_limits, ruckig_trajectory,
 )
+from orthoglide_ros.motion.types import CartesianLimits
 
 _SCALE_ATTEMPTS = 8           # time-scaling re-plans before a move is given up
 _SCALE_MARGIN = 1.001         # extra time scaling on each re-plan

@@ -788,7 +788,7 @@ def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_spee
     from orthoglide_ros.motion.lookahead import (
         Line, PathPiece, boundary_speeds, first_junction_speed,
     )
-    from orthoglide_ros.motion.moves import CartesianLimits
+    from orthoglide_ros.motion.types import CartesianLimits
     rng = np.random.default_rng(5)
 
     def piece() -> PathPiece:
