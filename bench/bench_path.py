@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from typing import Callable
 
@@ -223,6 +224,8 @@ def main() -> str:
         'IK derivatives (jerk: forward difference of the accelerations); deviation: largest '
         'distance of a sample from the programmed polyline.',
         results, first,
+        f'Load average at the end of the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
+        '(CPU figures are per process; the wall-clock first-sample times suffer from the load).',
     ])
 
 
