@@ -46,7 +46,7 @@ from orthoglide_ros.motion.pathfit import FittedPath, fit_path
 _VELOCITY_MARGIN = 0.995 ** 2     # initial scale of the velocity-limit curve x
 _ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
 _TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
-_ATTEMPTS = 12                    # re-plans of one window before giving up
+_ATTEMPTS = 16                    # re-plans of one window before giving up
 _TINY = 1e-12
 _SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
 _MOST_SAMPLES = 10_000_000       # samples of one window: beyond, the feed has stalled
@@ -348,7 +348,7 @@ def _tighten(env: _Envelope, u: FloatArray, raw: _Raw, times: FloatArray, window
     after = np.clip(np.searchsorted(u, finish, side='left') + 2, lo, hi)
     rv, ra, rj = (np.maximum(excess[:, k], 1.0) for k in range(3))
     scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
-    scale_a = 1.0 / (np.maximum(ra, np.sqrt(rj)) * _TIGHTEN)
+    scale_a = 1.0 / (np.maximum(ra, rj) * _TIGHTEN)
     fx, fa = np.ones(len(u)), np.ones(len(u))
     for k in range(len(first)):
         segment = slice(int(first[k]), int(after[k]) + 1)
