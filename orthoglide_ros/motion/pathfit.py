@@ -10,7 +10,7 @@ passes (P_(i-1) + 4 P_i + P_(i+1)) / 6, i.e. d2 / 6 inside the vertex (d2 the se
 the shift by k d2 brings that to d2 / 16, half of a circle's sagitta d2 / 8, so that on a
 uniformly chorded curve the spline runs between the vertices and the chord middles, about
 d2 / 16 from each (0.006 mm for 1 mm chords on a 10 mm radius). At a run's ends the curve
-starts exactly at the vertex along the chord, with zero curvature. A single chord is exactly
+starts exactly at the vertex (tangent Q_1 - Q_0, near the chord), with zero curvature. A single chord is exactly
 straight.
 
 Every span is checked against its own chord at 9 points (distance, and the speed along the

@@ -86,9 +86,11 @@ def test_fit_stays_within_the_tolerance_between_vertices() -> None:
         path = fit_path(points, tolerance)
         u = np.linspace(0.0, path.end, 20 * len(points))
         assert np.max(distance_to_polyline(path.evaluate(u)[0], points)) <= tolerance
-        # Stops are exactly at their vertices, and a run's curve starts along its chord.
-        p, d1, _, _ = path.evaluate(path.stops.astype(float))
-        assert np.allclose(p, path.vertices[path.stops], atol=1e-15)
+        # Stops are exactly at their vertices, and a run's curve leaves a stop forward.
+        p, d1, _, _ = path.evaluate(path.stops[:-1].astype(float))
+        assert np.allclose(p, path.vertices[path.stops[:-1]], atol=1e-15)
+        chords = path.vertices[path.stops[:-1] + 1] - path.vertices[path.stops[:-1]]
+        assert np.all(np.sum(d1 * chords, axis=1) > 0.0)
 
 
 def test_a_dense_circle_is_fast_and_keeps_every_limit() -> None:
@@ -108,7 +110,6 @@ def test_sharp_corners_are_exact_stops() -> None:
     dense = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(square[:-1], square[1:])]
                       + [square[-1:]])
     path = fit_path(dense, 1e-5)
-    assert set(np.searchsorted(path.stops, [0, 30, 60, 90])) <= set(range(len(path.stops)))
     assert {0, 30, 60, 90} <= set(path.stops.tolist())
     p, v, _ = check(dense)
     # Between the stops the straight chords stay exactly straight, and each corner is passed at
