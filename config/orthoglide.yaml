@@ -71,7 +71,8 @@
     recorder:
       topics: [setpoint, path, speed_scale, cartesian_reference, joint_reference, joint_command,
                joint_states, tool_state, tool_twist, machine_markers, trajectory_status,
-               guard_status, driver_status, kinematics_status, /diagnostics]
+               guard_status, driver_status, kinematics_status, program, mdi, program_status,
+               program_job, /diagnostics]
       output: ''                   # '' = <directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap
       directory: bags
       prefix: orthoglide
@@ -114,8 +115,22 @@
       setpoint_interval: 0.1       # s between re-plans by setpoints (latest wins in between)
       exact_stop: false
       feed_override: 1.0           # [0, 2], dynamic
+      rapid_override: 1.0          # [0, 1], dynamic: G0 moves of a part program
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners
       max_path_segments: 10000
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
+      start_lead: 0.01             # s from a motion-from-rest's first (short) chunk to its first sample (3 hops under SCHED_FIFO)
+      jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
+      jog_lead: 0.15               # s a jog stream is published ahead (a new jog command acts within it; 0.06 starved the driver under load)
+      jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed
+    program:
+      g54: [0.0, 0.0, 0.0]         # m, program origin of G54 in orthoglide_base (the isotropic point)
+      g55: [0.0, 0.0, 0.0]
+      g56: [0.0, 0.0, 0.0]
+      g57: [0.0, 0.0, 0.0]
+      g58: [0.0, 0.0, 0.0]
+      g59: [0.0, 0.0, 0.0]
+      g28_position: [0.0, 0.0, 0.0]  # m, G28 goes here (the isotropic point, where homing ends)
+      path_tolerance: 1.0e-4       # m from the programmed toolpath without G64 P

@@ -45,6 +45,9 @@ class ProgramError(OrthoglideError):
         self.file, self.line, self.reason = file, line, reason
 
 
+class JobError(OrthoglideError):
+    """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""
+
 class DriveRefusal(OrthoglideError):
     """A request or command the drive does not accept in its state; the message says why."""
 

@@ -1,4 +1,4 @@
-"""Where the installed package keeps its shared files (config/, launch/).
+"""Where the installed package keeps its shared files (config/, launch/, programs/).
 
 Under colcon, ``share/orthoglide_ros`` is found through the ament index on AMENT_PREFIX_PATH.
 A pip install writes the same index marker into the virtual environment, but nothing sets
@@ -21,7 +21,7 @@ def _prefixes() -> list[Path]:
 
 def share_directory() -> Path:
     """share/orthoglide_ros of the installed package; the clone itself when imported from one."""
-    source_tree = Path(__file__).resolve().parent.parent
+    source_tree = Path(__file__).resolve().parents[2]     # core/ -> orthoglide_ros/ -> clone
     if (source_tree / 'package.xml').is_file():
         return source_tree
     return package_share_directory(PACKAGE)
@@ -47,12 +47,30 @@ def default_config_path() -> Path:
     return share_directory() / 'config' / 'orthoglide.yaml'
 
 
+def demo_program_path() -> Path:
+    """The shipped demo part program, programs/demo.ngc (the pocket job as G-code)."""
+    return share_directory() / 'programs' / 'demo.ngc'
+
+
 def default_dds_profile_path() -> Path:
     """The Fast DDS participant profile of the node processes, config/fastdds.xml."""
     return share_directory() / 'config' / 'fastdds.xml'
 
 
 DDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+_DDS_PROFILE_VARIABLES = (DDS_PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def ensure_dds_profile() -> None:
+    """Use the shipped Fast DDS profile (config/fastdds.xml: 3 s lease, UDP only) unless the
+    user set one of their own.
+
+    Called by every node executable before rclpy.init, so that a node started by hand or by a
+    launch file, not only by Suite, leaves its peers' graph 3 s after a SIGKILL instead of the
+    default 20 s: the driver refuses commands while a dead guard's publisher is still counted.
+    """
+    if not any(os.environ.get(name) for name in _DDS_PROFILE_VARIABLES):
+        os.environ[DDS_PROFILE_VARIABLE] = str(default_dds_profile_path())
 
 
 def ensure_ament_prefix_path() -> None:

@@ -1,6 +1,7 @@
 """The drive's command buffer (pure): buffered joint_command samples and the reference
 between them (cubic Hermite on position and velocity, linear in acceleration); past the last
-sample the axes hold it if it is at rest, else run on at its velocity."""
+sample the axes hold it if it is at rest, else its acceleration is taken away at the jerk limit
+and they run on at the velocity reached."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,9 +46,14 @@ def hermite(t0_ns: int, left: Reference, t1_ns: int, right: Reference, t_ns: int
 
 
 class CommandBuffer:
-    """Future command samples (a ChunkBuffer, absolute times in ns) and the last one consumed."""
+    """Future command samples (a ChunkBuffer, absolute times in ns) and the last one consumed.
 
-    def __init__(self) -> None:
+    ``jerk`` (m/s^3 per axis) is how fast the acceleration of the last sample is taken away
+    when the samples run out mid-motion.
+    """
+
+    def __init__(self, jerk: FloatArray) -> None:
+        self._jerk = np.asarray(jerk, dtype=np.float64)   # m/s^3 per axis
         self._samples = ChunkBuffer()
         self.reset(0, Reference.rest(np.zeros(3)))
 
@@ -86,7 +92,9 @@ class CommandBuffer:
 
         Between samples: Hermite from the latest sample at or before ``time_ns`` (or from the
         current reference) to the first one after. Past the end: hold the last sample if it is
-        at rest, else run on at its velocity. Consumed samples are dropped.
+        at rest, else take its acceleration away at the jerk limit and run on at the velocity
+        reached (a step of the acceleration would jolt the servo, and the watchdog's stop
+        that follows starts from there). Consumed samples are dropped.
         """
         times, rows = self._samples.times_ns, self._samples.rows
         index = int(np.searchsorted(times, time_ns, side='left'))
@@ -107,5 +115,11 @@ class CommandBuffer:
         if self.last.at_rest:
             return Reference.rest(self.last.position), True
         elapsed = (time_ns - self.last_time_ns) * 1e-9
-        return Reference(self.last.position + self.last.velocity * elapsed, self.last.velocity,
-                         np.zeros(3)), False
+        last = self.last
+        sign = np.sign(last.acceleration)
+        ramp = np.minimum(elapsed, np.abs(last.acceleration) / self._jerk)   # s, per axis
+        velocity = last.velocity + last.acceleration * ramp - sign * self._jerk * ramp ** 2 / 2
+        position = (last.position + last.velocity * ramp + last.acceleration * ramp ** 2 / 2
+                    - sign * self._jerk * ramp ** 3 / 6 + velocity * (elapsed - ramp))
+        acceleration = np.where(ramp < elapsed, 0.0, last.acceleration - sign * self._jerk * ramp)
+        return Reference(position, velocity, acceleration), False

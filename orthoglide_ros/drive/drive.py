@@ -14,9 +14,11 @@ reference from the current state, runs the servo step and then checks the limits
   watchdog ends the motion with a quick stop and a fault.
 - homing: one axis after the other runs to its home switch at the homing speed, latches its
   encoder reference on the switch edge, and returns to rho = L (the isotropic point).
-- quick stop / fault reaction: every axis ramps down at the quick-stop deceleration, all
-  together (so that the tool leaves its path as little as possible); an axis heading for a soft
-  limit ramps so that it stops at it.
+- quick stop / fault reaction: every axis brakes at most at the quick-stop deceleration, all
+  together (so that the tool leaves its path as little as possible), jerk-limited at the
+  actuator jerk (a Ruckig braking from the reference's state, so the servo follows without a
+  hammer blow); an axis whose jerk-limited braking would pass a soft limit ramps at a constant
+  deceleration instead so that it stops exactly at it.
 
 Soft limits (homed only) are enforced on the reference by a governor: a reference whose
 stopping point at the quick-stop deceleration lies past a soft limit, moving outward, is not
@@ -95,7 +97,7 @@ class Drive:
         self._next_ns: int | None = None
         self._time_ns = 0                   # time of the last simulated step
         self._step_index = 0
-        self._buffer = CommandBuffer()
+        self._buffer = CommandBuffer(config.max_jerk)
         self._reference = Reference.rest(axes.read_encoder())
         self._last_sample: ServoSample | None = None
         self._ramp: StopRamp | None = None
@@ -397,7 +399,7 @@ class Drive:
         start_ns = self._time_ns if start_ns is None else start_ns
         limits = (self.config.soft_min, self.config.soft_max) if self.homed else (None, None)
         self._ramp = StopRamp.plan(start_ns, start, self.config.quick_stop_deceleration, *limits,
-                                   limit_axis=limit_axis)
+                                   limit_axis=limit_axis, jerk=self.config.max_jerk)
         self._after_stop = after
         self._homing = None
         self._buffer.reset(start_ns, Reference.rest(start.position))

@@ -1,10 +1,15 @@
-"""trajectory_node (node ``trajectory``): setpoints and paths in, cartesian_reference out.
+"""trajectory_node (node ``trajectory``): setpoints, paths, jog and part programs in,
+cartesian_reference out.
 
 A thin shell around :class:`orthoglide_ros.motion.planner.Planner`: it turns messages into planner
-commands at the sample index ``now + replan_delay``, publishes the planner's chunks until the
-reference is ``lead_time + stall_margin`` ahead of the clock, and reports the planner's state.
-The timer only decides how far ahead to fill; every sample comes from the planner at its exact
-time on the grid n * sample_period.
+commands at the sample index ``now + replan_delay`` (``now + start_lead`` from rest), publishes
+the planner's chunks until the reference is ``lead_time + stall_margin`` ahead of the clock, and
+reports the planner's state. A jog (:class:`orthoglide_ros.motion.jog.Jog`) takes the planner's
+place while it runs, published only ``jog_lead`` ahead so that a new jog command acts soon.
+Part programs (G-code jobs) run through the same planner:
+:class:`orthoglide_ros.nodes.program_interface.ProgramInterface` wires the job runner.
+The timer only decides how far ahead to fill; every sample comes from the planner or the jog at
+its exact time on the grid n * sample_period.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ from dataclasses import replace
 from typing import Callable
 
 import numpy as np
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
@@ -22,26 +27,30 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import KinematicsError, MessageError, PlanningError
+from orthoglide_ros.core.errors import JobError, KinematicsError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import Settings
+from orthoglide_ros.motion.jog import Jog, jog_limits
+from orthoglide_ros.motion.lead import ChainLatency
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
     declare_machine, run,
 )
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_state_from_msg, time_to_ns
+from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
-_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'refused': Level.WARN,
-           'fault': Level.ERROR}
+_LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging': Level.OK,
+           'refused': Level.WARN, 'fault': Level.ERROR}
 
 
-def _without_feed_override(settings: Settings) -> Settings:
-    """``settings`` with the feed override left out of a comparison."""
-    return replace(settings, trajectory=replace(settings.trajectory, feed_override=0.0))
+def _without_overrides(settings: Settings) -> Settings:
+    """``settings`` with the feed and rapid overrides left out of a comparison."""
+    return replace(settings, trajectory=replace(settings.trajectory, feed_override=0.0,
+                                                rapid_override=0.0))
 
 
 def _point_text(point: FloatArray | None) -> str:
@@ -53,10 +62,13 @@ class TrajectoryNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__('trajectory')
-        self._machine, self._settings = declare_machine(self, params.TRAJECTORY + params.GUARD,
-                                                        on_change=self._on_settings)
+        self._machine, self._settings = declare_machine(
+            self, params.TRAJECTORY + params.GUARD + params.PROGRAM, on_change=self._on_settings)
         trajectory = self._settings.trajectory
-        self.use_realtime_priority(trajectory.realtime_priority)
+        # A motion from rest starts start_lead after its first chunk: the time a short chunk
+        # takes through the chain under SCHED_FIFO. Without real-time priority a hop can wait
+        # 100-200 ms for the CPU (docs/architecture.md), so the start keeps the replan delay.
+        self._realtime = self.use_realtime_priority(trajectory.realtime_priority)
         planner_settings = PlannerSettings.from_settings(trajectory)
         self._planner = Planner(self._machine,
                                 GuardLimits.from_settings(self._machine, self._settings.guard),
@@ -69,21 +81,38 @@ class TrajectoryNode(SuiteNode):
         # published that much later as a whole: the planner's clock runs this far behind.
         self._delay_ns = 0
         self._check_start = False
+        self._start_chunks = 0      # while a motion from rest starts: its next chunk's number
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
+        self._latency = ChainLatency()           # chunk -> speed_scale round trips
+        self._jog: Jog | None = None            # the jog stream while one runs
+        self._jog_velocity = np.zeros(3)         # m/s, the latest jog command (0: stopping)
+        self._jog_heard_ns = 0                   # clock of the latest accepted jog message
         self._status = StatusReporter(self, 'trajectory_status')
         self._reference = self.create_publisher(MultiDOFJointTrajectory, 'cartesian_reference',
                                                 COMMAND_QOS)
-        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS)
+        self._setpoints = PolledSubscription(self, PointStamped, 'setpoint', INPUT_QOS,
+                                             on_arrival=self._plan_pending_setpoint)
+        self._jogs = PolledSubscription(self, TwistStamped, 'jog', INPUT_QOS,
+                                        on_arrival=self._take_jogs)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_service(Trigger, '~/hold', self._service(self._planner.hold, 'holding'))
-        self.create_service(Trigger, '~/resume', self._service(self._planner.resume, 'resumed'))
-        self.create_service(Trigger, '~/stop', self._service(self._planner.stop, 'stopping'))
+        # joint_states come at 500 Hz but only the newest matters here (the start state, the
+        # re-sync): polled each tick and before every command, not one executor wake-up each
+        # (~0.25 ms of a core per wake-up: a tenth of a core).
+        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS)
+        self._program = ProgramInterface(
+            self, self._planner, self._machine, self._settings,
+            clock=lambda: (self._now_ns() // self._period_ns, self._command_index()),
+            prepare=self._prepare_job, started=self._motion_started)
+        self.create_service(Trigger, '~/hold', self._service(self._hold, 'holding',
+                                                             stops_jog=True))
+        self.create_service(Trigger, '~/resume', self._service(self._resume, 'resumed'))
+        self.create_service(Trigger, '~/stop', self._service(self._stop, 'stopping',
+                                                             stops_jog=True))
         self.create_timer(max(0.001, 0.5 * trajectory.chunk_duration), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
@@ -99,14 +128,34 @@ class TrajectoryNode(SuiteNode):
         """The planner's clock: the ROS clock less the delay of a late-planned motion."""
         return self._clock_ns() - self._delay_ns
 
-    def _command_index(self) -> int:
-        """The first sample a command may change: now + replan_delay, on the sample grid."""
-        at_ns = self._now_ns() + int(self._settings.trajectory.replan_delay * 1e9)
+    def _start_lead(self) -> float:
+        """s from a motion-from-rest's first chunk to its first sample (see __init__): at least
+        start_lead, more when the chain's round trips (motion/lead.py) call for it, at most
+        replan_delay."""
+        trajectory = self._settings.trajectory
+        delay = trajectory.replan_delay
+        if not self._realtime:
+            return delay
+        return self._latency.lead_ns(int(trajectory.start_lead * 1e9), int(delay * 1e9)) * 1e-9
+
+    def _jog_lead(self) -> float:
+        """s a jog stream is published ahead: jog_lead, or twice the start lead when the chain
+        is slower, at most lead_time."""
+        trajectory = self._settings.trajectory
+        return min(max(trajectory.jog_lead, 2.0 * self._start_lead()), trajectory.lead_time)
+
+    def _command_index(self, from_rest: bool = False) -> int:
+        """The first sample a command may change: now + replan_delay, on the sample grid;
+        ``from_rest`` (idle: every sample sent is due, nothing buffered downstream to
+        replace): now + start lead."""
+        delay = self._start_lead() if from_rest else self._settings.trajectory.replan_delay
+        at_ns = self._now_ns() + int(delay * 1e9)
         return -(-at_ns // self._period_ns)
 
     # --- inputs -------------------------------------------------------------------------------
-    def _take_setpoints(self) -> None:
-        """Drain the setpoint queue (polled each tick and before every other command).
+    def _take_setpoints(self, poll: bool = False) -> None:
+        """Drain the setpoint queue (polled each tick and before every other command; the first
+        setpoint after a tick wakes the node at once).
 
         The newest valid one waits to be planned, at once or when setpoint_interval has passed
         since the last (latest wins). Every re-plan re-sends the samples from now +
@@ -115,7 +164,7 @@ class TrajectoryNode(SuiteNode):
         numbers are checked as it is taken: a bad one is refused by itself and never replaces
         a good one that is waiting.
         """
-        for msg in self._setpoints.take():
+        for msg in self._setpoints.poll() if poll else self._setpoints.take():
             self._check_setpoint(msg)
 
     def _check_setpoint(self, msg: PointStamped) -> None:
@@ -129,10 +178,10 @@ class TrajectoryNode(SuiteNode):
             return
         self._pending_setpoint = msg
 
-    def _plan_pending_setpoint(self, when_due: bool = False) -> None:
+    def _plan_pending_setpoint(self, when_due: bool = True, poll: bool = False) -> None:
         """Take queued setpoints, then plan the one waiting (``when_due``: only once
-        setpoint_interval has passed since the last)."""
-        self._take_setpoints()
+        setpoint_interval has passed since the last; ``poll``: from the tick)."""
+        self._take_setpoints(poll)
         now = self._clock_ns()
         interval_ns = int(self._settings.trajectory.setpoint_interval * 1e9)
         if when_due and now - self._setpoint_planned_ns < interval_ns:
@@ -142,6 +191,65 @@ class TrajectoryNode(SuiteNode):
             self._setpoint_planned_ns = now
             target = np.array([msg.point.x, msg.point.y, msg.point.z])
             self._command('setpoint', None, lambda at: self._planner.move_to(target, at))
+
+    def _take_jogs(self, poll: bool = False) -> None:
+        """Drain the jog queue (each tick; the first message after a tick wakes the node): the
+        latest valid command wins, a bad one is refused by itself."""
+        latest = None
+        for msg in self._jogs.poll() if poll else self._jogs.take():
+            try:
+                latest = self._check_jog(msg)
+            except MessageError as error:
+                self._refuse(f'jog: {error}')
+        if latest is not None:
+            velocity = latest
+            self._act('jog', lambda: self._jog_command(velocity))
+
+    def _check_jog(self, msg: TwistStamped) -> FloatArray:
+        """The linear velocity (m/s) of a jog message whose frame, stamp and numbers are good."""
+        self._check_header(msg.header)
+        linear, angular = msg.twist.linear, msg.twist.angular
+        velocity = np.array([linear.x, linear.y, linear.z])
+        turn = np.array([angular.x, angular.y, angular.z])
+        if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(turn))):
+            raise MessageError('the twist is NaN or Inf')
+        if np.any(turn):
+            raise MessageError(f'the angular velocity must be zero (the tool only translates), '
+                               f'got {_point_text(turn)} rad/s')
+        return velocity
+
+    def _jog_command(self, velocity: FloatArray) -> None:
+        """Follow a jog command: start a jog from rest, or change the running one's velocity."""
+        self._jog_heard_ns = self._clock_ns()
+        if self._jog is None:
+            if not np.any(velocity):
+                return                                   # a release while at rest
+            if self._program.active:                     # also stopped at M0/M1, single block
+                raise JobError('a program is running (abort it first)')
+            if self._planner.state != 'idle':
+                raise PlanningError('busy with a motion (stop it first)')
+            if self._guard_halted:
+                raise PlanningError('the guard has halted (reset it first)')
+            if self._planner.position is None:
+                raise PlanningError('no measured state yet (waiting for joint_states)')
+            if self._planner.speed_factor <= 0.0:
+                raise PlanningError('the speed factor (feed override x speed scale) is 0')
+            self._delay_ns = 0
+            self._latency.forget_unanswered()
+            jog = Jog(self._machine, jog_limits(self._machine, self._settings.trajectory.jog_speed),
+                      self._planner.position, self._command_index(from_rest=True), self._period_ns)
+            if not np.any(jog.blocked(velocity)):
+                return                                   # into the face it rests against
+            self._jog, self._check_start, self._start_chunks = jog, True, 1
+        self._jog_velocity = velocity
+
+    def _jog_deadman(self) -> None:
+        """No jog message for jog_timeout while jogging: stop (jerk-limited)."""
+        timeout = self._settings.trajectory.jog_timeout
+        if (self._jog is not None and np.any(self._jog_velocity)
+                and self._clock_ns() - self._jog_heard_ns > timeout * 1e9):
+            self._jog_velocity = np.zeros(3)
+            self.get_logger().warning(f'jog: no jog message for {timeout:g} s (deadman): stopping')
 
     def _on_path(self, msg: Path) -> None:
         def follow(at: int) -> None:
@@ -155,6 +263,7 @@ class TrajectoryNode(SuiteNode):
         self._command('path', msg.header, follow)
 
     def _on_speed_scale(self, msg: Float64) -> None:
+        self._latency.answered(self._clock_ns())
         value = float(msg.data)
         if value == 0.0:
             action = self._on_guard_halt
@@ -172,8 +281,14 @@ class TrajectoryNode(SuiteNode):
         leave chunks in flight that a just-reset guard could forward from the wrong place.
         """
         self._planner.set_speed_scale(0.0, self._command_index())
+        self._latency.forget_unanswered()
+        if self._jog is not None:
+            self._jog = None        # the guard stops the machine; its reset re-synchronises
+            self.get_logger().warning('guard halt (speed_scale 0): jog dropped')
         if not self._guard_halted:
             self._guard_halted = True
+            if self._program.active:
+                self._program.abort(self._command_index(), 'guard halt (speed_scale 0)')
             if self._planner.state != 'idle':
                 self._planner.abandon()
                 self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
@@ -183,8 +298,15 @@ class TrajectoryNode(SuiteNode):
         """The first positive speed_scale after 0: the guard was reset, which it allows only
         with the machine at rest where its stop left it; start from there."""
         self._guard_halted = False
+        self._latency.forget_unanswered()
         self._resync_if_settled(settled=True)
         self._planner.set_speed_scale(value, self._command_index())
+
+    def _take_joint_states(self) -> None:
+        """The newest joint_states since the last call, if any (older ones are superseded)."""
+        taken = self._joint_states.take()
+        if taken:
+            self._on_joint_states(taken[-1])
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
@@ -208,27 +330,61 @@ class TrajectoryNode(SuiteNode):
         if feed_override != old.trajectory.feed_override:
             self._act('feed_override', lambda: self._planner.set_feed_override(
                 feed_override, self._command_index()))
-        if _without_feed_override(new) != _without_feed_override(old):
+        rapid_override = new.trajectory.rapid_override
+        if rapid_override != old.trajectory.rapid_override:
+            self._act('rapid_override', lambda: self._planner.set_rapid_override(
+                rapid_override, self._command_index()))
+        if _without_overrides(new) != _without_overrides(old):
             if new.limits != old.limits:
                 self._machine = MachineDescription.from_settings(new)
             self._planner.configure(self._machine,
                                     GuardLimits.from_settings(self._machine, new.guard),
                                     PlannerSettings.from_settings(new.trajectory))
+            self._program.configure(self._machine, new)
 
-    def _service(self, action: Callable[[int], None], done: str
+    def _service(self, action: Callable[[int], None], done: str, stops_jog: bool = False
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
+        """A Trigger service running ``action`` at the command index; ``stops_jog``: while
+        jogging it stops the jog instead (jerk-limited)."""
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-            self._plan_pending_setpoint()
+            if self._jog is not None:
+                if stops_jog:
+                    self._jog_velocity = np.zeros(3)
+                response.success = stops_jog
+                response.message = 'stopping the jog' if stops_jog else 'jogging'
+                return response
+            self._plan_pending_setpoint(when_due=False)
+            self._take_joint_states()
             self._resync_if_settled()
             try:
                 action(self._command_index())
                 response.success, response.message = True, done
-            except PlanningError as error:
+            except (PlanningError, JobError) as error:
                 response.success, response.message = False, str(error)
             self._fill()
             self._report()
+            self._program.publish(force=True)
             return response
         return serve
+
+    def _hold(self, at: int) -> None:
+        """Feed hold of the job when one is active, else of the planner's motion."""
+        if self._program.active:
+            self._program.hold(at)
+        else:
+            self._planner.hold(at)
+
+    def _resume(self, at: int) -> None:
+        if self._program.active:
+            self._program.resume(self._now_ns() // self._period_ns, at)
+        else:
+            self._planner.resume(at)
+
+    def _stop(self, at: int) -> None:
+        if self._program.active:
+            self._program.abort(at, 'stopped (~/stop)')
+        else:
+            self._planner.stop(at)
 
     # --- acting on commands -------------------------------------------------------------------
     def _check_header(self, header: Header) -> None:
@@ -246,27 +402,45 @@ class TrajectoryNode(SuiteNode):
         """Check the header (unless checked on arrival), re-synchronise if idle and off, then
         run the planner command. A waiting setpoint is planned first: motion commands keep
         their order (speed changes apply to whatever moves, so they do not wait for it)."""
-        self._plan_pending_setpoint()
+        self._plan_pending_setpoint(when_due=False)
 
         def checked() -> None:
+            if self._program.active:
+                raise JobError('a program is running')
             if header is not None:
                 self._check_header(header)
+            if self._jog is not None:
+                raise PlanningError('jogging (release the jog or call ~/stop first)')
             starting = self._planner.state == 'idle'
             if starting:
                 self._delay_ns = 0
-            action(self._command_index())
+                self._latency.forget_unanswered()     # everything sent has been answered or lost
+            action(self._command_index(from_rest=starting))
             self._check_start = starting
+            self._start_chunks = 1 if starting else 0
         self._act(what, checked)
 
+    def _motion_started(self) -> None:
+        """The job runner started a motion from rest: check that it is not late downstream."""
+        self._check_start = True
+
     def _act(self, what: str, action: Callable[[], None]) -> None:
+        self._take_joint_states()
         self._resync_if_settled()
         try:
             action()
-        except (PlanningError, MessageError) as error:
+        except (PlanningError, MessageError, JobError) as error:
             self._refuse(f'{what}: {error}')
             return
         self._fill()
         self._report()
+
+    def _prepare_job(self) -> None:
+        """Before a job command: none while a jog runs (the planner does not know where the jog
+        has taken the tool), else the re-synchronisation every command gets."""
+        if self._jog is not None:
+            raise JobError('jogging (stop the jog first)')
+        self._resync_if_settled()
 
     def _resync_if_settled(self, settled: bool = False) -> None:
         """After a stop by the guard or the driver, start from where the machine really is.
@@ -277,7 +451,7 @@ class TrajectoryNode(SuiteNode):
         held motion is dropped then.
         """
         rest = self._planner.rest_position
-        if self._measured is None or rest is None:
+        if self._measured is None or rest is None or self._jog is not None:
             return
         settled_ns = (self._planner.next_index * self._period_ns
                       + int(self._settings.trajectory.lead_time * 1e9))
@@ -300,25 +474,43 @@ class TrajectoryNode(SuiteNode):
 
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
-        self._plan_pending_setpoint(when_due=True)
+        self._take_joint_states()
+        self._plan_pending_setpoint(poll=True)
+        self._take_jogs(poll=True)
+        self._jog_deadman()
+        self._program.tick()
         self._fill()
 
     def _fill(self) -> None:
         """Publish chunks until the reference reaches now + lead_time + stall_margin.
 
-        A chunk holds at least chunk_duration of samples; when more is due at once (a motion's
-        start, a re-plan, after a stall) one chunk covers all of it: every receiver then takes
-        one message instead of a burst, which a busy single-threaded executor (the driver's)
-        would drain one per wake-up, hundreds of milliseconds late.
+        A chunk holds at least chunk_duration of samples; when more is due at once (a re-plan,
+        after a stall) one chunk covers all of it: every receiver then takes one message
+        instead of a burst, which a busy single-threaded executor (the driver's) would drain
+        one per wake-up, hundreds of milliseconds late. A motion from rest, whose first sample
+        is only the start lead ahead, starts with one chunk_duration and doubles from chunk to
+        chunk up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per
+        sample in Python), so every chunk reaches the driver before the previous one runs out.
         """
-        samples = max(1, int(round(self._settings.trajectory.chunk_duration * 1e9 / self._period_ns)))
+        trajectory = self._settings.trajectory
+        samples = max(1, int(round(trajectory.chunk_duration * 1e9 / self._period_ns)))
         now = self._now_ns()
-        self._planner.advance(now // self._period_ns)
-        horizon = now + int((self._settings.trajectory.lead_time
-                             + self._settings.trajectory.stall_margin) * 1e9)
-        while self._planner.next_index * self._period_ns <= horizon:
-            due = (horizon - self._planner.next_index * self._period_ns) // self._period_ns + 1
-            chunk = self._planner.sample(max(samples, int(due)))
+        source: Planner | Jog
+        if self._jog is not None:
+            source = self._jog
+            self._jog.command(self._jog_velocity * self._planner.speed_factor)
+            horizon = now + int(self._jog_lead() * 1e9)
+        else:
+            source = self._planner
+            self._planner.advance(now // self._period_ns)
+            horizon = now + int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
+        while source.next_index * self._period_ns <= horizon:
+            due = (horizon - source.next_index * self._period_ns) // self._period_ns + 1
+            count = max(samples, int(due))
+            if self._start_chunks:
+                count = min(count, samples << (self._start_chunks - 1))
+                self._start_chunks = self._start_chunks + 1 if count < due else 0
+            chunk = source.sample(count)
             if chunk is None:
                 break
             if self._check_start:
@@ -326,28 +518,34 @@ class TrajectoryNode(SuiteNode):
             if self._delay_ns:
                 chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
             self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+            self._latency.sent(self._clock_ns())
+        jog = self._jog
+        if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
+            self._planner.reset(jog.position)    # the jog is over once its last sample is due
+            self._jog = None
         self._report()
 
     def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
         """Shift a motion from rest whose first sample would reach downstream too late.
 
         Downstream refuses samples in the past (the guard halts on a stale chunk). A motion that
-        starts at rest can start later as a whole, so when planning took part of the replan
-        delay, the motion is delayed until its first sample is a whole replan delay ahead of
-        the clock at publication: the three hops to the driver always get that time.
+        starts at rest can start later as a whole, so when planning took part of the start
+        lead, the motion is delayed until its first sample is a whole start lead ahead of the
+        clock at publication: the three hops to the driver always get that time.
         """
         self._check_start = False
-        earliest = self._clock_ns() + int(self._settings.trajectory.replan_delay * 1e9)
+        earliest = self._clock_ns() + int(self._start_lead() * 1e9)
         late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
         if late > 0:
             self._delay_ns = late
             if late > self._settings.trajectory.chunk_duration * 1e9:    # more than a chunk: log it
-                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the replan delay: '
+                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
                                        'motion start delayed by as much')
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
-        planner_state = 'fault' if planner.fault else planner.state
+        planner_state = 'jogging' if self._jog is not None else (
+            'fault' if planner.fault else planner.state)
         state = 'refused' if self._refused_now else planner_state
         # A refusal changes nothing: the planner's state after it is no news, so the refused
         # status stays the latest (status is keep-last 1) until a real change or the period.
@@ -359,7 +557,7 @@ class TrajectoryNode(SuiteNode):
         reason = planner.fault if state == 'fault' else self._refusal
         message = {'refused': reason, 'fault': reason,
                    'idle': 'waiting for joint_states' if not planner.ready else 'at rest',
-                   'moving': 'moving', 'holding': 'holding'}[state]
+                   'moving': 'moving', 'holding': 'holding', 'jogging': 'jogging'}[state]
         self._status.publish(_LEVELS[state], message, {
             'state': state,
             'target': _point_text(planner.target),
@@ -367,6 +565,7 @@ class TrajectoryNode(SuiteNode):
             'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
             'speed_factor': planner.speed_factor,
             'resyncs': self._resyncs,
+            'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
         })
 

@@ -5,13 +5,14 @@ and reads the reference stream the way a receiver does (docs/interfaces.md).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -203,15 +204,19 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     p, v, a = assert_motion_ok(stream)
     assert np.allclose(p[0], 0.0) and not np.any(v[0])
     assert np.max(distance_to_polyline(p, np.stack([np.zeros(3), target]))) < 1e-9
-    # Chunks are contiguous and stamped on the sample grid. The first covers everything due at
-    # the start (up to the lead and the stall margin) in one message; the others hold the
-    # configured size (a stall of the node can make one longer), the last what is left.
+    # Chunks are contiguous and stamped on the sample grid. A motion from rest starts with one
+    # chunk_duration and doubles from chunk to chunk until the reference reaches the horizon
+    # (lead + stall margin), the last of these capped by it; the others hold the configured
+    # size (a stall of the node can make one longer), the last what is left.
     for before, after in zip(stream.chunks, stream.chunks[1:]):
         assert after.stamp_ns == before.end_ns + PERIOD_NS
     size = int(round(TRAJECTORY.chunk_duration / PERIOD))
     horizon = int(round((TRAJECTORY.lead_time + TRAJECTORY.stall_margin) / PERIOD)) + 1
-    assert size < len(stream.chunks[0]) <= horizon
-    middle = [len(chunk) for chunk in stream.chunks[1:-1]]
+    sizes = [len(chunk) for chunk in stream.chunks]
+    doubled = next(k for k, n in enumerate(sizes) if n != size << k)
+    assert doubled >= 2 and sizes[doubled] <= size << doubled, sizes
+    assert sum(sizes[:doubled + 1]) <= horizon + size, sizes
+    middle = sizes[doubled + 1:-1]
     assert all(size <= n <= horizon for n in middle) and middle.count(size) >= 0.8 * len(middle)
     rig.wait_status('idle again', since=rig.matched, state='idle')
     # The stream stops after the sample at rest: a full status period later, nothing new came.
@@ -221,7 +226,10 @@ def test_setpoint_gives_a_continuous_reference_that_arrives(rig: Rig) -> None:
     assert len(rig.reference.messages) == count
 
 
-def test_a_new_setpoint_replans_without_a_jump(rig: Rig) -> None:
+def test_a_new_setpoint_replans_without_a_jump(launcher: Launcher, ros_client: RosClient) -> None:
+    # At half speed: a motion from rest starts at once, the second setpoint takes effect
+    # setpoint_interval + replan_delay after the first (0.3 s), while the first still moves.
+    rig = start_rig(launcher, ros_client, '-p', 'trajectory.feed_override:=0.5')
     first, second = np.array([-0.14, -0.14, -0.12]), np.array([0.05, 0.02, 0.05])
     rig.send_setpoint(first)
     rig.reference.wait_for(lambda ms: len(ms) >= 3, TIMEOUT, 'some of the first motion')
@@ -245,7 +253,10 @@ def test_path_runs_through_its_vertices(rig: Rig) -> None:
         assert np.linalg.norm(p - vertex, axis=1).min() <= 2.0 * tolerance
 
 
-def test_hold_resume_and_stop(rig: Rig) -> None:
+def test_hold_resume_and_stop(launcher: Launcher, ros_client: RosClient) -> None:
+    # At a quarter of the speed: hold and stop take effect replan_delay after the call (and the
+    # call may come late on a loaded machine), while a motion from rest starts at once.
+    rig = start_rig(launcher, ros_client, '-p', 'trajectory.feed_override:=0.25')
     target = np.array([-0.13, 0.08, -0.1])
     response = rig.trigger('hold')
     assert not response.success and 'not moving' in response.message
@@ -391,3 +402,125 @@ def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher)
     lines = [line for line in process.output().splitlines() if line.strip()]
     assert lines[-1].startswith('trajectory_node: trajectory.lead_time')
     assert 'Traceback' not in process.output()
+
+
+# --- jog (docs/interfaces.md) -------------------------------------------------------------------
+JOG_SPEED = TRAJECTORY.jog_speed
+JOG_RATE = 50.0      # Hz, as a pendant or the operator panel sends
+
+
+def jog_message(velocity: Any, frame: str = FRAME, angular: Any = (0.0, 0.0, 0.0)) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header.frame_id = frame
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(x) for x in velocity)
+    msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = (float(x) for x in angular)
+    return msg
+
+
+def jog_for(rig: Rig, jog: Any, velocity: Any, duration: float) -> None:
+    """Hold the jog button: ``velocity`` at JOG_RATE for ``duration`` s, then let go (no
+    release message: the deadman stops it)."""
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        jog.publish(jog_message(velocity))
+        time.sleep(1.0 / JOG_RATE)
+
+
+def jog_rig(launcher: Launcher, client: RosClient, start: np.ndarray = np.zeros(3)) -> tuple[Rig, Any]:
+    rig = start_rig(launcher, client, joints=False)
+    rig.publish_joints(start)
+    rig.wait_measured(start)
+    jog = client.publisher(TwistStamped, 'jog', INPUT_QOS)
+    client.wait_for_subscribers(jog, timeout=TIMEOUT)
+    return rig, jog
+
+
+def assert_jog_stream_ok(stream: ReferenceStream) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous (ReferenceStream), within the actuator limits on every sample, inside the
+    cube, from rest to rest; returns positions and velocities."""
+    _, p, v, a = stream.arrays()
+    ratios = actuator_ratios(MACHINE, p, v, a, PERIOD)
+    assert ratios[0] <= 1.0 and ratios[1] <= 1.0, ratios
+    assert ratios[2] <= 1.0 + TRAJECTORY.jerk_tolerance, ratios
+    cube = MACHINE.workspace
+    assert np.all(p >= cube.cube_min) and np.all(p <= cube.cube_max), 'the jog left the cube'
+    assert not np.any(v[0]) and not np.any(v[-1]) and not np.any(a[-1])
+    return p, v
+
+
+def test_jog_moves_at_the_wanted_velocity_and_the_deadman_stops_it(
+        launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    velocity = np.array([0.6, -0.4, 0.2]) * JOG_SPEED
+    since = rig.mark()
+    jog_for(rig, jog, velocity, 0.6)
+    rig.wait_status('jogging', since=since, state='jogging')
+    stream = rig.wait_at_rest()
+    p, v = assert_jog_stream_ok(stream)
+    assert np.any(np.all(np.isclose(v, velocity), axis=1)), 'never at the wanted velocity'
+    # Straight along the velocity (every axis ramps on its own, so only nearly).
+    direction = velocity / np.linalg.norm(velocity)
+    offsets = p - np.outer(p @ direction, direction)
+    assert np.max(np.linalg.norm(offsets, axis=1)) < 1e-3
+    rig.wait_status('idle after the deadman stop', since=rig.matched, state='idle')
+    assert 'deadman' in rig.process.output()
+    # The jog ended where the reference rests; a setpoint starts from there.
+    rig.reference.clear()
+    target = p[-1] + np.array([0.0, 0.0, 0.01])
+    rig.publish_joints(p[-1])
+    rig.wait_measured(p[-1])
+    rig.send_setpoint(target)
+    assert np.allclose(rig.wait_at_rest_at(target).arrays()[1][0], p[-1], atol=1e-9)
+
+
+@pytest.mark.parametrize('axis, sign', [(0, 1.0), (2, -1.0)])
+def test_jog_stops_at_the_face_of_the_cube_and_never_crosses_it(
+        launcher: Launcher, ros_client: RosClient, axis: int, sign: float) -> None:
+    cube = MACHINE.workspace
+    face = cube.cube_max if sign > 0 else cube.cube_min
+    start = np.zeros(3)
+    start[axis] = face - sign * 0.004            # 4 mm from the face
+    rig, jog = jog_rig(launcher, ros_client, start)
+    velocity = np.zeros(3)
+    velocity[axis] = sign * JOG_SPEED
+    velocity[(axis + 1) % 3] = 0.5 * JOG_SPEED   # and along the face
+    jog_for(rig, jog, velocity, 0.4)             # 20 mm of jog into the face
+    p, v = assert_jog_stream_ok(rig.wait_at_rest())
+    assert np.all(sign * (face - p[:, axis]) > 0.0), 'crossed the face'
+    assert abs(p[-1, axis] - face) < 1e-4, 'did not reach the face'
+    assert abs(p[-1, (axis + 1) % 3] - start[(axis + 1) % 3]) > 5e-3, 'did not slide along it'
+
+
+def test_bad_jog_commands_are_refused_and_nothing_moves(launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    for msg, reason in [(jog_message([0.01, 0.0, 0.0], frame='map'), 'frame_id must be'),
+                        (jog_message([0.01, 0.0, 0.0], angular=[0.0, 0.0, 0.1]), 'angular velocity'),
+                        (jog_message([float('nan'), 0.0, 0.0]), 'NaN or Inf')]:
+        since = rig.mark()
+        jog.publish(msg)
+        values = rig.wait_status(f'a refusal with {reason!r}', since=since, reason=reason)
+        assert values['reason'].startswith('jog: ')
+    assert not rig.reference.messages, 'a refused jog moved the machine'
+    assert rig.process.alive()
+
+
+def test_jog_and_setpoints_exclude_each_other(launcher: Launcher, ros_client: RosClient) -> None:
+    rig, jog = jog_rig(launcher, ros_client)
+    target = np.array([-0.1, -0.1, -0.1])
+    rig.send_setpoint(target)
+    rig.wait_status('moving', state='moving')
+    since = rig.mark()
+    jog.publish(jog_message([0.01, 0.0, 0.0]))
+    rig.wait_status('the jog refused', since=since, reason='jog: busy with a motion')
+    rig.wait_at_rest_at(target)
+    rig.wait_status('idle', since=rig.matched, state='idle')
+    rig.publish_joints(target)
+    rig.wait_measured(target)
+    since = rig.mark()
+    jog.publish(jog_message([0.01, 0.0, 0.0]))
+    rig.wait_status('jogging', since=since, state='jogging')
+    rig.send_setpoint(np.zeros(3))
+    rig.wait_status('the setpoint refused', since=since, reason='setpoint: jogging')
+    assert rig.trigger('stop').success      # stops the jog at once (no deadman needed)
+    rig.wait_status('idle after the stop', since=rig.matched, state='idle')
+    assert 'deadman' not in rig.process.output()
