@@ -23,7 +23,6 @@ from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigErro
                     Trajectory)
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.core.geometry import segment_distance as distance_to_segment  # noqa: F401
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.lookahead import PathPiece
