@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from orthoglide_ros.cli import bag, kinematics, program, suite  # one module per group of subcommands
+from orthoglide_ros.cli import bag, kinematics, panel, program, suite  # one module per group
 from orthoglide_ros.cli.common import EXIT_BAD_INPUT, Handler, Parser, common_options
 from orthoglide_ros.core.errors import OrthoglideError
 from orthoglide_ros.core.paths import ensure_ament_prefix_path
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                        parser_class=Parser)
     parent = common_options()
-    for module in (kinematics, bag, suite, program):
+    for module in (kinematics, bag, suite, program, panel):
         module.register(subparsers, parent)
     return parser
 

@@ -45,6 +45,11 @@ class ProgramError(OrthoglideError):
         self.file, self.line, self.reason = file, line, reason
 
 
+class PanelError(OrthoglideError):
+    """An operator-panel request that cannot be served: a malformed command, a client without
+    control, a wrong access token (the nodes' own refusals come back as they are)."""
+
+
 class JobError(OrthoglideError):
     """A job command (load, start, hold, resume, abort, MDI) that cannot be done now: the reason."""
 
