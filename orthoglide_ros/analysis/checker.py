@@ -33,30 +33,14 @@ from orthoglide_ros.core.errors import KinematicsError
 from orthoglide_ros.core.geometry import segment_distance
 from orthoglide_ros.core.kinematics import FloatArray, conditioning, forward_kinematics
 from orthoglide_ros.core.machine import JOINT_NAMES
+from orthoglide_ros.analysis.program_checks import job_intervals, program_checks
+from orthoglide_ros.analysis.result import CheckResult
 from orthoglide_ros.analysis.run_data import RunData, Stream
 
 _CONTIGUOUS = 1.5          # a step longer than this many sample periods is a gap
 _CONTOUR_WINDOW = 20       # reference segments either side of the time-aligned one
 _CONTOUR_BLOCK = 20_000    # measured points per vectorized block
 _LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
-
-
-@dataclass
-class CheckResult:
-    """One verdict. ``passed`` is None when the bag has no data for the check."""
-
-    name: str
-    passed: bool | None
-    detail: str
-    value: float | None = None
-    limit: float | None = None
-    unit: str = ''
-    when: float | None = None
-    violations: int = 0
-
-    @property
-    def status(self) -> str:
-        return {True: 'pass', False: 'FAIL', None: 'n/a'}[self.passed]
 
 
 @dataclass
@@ -417,7 +401,6 @@ def _straightness_check(run: RunData) -> CheckResult:
     limit = run.settings.check.max_straightness_error
     path_tolerance = run.settings.trajectory.junction_tolerance
     worst, worst_time, broken, checked, redirected, first_broken = 0.0, 0.0, 0, 0, 0, None
-    from orthoglide_ros.analysis.program_checks import job_intervals   # (imports this module)
     jobs = job_intervals(run)       # a program's motions are checked against the program
     for first, last in motion_segments(stream, run.settings.check.rest_speed):
         span = stream.times[first:last + 1]
@@ -581,7 +564,6 @@ def check_run(run: RunData) -> CheckReport:
     checks += _tracking_checks(run)
     checks.append(_straightness_check(run))
     checks += _timing_checks(run)
-    from orthoglide_ros.analysis.program_checks import program_checks
     checks += program_checks(run)
     checks.append(_fault_check(run))
     return CheckReport(run, checks, events(run))

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from orthoglide_ros.analysis.checker import CheckResult
+from orthoglide_ros.analysis.result import CheckResult
 from orthoglide_ros.analysis.run_data import RunData, Stream
 from orthoglide_ros.core.errors import OrthoglideError
 from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics

@@ -141,6 +141,9 @@ class PanelServer:
         workspace = machine.workspace
         await socket.send_str(json.dumps({
             'type': 'hello', 'client': client,
+            # Who holds control, before the first live view: a page must not offer to take
+            # control while another page holds it (the lock refuses it anyway).
+            'control': self.control.has(client), 'controlled': self.control.holder is not None,
             'machine': {'frame_id': machine.frame_id, 'leg_length': machine.leg_length,
                         'cube': [workspace.cube_min, workspace.cube_max],
                         'psi_band': [machine.psi_min, machine.psi_max],

@@ -15,14 +15,30 @@ from typing import Iterator
 
 import numpy as np
 import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from orthoglide_ros.core.kinematics import forward_kinematics
 from orthoglide_ros.tools.process import BIN_DIR
-from support.running_suite import L, NODES, TIMEOUT, RunningSuite, driver_positions, stamp_s
+from support.running_suite import (
+    L, NODES, TIMEOUT, RunningSuite, driver_positions, is_driver_state, stamp_s,
+)
 from support.ros import wait_until
 
 MOTION = 1e-6          # m: the tool has left a point / reached it
+# m: the tool has left its rest position / settled at it, in the timed run. The encoder counts
+# 1 um steps per actuator: through the kinematics a resting tool reads up to ~1 um off the
+# programmed point and can flip between two neighbouring readings, which a 1 um band from the
+# programmed end counted as motion (seconds after the end, and only sometimes).
+AT_REST = 2e-6
+# The timed run's own joint_states record: deep enough (20 s at 500 Hz) that none is lost while
+# this process is busy (the suite-wide subscription keeps 50 and lost up to 0.8 s at a time on
+# the loaded 2-core machine, which moves the first motion and the end by as much).
+RECORD_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=10000)
+RECORD_GAP = 0.01      # s: the longest gap between two joint_states of the record accepted
 
 PROGRAM = """%
 (system test: arcs, modal lines, a dwell, M0)
@@ -119,24 +135,37 @@ def test_a_program_with_a_hold_a_dwell_and_an_m0(running: RunningSuite) -> None:
 
 
 def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
-    """Measured (joint_states) from the first motion to rest at the end, against the check."""
+    """Measured (joint_states) from the first motion to rest at the end, against the check.
+
+    Both ends are taken against where the tool was measured at rest (before the start, after
+    the end), not against the programmed point: the reference follows the check's plan sample
+    for sample, runs chained without a gap; what is left is the servo settling."""
     no_job(running)
     text = PROGRAM.replace('M0\n', '').replace('G4 P0.5\n', '')
+    record = running.client.subscribe(JointState, 'joint_states', RECORD_QOS, raw=True, keep=20000)
+    wait_until(lambda: len(record.messages) > 50, TIMEOUT, 'the timed run\'s joint_states record')
     start = forward_kinematics(running.wait_at_rest(), L)
     loaded = running.client.load_program('timed.ngc', text, TIMEOUT)
     estimate = float(loaded['estimate'])
-    first = len(running.joint_states.messages)
+    record.clear()
     running.client.program_status.clear()
     call(running, 'program/start')
     wait_program(running, 'done', state='done')
     running.wait_at_rest()
-    messages = running.measured(len(running.joint_states.messages) - first)
+    messages = [m for m in (deserialize_message(data, JointState) for data in record.messages)
+                if is_driver_state(m)]
     tool = forward_kinematics(np.array([driver_positions(m) for m in messages]), L)
     times = np.array([stamp_s(m.header.stamp) for m in messages])
-    moved = np.flatnonzero(np.linalg.norm(tool - start, axis=1) > MOTION)
-    end = np.array([-0.02, -0.02, 0.005])
-    away = np.flatnonzero(np.linalg.norm(tool - end, axis=1) > MOTION)
-    measured = times[away[-1]] - times[moved[0]]
+    rest = tool[-1]
+    assert np.allclose(rest, [-0.02, -0.02, 0.005], atol=2e-4), rest
+    moved = np.flatnonzero(np.linalg.norm(tool - start, axis=1) > AT_REST)
+    away = np.flatnonzero(np.linalg.norm(tool - rest, axis=1) > AT_REST)
+    first, last = moved[0], away[-1]
+    assert first > 0 and last < len(times) - 1, 'the record does not span the run'
+    gap = float(np.max(np.diff(times[first - 1:last + 2])))
+    assert gap < RECORD_GAP, f'joint_states lost during the run (a gap of {gap:.3f} s)'
+    measured = times[last] - times[first]
+    print('DEBUG', measured, estimate, gap, len(times))
     assert measured == pytest.approx(estimate, rel=0.05), (measured, estimate)
 
 

@@ -28,10 +28,11 @@ function fmt(value, scale = 1e3, digits = 3) {
 // --- connection ---------------------------------------------------------------------------
 function connect() {
   socket = new WebSocket(wsUrl);
-  socket.onopen = () => { $('connection').textContent = 'connected'; $('connection').className = 'badge good'; };
+  // 'connected' once the server's hello has told this page who holds control (not at the
+  // socket's open): until then the page cannot know whether it may take control.
   socket.onclose = () => {
     $('connection').textContent = 'disconnected'; $('connection').className = 'badge bad';
-    setControl(false);
+    setControl(false, true);
     releaseJog();
     setTimeout(connect, 1000);
   };
@@ -46,6 +47,8 @@ function connect() {
 
 function hello(message) {
   machine = message.machine;
+  setControl(message.control, message.controlled);
+  $('connection').textContent = 'connected'; $('connection').className = 'badge good';
   const select = $('jog-step');
   select.innerHTML = '';
   for (const step of machine.jog_steps) {
@@ -58,12 +61,15 @@ function hello(message) {
   $('psi-band').textContent = `[${machine.psi_band[0].toFixed(3)}, ${machine.psi_band[1].toFixed(3)}]`;
 }
 
-function setControl(control) {
+// control: this page holds control; controlled: some page does (this one or another), so
+// that "Take control" is only offered when control is free.
+function setControl(control, controlled) {
   hasControl = control;
   document.body.classList.toggle('read-only', !control);
   $('control-state').textContent = control ? 'in control' : 'read-only';
   $('control-state').className = control ? 'badge good' : 'badge';
   $('take-control').hidden = control;
+  $('take-control').disabled = controlled && !control;
   $('release-control').hidden = !control;
 }
 
@@ -75,8 +81,7 @@ function reply(message) {
 
 // --- the live view ------------------------------------------------------------------------
 function update(state) {
-  if (state.control !== hasControl) setControl(state.control);
-  $('take-control').disabled = state.controlled && !state.control;
+  setControl(state.control, state.controlled);
   const dro = state.dro;
   for (let i = 0; i < 3; i++) {
     $(`work-${i}`).textContent = fmt(dro.work && dro.work[i]);
@@ -323,5 +328,5 @@ function wireButtons() {
 wireButtons();
 wireJog();
 dragToTurn();
-setControl(false);
+setControl(false, true);      // nothing to take before the server has said who holds control
 connect();
