@@ -160,12 +160,13 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
     assert np.allclose(rest, [-0.02, -0.02, 0.005], atol=2e-4), rest
     moved = np.flatnonzero(np.linalg.norm(tool - start, axis=1) > AT_REST)
     away = np.flatnonzero(np.linalg.norm(tool - rest, axis=1) > AT_REST)
+    assert moved.size and away.size, (f'no motion in the record ({len(times)} joint_states over '
+                                      f'{times[-1] - times[0]:.3f} s)' if len(times) else 'no record')
     first, last = moved[0], away[-1]
     assert first > 0 and last < len(times) - 1, 'the record does not span the run'
     gap = float(np.max(np.diff(times[first - 1:last + 2])))
     assert gap < RECORD_GAP, f'joint_states lost during the run (a gap of {gap:.3f} s)'
     measured = times[last] - times[first]
-    print('DEBUG', measured, estimate, gap, len(times))
     assert measured == pytest.approx(estimate, rel=0.05), (measured, estimate)
 
 
