@@ -33,6 +33,7 @@ JOG_DEADMAN_S = 0.3           # no repeat from the page for this long: the jog s
 JOG_REPEAT_S = 0.1            # how often the page repeats a held jog (told to the page)
 JOG_MAX_SPEED = 0.05          # m/s, the fastest jog the page offers (trajectory.jog_speed)
 MAX_PROGRAM_BYTES = 5_000_000
+HEARTBEAT_S = 10.0            # WebSocket ping period; no pong within half of it: disconnected
 # Program buttons that are the trajectory node's own hold and resume.
 ALIASES = {'program_hold': 'hold', 'program_resume': 'resume'}
 
@@ -133,7 +134,10 @@ class PanelServer:
 
     # --- one page -----------------------------------------------------------------------------
     async def _socket(self, request: web.Request) -> web.WebSocketResponse:
-        socket = web.WebSocketResponse(heartbeat=2.0)
+        # A dead page is noticed by the heartbeat (a ping every HEARTBEAT_S, the pong due within
+        # half of it): generous, since a dropped socket releases control (1 s for the pong is
+        # tight on a loaded machine); held jogs do not depend on it (JOG_DEADMAN_S).
+        socket = web.WebSocketResponse(heartbeat=HEARTBEAT_S)
         await socket.prepare(request)
         client = f'client-{next(self._ids)}'
         self._sockets[client] = socket
