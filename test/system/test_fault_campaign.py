@@ -155,10 +155,12 @@ def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> Non
             flood.kill()
             flood.wait()
     assert flood.returncode == 0, err
-    count, elapsed = (float(word) for word in out.split()[1:4:2])
+    count = float(out.split()[1])
     running.wait_arrived(last, timeout=2 * TIMEOUT)
     peak = max(peak, rss_bytes(pid))
-    assert count / elapsed > 0.5 * FLOOD_RATE, out
+    # Every setpoint went out (the rate the sender reached depends on the machine's load: 7.7-10
+    # kHz on a quiet machine, 3.7 kHz with a browser test beside it; no timed assertion here).
+    assert count == FLOOD_RATE * FLOOD_SECONDS, out
     assert peak - before < MAX_RSS_GROWTH, (before, peak)
     assert running.dead() == []
     assert running.status('guard')['state'] in ('ok', 'slowing')

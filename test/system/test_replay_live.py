@@ -83,7 +83,7 @@ def test_keep_stamps_replays_the_recorded_stamps_which_are_refused(running: Runn
                                                                    demo_directory: Path) -> None:
     """--keep-stamps (as ros2 bag play): the stale path is refused and nothing moves."""
     running.move_to(np.zeros(3))
-    before = running.actuators()
+    before = running.wait_at_rest()      # settled: the servo's last ~20 um after arriving
     stderr = replay(running, demo_directory, readme_replay_command()[1:] + ['--keep-stamps'])
     assert 'header stamps moved' not in stderr
     refused = running.wait_status('trajectory', lambda v: v['reason'].startswith('path: stamp is'),
