@@ -24,11 +24,8 @@ import time
 from typing import Callable
 
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
 
-from bench.report import machine_line, table
+from bench.report import machine_line, table, toppra_duration
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
 from orthoglide_ros.core.machine import MachineDescription, load_machine
 from orthoglide_ros.core.settings import load_settings
@@ -99,16 +96,7 @@ def toppra_bound(machine: MachineDescription, curve: Curve, points: int = 3000) 
     """Time-optimal duration along the analytic curve, rest to rest, no jerk limit, s."""
     u = np.linspace(0.0, 1.0, points + 1)
     joints = inverse_kinematics(curve(u), machine.leg_length)
-    path = toppra.SplineInterpolator(u, joints)
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(
-            np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)),
-        toppra.constraint.JointAccelerationConstraint(
-            np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration], axis=1)),
-    ]
-    solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(0.0, 1.0, 2001),
-                                     parametrizer='ParametrizeConstAccel')
-    return float(solver.compute_trajectory(0.0, 0.0).duration)
+    return toppra_duration(machine, u, joints, 2001)
 
 
 def ratios(machine: MachineDescription, p: np.ndarray, v: np.ndarray, a: np.ndarray,

@@ -16,12 +16,9 @@ import dataclasses
 import time
 
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
 from ruckig import InputParameter, Ruckig, Trajectory
 
-from bench.report import machine_line, table
+from bench.report import machine_line, table, toppra_duration
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
 from orthoglide_ros.core.machine import MachineDescription, load_machine
@@ -87,16 +84,7 @@ def _toppra_bound(machine: MachineDescription, start: np.ndarray, target: np.nda
     """Time-optimal duration along the line under actuator velocity/acceleration limits, s."""
     fractions = np.linspace(0.0, 1.0, 101)
     joints = inverse_kinematics(start + np.outer(fractions, target - start), machine.leg_length)
-    path = toppra.SplineInterpolator(fractions, joints)
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(
-            np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)),
-        toppra.constraint.JointAccelerationConstraint(
-            np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration], axis=1)),
-    ]
-    solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(0.0, 1.0, 401),
-                                     parametrizer='ParametrizeConstAccel')
-    return float(solver.compute_trajectory(0.0, 0.0).duration)
+    return toppra_duration(machine, fractions, joints, 401)
 
 
 def _ruckig_calculation_us(dofs: int, repeats: int = 2000) -> float:

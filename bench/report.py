@@ -1,6 +1,8 @@
 """Shared pieces of the benchmarks: the machine line, tables, and docs/performance.md sections."""
 from __future__ import annotations
 
+import numpy as np
+
 import os
 import platform
 import re
@@ -42,3 +44,22 @@ def update_performance_doc(name: str, body: str) -> None:
     pattern = re.compile(re.escape(start) + '.*?' + re.escape(end), re.S)
     text = pattern.sub(lambda _: section, text) if pattern.search(text) else text.rstrip() + '\n\n' + section + '\n'
     PERFORMANCE_DOC.write_text(text)
+
+
+def toppra_duration(machine, u, joints, gridpoints: int) -> float:
+    """Time-optimal duration, s, of the joint path ``joints`` (sampled at ``u`` in [0, 1]) under
+    the actuator velocity and acceleration limits, rest to rest, no jerk limit (TOPP-RA): the
+    bound no jerk-limited planner can beat."""
+    import toppra            # here: only the benchmarks that compare against the bound need it
+    import toppra.algorithm
+    import toppra.constraint
+    path = toppra.SplineInterpolator(u, joints)
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(
+            np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)),
+        toppra.constraint.JointAccelerationConstraint(
+            np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration], axis=1)),
+    ]
+    solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(0.0, 1.0, gridpoints),
+                                     parametrizer='ParametrizeConstAccel')
+    return float(solver.compute_trajectory(0.0, 0.0).duration)
