@@ -1,14 +1,14 @@
 """Shared pieces of the benchmarks: the machine line, tables, and docs/performance.md sections."""
 from __future__ import annotations
 
-import numpy as np
-
 import os
 import platform
 import re
 import time
 from pathlib import Path
 from typing import Sequence
+
+import numpy as np
 
 PERFORMANCE_DOC = Path(__file__).resolve().parent.parent / 'docs' / 'performance.md'
 
