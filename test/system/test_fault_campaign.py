@@ -9,6 +9,7 @@ test/test_checker.py::test_unreadable_input_exits_2_with_one_line (checker exit 
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -140,6 +141,7 @@ def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> Non
     before = rss_bytes(pid)
     last = np.array([0.03, -0.02, 0.025])
     running.joint_command.clear()
+    started = time.monotonic()
     flood = subprocess.Popen([sys.executable, str(FLOOD), str(FLOOD_RATE),
                               str(FLOOD_SECONDS), '7', *(str(value) for value in last)],
                              env=running.lease.environment(), stdout=subprocess.PIPE,
@@ -155,6 +157,7 @@ def test_setpoint_flood_latest_wins_bounded_memory(running: RunningSuite) -> Non
             flood.kill()
             flood.wait()
     assert flood.returncode == 0, err
+    elapsed = time.monotonic() - started
     count = float(out.split()[1])
     running.wait_arrived(last, timeout=2 * TIMEOUT)
     peak = max(peak, rss_bytes(pid))
@@ -318,3 +321,36 @@ def test_second_commander_is_refused(running: RunningSuite) -> None:
     running.reset()
     running.move_to(np.array([0.01, 0.0, 0.0]))
 
+
+
+# --- restarts: every node of the motion chain rejoins --------------------------------------------
+# kill -9 mid-move and restart, each node of the chain in turn; RESTART_CYCLES rounds (2 in CI,
+# 20 for the 80-cycle soak in docs/performance.md: ORTHOGLIDE_RESTART_CYCLES=20).
+RESTART_CYCLES = int(os.environ.get('ORTHOGLIDE_RESTART_CYCLES', '2'))
+CHAIN = ('trajectory', 'kinematics', 'guard', 'driver')
+
+
+def test_every_node_of_the_chain_rejoins_after_kill_9(running: RunningSuite) -> None:
+    """Each restarted node is matched again: after reset, the next setpoint moves the machine."""
+    delays: list[float] = []
+    targets = (np.array([0.02, -0.01, 0.01]), np.array([-0.01, 0.02, -0.01]))
+    for cycle in range(RESTART_CYCLES):
+        for index, node in enumerate(CHAIN):
+            start_far_move(running)
+            running.kill(node)
+            if node != 'driver':          # a killed driver is the machine: its states stop
+                running.wait_at_rest()
+            running.restart(node)
+            up = time.monotonic()
+            running.reset()
+            running.set_feed_override(1.0)
+            start = running.tool()
+            target = targets[index % 2]
+            running.publish_setpoint(target)
+            wait_until(lambda: np.linalg.norm(running.tool() - start) > 1e-3, TIMEOUT,
+                       f'motion after the restart of the {node} (round {cycle + 1})')
+            delays.append(time.monotonic() - up)
+            running.wait_arrived(target)
+            assert running.dead() == []
+    print(f'restarts: {len(delays)} of {len(delays)} rejoined; restart up -> moving again: '
+          f'median {np.median(delays):.1f} s, max {max(delays):.1f} s')

@@ -59,9 +59,12 @@ def test_a_step_jog_from_the_page_moves_the_machine(running: RunningSuite, page)
     running.wait_arrived(start + [1e-3, 0.0, 0.0])
     page.click('button.jog[data-axis="2"][data-dir="-1"]')
     running.wait_arrived(start + [1e-3, 0.0, -1e-3])
-    # The DRO shows where the machine is (mm, three decimals).
-    expected = f'{(start[2] - 1e-3) * 1e3:.3f}'
-    page.wait_for_function(f'document.getElementById("tool-2").textContent === "{expected}"')
+    # The DRO shows where the machine is (mm, three decimals): within the encoder's 1 um step
+    # and the last digit's rounding of the measured position (seen: a 1 um difference).
+    expected = running.tool()[2] * 1e3
+    page.wait_for_function(
+        f'Math.abs(parseFloat(document.getElementById("tool-2").textContent) - ({expected:.6f}))'
+        ' <= 0.0025')
 
 
 def test_feed_hold_and_resume_from_the_page(running: RunningSuite, page) -> None:
