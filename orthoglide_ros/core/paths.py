@@ -52,27 +52,6 @@ def demo_program_path() -> Path:
     return share_directory() / 'programs' / 'demo.ngc'
 
 
-def default_dds_profile_path() -> Path:
-    """The Fast DDS participant profile of the node processes, config/fastdds.xml."""
-    return share_directory() / 'config' / 'fastdds.xml'
-
-
-DDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
-_DDS_PROFILE_VARIABLES = (DDS_PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE')
-
-
-def ensure_dds_profile() -> None:
-    """Use the shipped Fast DDS profile (config/fastdds.xml: 3 s lease, UDP only) unless the
-    user set one of their own.
-
-    Called by every node executable before rclpy.init, so that a node started by hand or by a
-    launch file, not only by Suite, leaves its peers' graph 3 s after a SIGKILL instead of the
-    default 20 s: the driver refuses commands while a dead guard's publisher is still counted.
-    """
-    if not any(os.environ.get(name) for name in _DDS_PROFILE_VARIABLES):
-        os.environ[DDS_PROFILE_VARIABLE] = str(default_dds_profile_path())
-
-
 def ensure_ament_prefix_path() -> None:
     """Add this interpreter's prefix to AMENT_PREFIX_PATH, for ament_index_python users.
 
@@ -82,6 +61,11 @@ def ensure_ament_prefix_path() -> None:
     listed = os.environ.get('AMENT_PREFIX_PATH', '')
     if sys.prefix not in listed.split(os.pathsep):
         os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(p for p in (listed, sys.prefix) if p)
+
+
+def dds_profile_path(name: str) -> Path:
+    """A shipped Fast DDS participant profile, config/<name> (see core/dds.py)."""
+    return share_directory() / 'config' / name
 
 
 def foxglove_layout_path() -> Path:

@@ -31,7 +31,8 @@ from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import (
     Settings, load_parameters, settings_from_values, with_values,
 )
-from orthoglide_ros.core.paths import ensure_ament_prefix_path, ensure_dds_profile
+from orthoglide_ros.core.dds import ensure_dds_profile
+from orthoglide_ros.core.paths import ensure_ament_prefix_path
 from orthoglide_ros.tools.process import set_realtime_priority
 
 RCLError = rclpy_implementation.RCLError

@@ -31,7 +31,6 @@ from std_msgs.msg import UInt32
 from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.core.errors import SuiteError
-from orthoglide_ros.core.paths import DDS_PROFILE_VARIABLE, default_dds_profile_path
 from orthoglide_ros.nodes import SUITE
 from orthoglide_ros.nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.tools.process import ChildProcess
@@ -77,7 +76,6 @@ class Suite:
         """Start every node of the suite (or those named in ``only``) that is not running."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         env = dict(self.env)
-        env.setdefault(DDS_PROFILE_VARIABLE, str(default_dds_profile_path()))
         for executable, name in SUITE:
             if (name == 'recorder' and not self.record) or (only is not None and name not in only):
                 continue

@@ -225,6 +225,12 @@ def test_an_invalid_parameter_ends_the_node_with_exit_code_2(launcher: Launcher)
                      'trip the limit governor']
 
 
+def shared_memory_segments(pid: int) -> list[str]:
+    """The Fast DDS shared-memory files a process has mapped."""
+    maps = Path(f'/proc/{pid}/maps').read_text().splitlines()
+    return sorted({line.split()[-1] for line in maps if '/dev/shm/fastrtps' in line})
+
+
 # Fast DDS's default participant lease (20 s, measured); config/fastdds.xml announces 3 s.
 DEFAULT_LEASE_S = 20.0
 
@@ -240,6 +246,11 @@ def test_a_guard_restarted_by_hand_after_kill_9_leaves_one_publisher(launcher: L
     for attempt in range(2):
         guard = launcher.start('guard_node', name=f'guard_{attempt}')
         driver.wait_status(lambda v: v['publishers'] == '1', 'the guard as the one publisher')
+        # Under LOCALHOST without Fast DDS's shared memory (core/dds.py: a participant restarted
+        # after SIGKILL on it receives nothing); the driver and the guard share a host, so the
+        # rmw's LOCALHOST set-up would have mapped a segment in both.
+        assert shared_memory_segments(guard.pid) == []
+        assert shared_memory_segments(driver.process.pid) == []
         guard.kill()
         driver.wait_status(lambda v: v['publishers'] == '0', 'the killed guard gone',
                            timeout=DEFAULT_LEASE_S - 8.0)
