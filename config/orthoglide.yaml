@@ -19,6 +19,7 @@
       realtime_priority: 20           # SCHED_FIFO (0: normal); then IK
       marker_rate: 10.0            # Hz, machine_markers
       tool_state_decimation: 5     # tool_state / tool_twist at 500 / 5 = 100 Hz
+      poll_period: 0.01            # s, joint_states drained (FK of every 5th message)
     guard:
       realtime_priority: 30           # SCHED_FIFO (0: normal); then the safety layer
       slow_psi_min: 0.5            # slow-down band (MoveIt Servo style lower threshold)
@@ -83,6 +84,7 @@
       subscription_depth: 1000     # messages, per topic
       niceness: 0                  # added to the nice value (5 delayed its log times by seconds under load: the checker then saw late chunks)
       discovery_period: 0.2        # s
+      poll_period: 0.02            # s, subscriptions drained (log time = DDS receive time)
     foxglove:
       host: 127.0.0.1              # another address serves the live stream beyond this machine
       port: 8765
@@ -130,7 +132,7 @@
       jerk_tolerance: 0.05         # actuator jerk may exceed its limit by 5 % on a sample
       stamp_tolerance: 5.0         # s
       resync_tolerance: 1.0e-4     # m
-      start_lead: 0.05             # s at least from a motion-from-rest's first (short) chunk to its first sample (10 ms: the recorder, at normal priority, got first chunks 3-7 ms late)
+      start_lead: 0.01             # s at least from a motion-from-rest's first (short) chunk to its first sample (more when the chain's round trips call for it: motion/lead.py)
       jog_timeout: 0.1             # s without a jog message -> jerk-limited stop (deadman)
       jog_lead: 0.15               # s a jog stream is published ahead (a new jog command acts within it; 0.06 starved the driver under load)
       jog_speed: 0.05              # m/s per Cartesian axis, largest jog speed

@@ -458,14 +458,38 @@ def _timing_checks(run: RunData) -> list[CheckResult]:
     for name, stream in run.streams.items():
         if len(stream.chunk_log_times) == 0:
             continue
-        lateness = (stream.chunk_log_times - stream.chunk_starts) * 1e-9
-        checks.append(_verdict(f'late chunks ({name})', run.seconds(stream.chunk_log_times),
+        # Judged on the publisher's send time: a chunk sent after its first sample time is late
+        # for every subscriber. The recorder's receive time is its own (a process at normal
+        # priority, 3-7 ms behind the real-time chain on a busy machine); whether the driver got
+        # a chunk in time is its own count of late samples (_driver_late_samples_check).
+        lateness = (stream.chunk_publish_times - stream.chunk_starts) * 1e-9
+        checks.append(_verdict(f'late chunks ({name})', run.seconds(stream.chunk_publish_times),
                                lateness - check.late_chunk_tolerance, lateness * 1e3,
                                check.late_chunk_tolerance * 1e3, 'ms',
-                               lambda i: 'arrival after the first sample time'))
+                               lambda i: 'sent after the first sample time'))
         checks.append(_continuity_check(run, name, stream))
+    checks.append(_driver_late_samples_check(run))
     checks.append(_latency_check(run))
     return checks
+
+
+def _driver_late_samples_check(run: RunData) -> CheckResult:
+    """The driver's count of command samples that arrived after their time (driver_status
+    ``late_samples``, cumulative since the driver started): none may be added during the run."""
+    counts = [(t, int(status.values['late_samples'])) for t, name, status in run.statuses
+              if name == 'driver_status' and status.values.get('late_samples', '').isdigit()]
+    if len(counts) < 2:
+        return CheckResult('driver late samples', None, 'fewer than two driver_status messages')
+    first = counts[0][1]
+    late = [(t, count) for t, count in counts if count > first]
+    if late:
+        t, _ = late[0]
+        added = counts[-1][1] - first
+        return CheckResult('driver late samples', False, f'{added} command samples arrived at the '
+                           f'driver after their time, first counted at t={run.seconds(t):.3f} s',
+                           float(added), 0.0, '', float(run.seconds(t)), added)
+    return CheckResult('driver late samples', True, f'none in {len(counts)} driver_status messages',
+                       0.0, 0.0, '')
 
 
 def _continuity_check(run: RunData, name: str, stream: Stream) -> CheckResult:

@@ -54,7 +54,9 @@ STREAMS = ('cartesian_reference', 'joint_reference', 'joint_command')
 class Stream:
     """A rebuilt command stream: sample times (ns), positions/velocities/accelerations (N, 3).
 
-    ``chunk_*`` describe the chunks as they arrived: log time, first and last sample time (ns);
+    ``chunk_*`` describe the chunks as they arrived: log time (the recorder's receive time),
+    publish time (the publisher's send time; the log time where the bag has none), first and last
+    sample time (ns);
     ``replaced_at`` holds the first sample time of every chunk that replaced buffered samples
     (a motion redirected while it ran).
     """
@@ -64,6 +66,7 @@ class Stream:
     velocities: FloatArray
     accelerations: FloatArray
     chunk_log_times: np.ndarray
+    chunk_publish_times: np.ndarray
     chunk_starts: np.ndarray
     chunk_ends: np.ndarray
     replaced_at: np.ndarray
@@ -141,15 +144,17 @@ class _Chunks:
     def __init__(self) -> None:
         self.samples = ChunkBuffer()
         self.log_times: list[int] = []
+        self.publish_times: list[int] = []
         self.starts: list[int] = []
         self.ends: list[int] = []
         self.replaced_at: list[int] = []
 
-    def add(self, log_time: int, times: np.ndarray, table: np.ndarray) -> None:
+    def add(self, log_time: int, publish_time: int, times: np.ndarray, table: np.ndarray) -> None:
         """One chunk: its sample times (ns) and rows [position, velocity, acceleration] (n, 9)."""
         if times.shape[0] == 0:
             return
         self.log_times.append(log_time)
+        self.publish_times.append(publish_time or log_time)
         self.starts.append(int(times[0]))
         self.ends.append(int(times[-1]))
         if self.samples.add(times, table):
@@ -158,7 +163,8 @@ class _Chunks:
     def stream(self) -> Stream:
         samples = self.samples
         return Stream(samples.times_ns, samples.positions, samples.velocities, samples.accelerations,
-                      np.array(self.log_times, np.int64), np.array(self.starts, np.int64),
+                      np.array(self.log_times, np.int64), np.array(self.publish_times, np.int64),
+                      np.array(self.starts, np.int64),
                       np.array(self.ends, np.int64), np.array(self.replaced_at, np.int64))
 
 
@@ -215,8 +221,8 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
                   machine, GuardLimits.from_settings(machine, settings.guard), settings, source)
     run.programs = programs_from_metadata(info.metadata)
     names = {channel_id: name for name, channel_id in channels.items()}
-    batched: dict[str, tuple[list[int], list[bytes]]] = {
-        name: ([], []) for name in STREAMS + ('joint_states',) if name in channels}
+    batched: dict[str, tuple[list[int], list[int], list[bytes]]] = {
+        name: ([], [], []) for name in STREAMS + ('joint_states',) if name in channels}
     setpoint_times: list[int] = []
     setpoint_rows: list[tuple[float, float, float]] = []
     scale_times: list[int] = []
@@ -226,7 +232,7 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
     first: dict[int, int] = {}
     last: dict[int, int] = {}
     counts: dict[int, int] = defaultdict(int)
-    for channel_id, _, log_time, _, data in reader.raw_messages(info.channels, progress):
+    for channel_id, _, log_time, publish_time, data in reader.raw_messages(info.channels, progress):
         counts[channel_id] += 1
         last[channel_id] = log_time
         if channel_id not in first:
@@ -236,7 +242,8 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
             continue
         if name in batched:            # decoded together after the pass, at numpy speed
             batched[name][0].append(log_time)
-            batched[name][1].append(data)
+            batched[name][1].append(publish_time)
+            batched[name][2].append(data)
             continue
         try:
             message = decoders[channel_id](data)
@@ -254,11 +261,11 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
                 run.statuses.append((log_time, name, message))
         except DecodeError as error:
             run.decode_errors.append((name, log_time, str(error)))
-    for name, (log_times, messages) in batched.items():
+    for name, (log_times, publish_times, messages) in batched.items():
         if name == 'joint_states':
             run.measured = _measured(run, log_times, messages)
         else:
-            run.streams[name] = _stream(run, name, log_times, messages)
+            run.streams[name] = _stream(run, name, log_times, publish_times, messages)
     run.setpoint_log_times = np.array(setpoint_times, dtype=np.int64)
     run.setpoints = np.array(setpoint_rows, dtype=np.float64).reshape(-1, 3)
     run.speed_scale = (np.array(scale_times, dtype=np.int64), np.array(scale_values))
@@ -309,7 +316,8 @@ def _measured(run: RunData, log_times: list[int], messages: list[bytes]) -> Meas
                     np.concatenate(velocities)[ordering])
 
 
-def _stream(run: RunData, name: str, log_times: list[int], messages: list[bytes]) -> Stream:
+def _stream(run: RunData, name: str, log_times: list[int], publish_times: list[int],
+            messages: list[bytes]) -> Stream:
     """Rebuild a command stream from its chunks in arrival order (the replacement rule)."""
     chunks_by_index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for batch, order in _batches(run, name, log_times, messages):
@@ -322,5 +330,5 @@ def _stream(run: RunData, name: str, log_times: list[int], messages: list[bytes]
             chunks_by_index[int(index)] = (times[row], values[row])
     chunks = _Chunks()
     for index in sorted(chunks_by_index):
-        chunks.add(log_times[index], *chunks_by_index[index])
+        chunks.add(log_times[index], publish_times[index], *chunks_by_index[index])
     return chunks.stream()

@@ -205,6 +205,10 @@ KINEMATICS: tuple[ParameterSpec, ...] = (
     ParameterSpec('kinematics.tool_state_decimation', Kind.INTEGER, 'Publish tool_state and '
                   'tool_twist for every N-th joint_states message (1: all; FK of every message at '
                   '500 Hz costs a Python node about a fifth of a core)', minimum=1, maximum=100),
+    ParameterSpec('kinematics.poll_period', Kind.DOUBLE, 'How often joint_states is drained, '
+                  'all queued messages at once, and tool_state published for them (one executor '
+                  'wake-up per message cost a tenth of a core at 500 Hz)', 's', minimum=0.0,
+                  above=True, maximum=0.1),
 )
 
 GUARD: tuple[ParameterSpec, ...] = (
@@ -356,6 +360,11 @@ RECORDER: tuple[ParameterSpec, ...] = (
                   'subscription history and writer queue absorb the wait', minimum=0, maximum=19),
     ParameterSpec('recorder.discovery_period', Kind.DOUBLE, 'How often the graph is searched for '
                   'the configured topics', 's', minimum=0.0, above=True, maximum=10.0),
+    ParameterSpec('recorder.poll_period', Kind.DOUBLE, 'How often every recording subscription '
+                  'is drained, all its queued messages at once (one executor wake-up per message '
+                  'cost a fifth of a core at 500 Hz joint_states); log times are the DDS receive '
+                  'times, so it delays nothing in the bag. The subscription depth must hold a '
+                  'period of the fastest topic', 's', minimum=0.0, above=True, maximum=1.0),
 )
 
 FOXGLOVE: tuple[ParameterSpec, ...] = (
@@ -416,7 +425,7 @@ CHECK: tuple[ParameterSpec, ...] = (
     ParameterSpec('check.min_joint_state_rate', Kind.DOUBLE, 'Smallest mean joint_states rate',
                   'Hz', minimum=0.0),
     ParameterSpec('check.late_chunk_tolerance', Kind.DOUBLE, 'How long after its first sample '
-                  'time a command chunk may arrive', 's', minimum=0.0),
+                  'time a command chunk may be sent (its publish time)', 's', minimum=0.0),
     ParameterSpec('check.max_latency', Kind.DOUBLE, 'Largest time from a setpoint to the first '
                   'commanded motion', 's', minimum=0.0, above=True),
 )

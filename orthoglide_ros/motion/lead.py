@@ -6,6 +6,8 @@ the speed_scale that follows it is a round trip through the same three Python ho
 node's own wake-up) that a chunk takes to the driver. A motion from rest starts a few
 milliseconds ahead when that is fast (under SCHED_FIFO, ~1-2 ms a hop) and further ahead when
 the machine is loaded and the chain slows down, so that its first chunk is never stale.
+Before any round trip is measured (the first motion after the node started)
+nothing is known about the chain: the lead is the ceiling.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ class ChainLatency:
         return max(self._trips, default=0)
 
     def lead_ns(self, floor_ns: int, ceiling_ns: int) -> int:
-        """MARGIN x the worst round trip + SLACK_NS, within [floor_ns, ceiling_ns]."""
-        wanted = int(MARGIN * self.worst_ns) + SLACK_NS if self._trips else floor_ns
+        """MARGIN x the worst round trip + SLACK_NS, within [floor_ns, ceiling_ns]; the ceiling
+        while no round trip is known."""
+        wanted = int(MARGIN * self.worst_ns) + SLACK_NS if self._trips else ceiling_ns
         return min(max(wanted, floor_ns), ceiling_ns)

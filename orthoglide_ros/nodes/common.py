@@ -9,7 +9,7 @@ import enum
 import math
 import sys
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -24,6 +24,8 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import ConfigError, OrthoglideError
@@ -119,13 +121,17 @@ class PolledSubscription:
     """
 
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile,
-                 on_arrival: Callable[[], None] | None = None) -> None:
+                 on_arrival: Callable[[], None] | None = None, raw: bool = False) -> None:
         self._group = _ServedWhenArmed()
         self._on_arrival = on_arrival
         self._arrived: list[Any] = []     # the message the executor took for the wake-up
         self._subscription = node.create_subscription(msg_type, topic, self._wake, qos,
-                                                      callback_group=self._group)
+                                                      callback_group=self._group, raw=raw)
         self._group.armed = on_arrival is not None
+
+    @property
+    def subscription(self) -> Subscription:
+        return self._subscription
 
     def _wake(self, msg: Any) -> None:
         self._group.armed = False
@@ -135,12 +141,18 @@ class PolledSubscription:
 
     def take(self) -> list[Any]:
         """Every message queued since the last call, oldest first."""
-        subscription = self._subscription
         taken, self._arrived = self._arrived, []
+        return taken + [message for message, _ in self.take_with_info()]
+
+    def take_with_info(self) -> list[tuple[Any, dict[str, int]]]:
+        """Every message DDS holds, oldest first, with its info (``received_timestamp``,
+        ``source_timestamp``, ... in ns); not the one an ``on_arrival`` wake-up took."""
+        subscription = self._subscription
+        taken = []
         with subscription.handle:
-            while (info := subscription.handle.take_message(subscription.msg_type,
+            while (item := subscription.handle.take_message(subscription.msg_type,
                                                             subscription.raw)) is not None:
-                taken.append(info[0])
+                taken.append(item)
         return taken
 
     def poll(self) -> list[Any]:
@@ -148,6 +160,19 @@ class PolledSubscription:
         taken = self.take()
         self._group.armed = self._on_arrival is not None
         return taken
+
+
+def link_counts(node: Node, publishers: Sequence[Publisher] = (),
+                subscriptions: Sequence[Subscription] = ()) -> str:
+    """``topic matched/listed`` for each endpoint, space-separated: the peers DDS has matched
+    against the peers the ROS graph lists (subscribers of a publisher, publishers of a
+    subscription). A peer the graph lists but DDS never matched shows as ``0/1``: how a restarted
+    node that receives nothing looks from its status (docs/architecture.md, "Restarts")."""
+    links = [f'{p.topic_name.lstrip("/")} {p.get_subscription_count()}/'
+             f'{node.count_subscribers(p.topic_name)}' for p in publishers]
+    links += [f'{s.topic_name.lstrip("/")} {s.get_publisher_count()}/'
+              f'{node.count_publishers(s.topic_name)}' for s in subscriptions]
+    return ' '.join(links)
 
 
 _PARAMETER_TYPES = {

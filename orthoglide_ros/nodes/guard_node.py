@@ -18,7 +18,7 @@ from orthoglide_ros.core.settings import GuardSettings, Settings, changed_values
 from orthoglide_ros.safety.rules import ActuatorLimits, GuardLimits
 from orthoglide_ros.safety.monitor import Decision, GuardMonitor, GuardState, MonitorSettings
 from orthoglide_ros.nodes.common import (
-    COMMAND_QOS, INPUT_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
+    COMMAND_QOS, INPUT_QOS, Level, StatusReporter, SuiteNode, declare_machine, link_counts, run,
 )
 from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_msg
 
@@ -44,7 +44,8 @@ class GuardNode(SuiteNode):
         self._command = self.create_publisher(JointTrajectory, 'joint_command', COMMAND_QOS)
         self._speed_scale = self.create_publisher(Float64, 'speed_scale', INPUT_QOS)
         self._status = StatusReporter(self, 'guard_status')
-        self.create_subscription(JointTrajectory, 'joint_reference', self._on_reference, COMMAND_QOS)
+        self._references = self.create_subscription(JointTrajectory, 'joint_reference',
+                                                    self._on_reference, COMMAND_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._watchdog = self._watchdog_timer(guard.watchdog_timeout)
         self._status_period_ns = round(guard.status_period * 1e9)
@@ -122,7 +123,8 @@ class GuardNode(SuiteNode):
     def _publish_status(self) -> None:
         status = self._monitor.status
         self._status.publish(_LEVELS[status.state], f'{status.state.value}: {status.reason}',
-                             status.values())
+                             {**status.values(), 'links': link_counts(self, [self._command],
+                                                                      [self._references])})
         self._status_sent_ns = self._now_ns()
         self._status_dirty = False
 

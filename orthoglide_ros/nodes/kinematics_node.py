@@ -21,12 +21,14 @@ from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.mapping.joint_space import joint_chunk, tool_state
 from orthoglide_ros.mapping.machine_geometry import MachineGeometry, machine_geometry
 from orthoglide_ros.nodes.common import (
-    COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
+    COMMAND_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode, declare_machine,
+    link_counts, run,
 )
 from orthoglide_ros.nodes.messages import (
     cartesian_chunk_from_msg, joint_chunk_to_msg, joint_state_from_msg, ns_to_time,
 )
 
+_STATUS_PERIOD_S = 1.0    # s between repeats of the status (counters and links current)
 _GREY = ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
 _ORANGE = ColorRGBA(r=1.0, g=0.55, b=0.1, a=1.0)
 _BLUE = ColorRGBA(r=0.2, g=0.45, b=0.9, a=1.0)
@@ -45,9 +47,12 @@ class KinematicsNode(SuiteNode):
         self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)
         self._tool_twist = self.create_publisher(TwistStamped, 'tool_twist', STATE_QOS)
         self._markers = self.create_publisher(MarkerArray, 'machine_markers', STATE_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference', self._on_reference,
-                                 COMMAND_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state, STATE_QOS)
+        self._references = self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
+                                                    self._on_reference, COMMAND_QOS)
+        # Drained from a timer: one executor wake-up per message at 500 Hz cost a tenth of a core.
+        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS)
+        self._poll_timer = self.create_timer(settings.kinematics.poll_period, self._poll_joint_states)
+        self.create_timer(_STATUS_PERIOD_S, self._repeat_status)
         self._marker_timer = self.create_timer(1.0 / settings.kinematics.marker_rate,
                                                self._publish_markers)
         self._measured: tuple[int, np.ndarray] | None = None   # stamp ns, rho of joint_states
@@ -60,6 +65,10 @@ class KinematicsNode(SuiteNode):
 
     def _on_settings(self, old: Settings, new: Settings) -> None:
         self._decimation = new.kinematics.tool_state_decimation
+        if new.kinematics.poll_period != old.kinematics.poll_period:
+            self._poll_timer.cancel()
+            self._poll_timer = self.create_timer(new.kinematics.poll_period,
+                                                 self._poll_joint_states)
         if new.kinematics.marker_rate != old.kinematics.marker_rate:
             self._marker_timer.cancel()
             self._marker_timer = self.create_timer(1.0 / new.kinematics.marker_rate,
@@ -81,6 +90,10 @@ class KinematicsNode(SuiteNode):
         self._mapped += 1
         if self._mapped == 1 or self._state != 'ok':
             self._report(Level.OK, 'ok', 'mapping cartesian_reference')
+
+    def _poll_joint_states(self) -> None:
+        for msg in self._joint_states.poll():
+            self._on_joint_state(msg)
 
     def _on_joint_state(self, msg: JointState) -> None:
         self._joint_states_seen += 1
@@ -137,10 +150,17 @@ class KinematicsNode(SuiteNode):
         ])
 
     def _report(self, level: Level, state: str, reason: str, **values: Any) -> None:
-        self._state, self._reason = state, reason
-        self._status.publish(level, reason, {'state': state, 'reason': reason,
-                                             'mapped': self._mapped, 'refused': self._refused,
-                                             'last_refusal': self._last_refusal, **values})
+        self._state, self._reason, self._level, self._values = state, reason, level, values
+        self._status.publish(level, reason, {
+            'state': state, 'reason': reason, 'mapped': self._mapped, 'refused': self._refused,
+            'last_refusal': self._last_refusal,
+            'links': link_counts(self, [self._joint_reference, self._tool_state],
+                                 [self._references, self._joint_states.subscription]),
+            **values})
+
+    def _repeat_status(self) -> None:
+        """The last status again (the counters and links are current)."""
+        self._report(self._level, self._state, self._reason, **self._values)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -4,7 +4,9 @@ Shell only: topic discovery, raw subscriptions and the ~/split service. The bag 
 :mod:`orthoglide_ros.bag` (written from its own thread); what goes into the bag besides the
 messages is :mod:`orthoglide_ros.bag.metadata`. Messages are recorded as the raw CDR bytes DDS
 delivered (``raw=True``), with the DDS receive time as log time and the source time as
-publish time, so nothing is deserialized on the hot path.
+publish time, so nothing is deserialized on the hot path. The subscriptions are drained from a
+timer (``recorder.poll_period``), every queued message at once, not one executor wake-up per
+message; the log times are still each message's receive time.
 """
 from __future__ import annotations
 
@@ -14,7 +16,6 @@ from datetime import datetime
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
 from orthoglide_ros.core import params
@@ -25,7 +26,8 @@ from orthoglide_ros.bag.metadata import (
     bag_path, parameter_files, program_record_name, run_metadata, run_parameters, METADATA_NAME,
 )
 from orthoglide_ros.tools.process import lower_priority
-from orthoglide_ros.nodes.common import STATUS_QOS, SuiteNode, declare_machine, run
+from orthoglide_ros.nodes.common import (STATUS_QOS, PolledSubscription, SuiteNode,
+                                         declare_machine, run)
 from orthoglide_ros.nodes.discovery import discover
 
 _DRAIN_QUIET = 0.25   # s without a message that ends the drain at shutdown
@@ -44,11 +46,12 @@ class RecorderNode(SuiteNode):
                                     parameter_files(sys.argv), to_values(settings), self.get_name())
         self._metadata = run_metadata(parameters, self.get_fully_qualified_name())
         self._wanted = {self.resolve_topic_name(topic) for topic in self._settings.topics}
-        self._recording: dict[str, tuple[Subscription, Any]] = {}
+        self._recording: dict[str, tuple[PolledSubscription, Any]] = {}
         self._channels: list[tuple[str, str, str, list[QosProfile], str]] = []
         self._skipped: set[str] = set()
         self._writer = self._open_writer()
         self.create_timer(self._settings.discovery_period, self._discover)
+        self.create_timer(self._settings.poll_period, self._poll)
         self.create_service(Trigger, '~/split', self._split)
         # Each part-program job the trajectory node starts: a metadata record (bag/metadata.py).
         self.create_subscription(DiagnosticStatus, 'program_job', self._on_job, STATUS_QOS)
@@ -75,12 +78,20 @@ class RecorderNode(SuiteNode):
             self._channels.append(channel)
             channel_id = self._writer.add_channel(*channel).id
             callback = self._recorder(channel_id)
-            subscription = self.create_subscription(
-                found.msg_type, found.topic, callback,
-                found.qos(self._settings.subscription_depth), raw=True)
+            subscription = PolledSubscription(self, found.msg_type, found.topic,
+                                              found.qos(self._settings.subscription_depth), raw=True)
             self._recording[found.topic] = (subscription, callback)
             self.get_logger().info(f'recording {found.topic} ({found.type_name}, '
                                    f'{found.reliability}, {found.durability})')
+
+    def _poll(self) -> int:
+        """Write every message the recording subscriptions hold; how many there were."""
+        count = 0
+        for subscription, callback in self._recording.values():
+            for data, info in subscription.take_with_info():
+                callback(data, info)
+                count += 1
+        return count
 
     def _on_job(self, msg: DiagnosticStatus) -> None:
         self._jobs += 1
@@ -112,12 +123,7 @@ class RecorderNode(SuiteNode):
         deadline = quiet_since = time.monotonic()
         deadline += _DRAIN_LIMIT
         while time.monotonic() < deadline and time.monotonic() - quiet_since < _DRAIN_QUIET:
-            took = False
-            for subscription, callback in self._recording.values():
-                while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                    callback(*taken)
-                    took = True
-            if took:
+            if self._poll():
                 quiet_since = time.monotonic()
             else:
                 time.sleep(0.02)

@@ -37,6 +37,7 @@ from orthoglide_ros.motion.lead import ChainLatency
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
+    link_counts,
     declare_machine, run,
 )
 from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_state_from_msg, time_to_ns
@@ -577,6 +578,7 @@ class TrajectoryNode(SuiteNode):
             'resyncs': self._resyncs,
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
+            'links': link_counts(self, [self._reference], [self._joint_states.subscription]),
         })
 
 

@@ -33,7 +33,9 @@ TOPIC_TYPES = {
     '/joint_states': 'sensor_msgs/msg/JointState',
     '/speed_scale': 'std_msgs/msg/Float64',
     '/guard_status': 'diagnostic_msgs/msg/DiagnosticStatus',
+    '/driver_status': 'diagnostic_msgs/msg/DiagnosticStatus',
 }
+DRIVER_STATUS_PERIOD = 0.1    # s
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class RunSpec:
     dropped_chunk: int | None = None  # index of a chunk lost mid-motion
     late_chunk: int | None = None     # index of a chunk that arrives 5 ms after its start
     fault_at: float | None = None     # s: an ERROR status on guard_status
+    late_samples_at: float | None = None  # s: the driver counts 3 late samples from then
     parameters: dict = field(default_factory=dict)   # overrides of the stored parameters
 
 
@@ -219,6 +222,13 @@ def _run_messages(spec: RunSpec, signals: dict[str, np.ndarray], shift: int, fra
         out.append((int(stamp) + 500_000, '/joint_states', serialize(joint_state(
             header=_header(int(stamp)), name=list(JOINT_NAMES), position=p, velocity=v,
             effort=np.zeros(0)), 'sensor_msgs/msg/JointState')))
+    for at in np.arange(-spec.rest / 2, (t_ns[-1] - t_ns[0]) * 1e-9 + spec.rest, DRIVER_STATUS_PERIOD):
+        late = 3 if spec.late_samples_at is not None and at >= spec.late_samples_at else 0
+        out.append((t_ns[0] + int(at * 1e9), '/driver_status', serialize(status(
+            level=0, name='/driver', message='operation', hardware_id='orthoglide',
+            values=[key_value(key='state', value='operation'),
+                    key_value(key='late_samples', value=str(late))]),
+            'diagnostic_msgs/msg/DiagnosticStatus')))
     if spec.fault_at is not None:
         out.append((t_ns[0] + int(spec.fault_at * 1e9), '/guard_status', serialize(status(
             level=2, name='/guard', message='halted', hardware_id='orthoglide',

@@ -60,6 +60,7 @@ FAST = with_changes(moves=(((0.0, 0.0, 0.0), (0.05, 0.0, 0.0), 0.05),))
     (with_changes(bend=0.001), 'straightness', (0.2, 0.7), (99_000, 101_000)),  # % of 1 um
     (with_changes(dropped_chunk=8), 'stream continuity (joint_command)', (0.2, 0.4), None),
     (with_changes(late_chunk=3), 'late chunks (joint_command)', (0.2, 0.3), (5.1, 5.3)),
+    (with_changes(late_samples_at=0.4), 'driver late samples', (0.5, 0.71), (3, 3)),
     (with_changes(fault_at=0.5), 'faults', (0.5, 0.81), None),
     (with_changes(moves=(((0.0, 0.0, 0.0), (0.0, 0.0, 0.12), 0.6),)), 'workspace (commanded)', (0.3, 0.8),
      (26.0, 26.5)),

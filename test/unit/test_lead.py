@@ -7,8 +7,8 @@ MS = 1_000_000
 FLOOR, CEILING = 10 * MS, 200 * MS
 
 
-def test_without_round_trips_the_lead_is_the_floor() -> None:
-    assert ChainLatency().lead_ns(FLOOR, CEILING) == FLOOR
+def test_without_round_trips_the_lead_is_the_ceiling() -> None:
+    assert ChainLatency().lead_ns(FLOOR, CEILING) == CEILING
 
 
 def test_the_lead_follows_the_worst_recent_round_trip_within_bounds() -> None:

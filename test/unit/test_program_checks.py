@@ -27,7 +27,7 @@ def recorded(bench: Bench, job, statuses: list[tuple[int, dict[str, str]]]) -> R
     indices, p, v, a = bench.arrays()
     period = SETTINGS.period_ns
     times = indices * period
-    stream = Stream(times, p, v, a, times[:1], times[:1], times[-1:], np.zeros(0, np.int64))
+    stream = Stream(times, p, v, a, times[:1], times[:1], times[:1], times[-1:], np.zeros(0, np.int64))
     settings = job.settings
     run = RunData('synthetic', False, '', int(times[0]) - 10**9, 60.0, MACHINE, GUARD, LOADED,
                   'synthetic')
