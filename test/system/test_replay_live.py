@@ -1,10 +1,11 @@
 """The README's replay example, run as written against a live suite (issue 13, item 7).
 
-The suite (the processes ``orthoglide bringup`` starts) records a Path; stopping the recorder
-closes that bag, which becomes ``bags/demo.mcap`` in a scratch directory. Once its stamps are
-older than ``trajectory.stamp_tolerance`` (what a demo bag of yesterday is), the README's command
-line replays it into the same suite, which is back at its start: the machine must follow the
-path again (joint_states) and the trajectory node must refuse nothing.
+The suite (the processes ``orthoglide bringup`` starts) records a part program's load, as the
+demo's bag holds it, and a Path a client sent; stopping the recorder closes that bag, which
+becomes ``bags/demo.mcap`` in a scratch directory. Once its stamps are older than
+``trajectory.stamp_tolerance`` (what a demo bag of yesterday is), the README's command line
+replays the program into the same suite, where it runs; the path replays too: the machine must
+follow it again (joint_states) and the trajectory node must refuse nothing.
 """
 from __future__ import annotations
 
@@ -23,6 +24,9 @@ from support.running_suite import FRAME, SETTINGS, TIMEOUT, RunningSuite
 
 README = Path(__file__).resolve().parents[2] / 'README.md'
 PATH = np.array([[0.02, 0.0, 0.0], [0.02, 0.02, 0.0], [0.0, 0.02, 0.01]])   # m, from the origin
+PROGRAM = 'G21 G90\nG1 X-10 Y5 F6000\nG1 Z-10\nM2\n'     # mm, from the origin (G54 there)
+PROGRAM_END = np.array([-0.01, 0.005, -0.01])                 # m
+PATH_REPLAY = ['replay', 'bags/demo.mcap', '--topics', 'path', '--rate', '1']
 TOLERANCE = 5e-4    # m, the tool at the path's end (SuiteClient.run_path's default)
 
 
@@ -43,9 +47,11 @@ def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
 
 @pytest.fixture(scope='module')
 def demo_directory(running: RunningSuite, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A directory holding bags/demo.mcap: a Path the suite ran, recorded, now stale."""
-    running.wait_at_rest()
+    """A directory holding bags/demo.mcap: a program loaded and a Path the suite ran, recorded,
+    now stale."""
+    running.move_to(np.zeros(3))
     recorded_at = time.time()
+    assert running.client.load_program('replayed.ngc', PROGRAM, TIMEOUT)['state'] == 'loaded'
     running.client.run_path(PATH, FRAME, TIMEOUT)
     assert running.suite.processes['recorder'].stop() == 0     # the bag closed
     directory = tmp_path_factory.mktemp('demo')
@@ -66,13 +72,27 @@ def replay(running: RunningSuite, directory: Path, arguments: list[str]) -> str:
     return result.stderr
 
 
-def test_readme_replay_example_drives_the_live_suite(running: RunningSuite,
+def test_readme_replay_example_loads_the_demo_program(running: RunningSuite,
                                                      demo_directory: Path) -> None:
     command = readme_replay_command()
-    assert command[1:] == ['replay', 'bags/demo.mcap', '--topics', 'path', '--rate', '1']
+    assert command[1:] == ['replay', 'bags/demo.mcap', '--topics', 'program']
+    running.move_to(np.zeros(3))
+    running.client.program_status.clear()
+    replay(running, demo_directory, command[1:])
+    def loaded(messages: list) -> bool:
+        values = [{kv.key: kv.value for kv in status.values} for status in messages]
+        return any(v.get('state') == 'loaded' and v.get('loaded') == 'replayed.ngc' for v in values)
+    running.client.program_status.wait_for(loaded, TIMEOUT, 'the replayed program loaded')
+    final = running.client.run_program(0, TIMEOUT, lambda values: None)
+    assert final['state'] == 'done', final
+    running.wait_arrived(PROGRAM_END, TIMEOUT, TOLERANCE)
+
+
+def test_a_recorded_path_replays_into_the_live_suite(running: RunningSuite,
+                                                    demo_directory: Path) -> None:
     running.move_to(np.zeros(3))
     before = running.actuators()
-    assert 'header stamps moved onto the live clock' in replay(running, demo_directory, command[1:])
+    assert 'header stamps moved onto the live clock' in replay(running, demo_directory, PATH_REPLAY)
     running.wait_arrived(PATH[-1], TIMEOUT, TOLERANCE)
     assert np.linalg.norm(running.actuators() - before) > 0.01     # m: the machine moved
     trajectory_log = running.logs()['trajectory.log']
@@ -84,7 +104,7 @@ def test_keep_stamps_replays_the_recorded_stamps_which_are_refused(running: Runn
     """--keep-stamps (as ros2 bag play): the stale path is refused and nothing moves."""
     running.move_to(np.zeros(3))
     before = running.wait_at_rest()      # settled: the servo's last ~20 um after arriving
-    stderr = replay(running, demo_directory, readme_replay_command()[1:] + ['--keep-stamps'])
+    stderr = replay(running, demo_directory, PATH_REPLAY + ['--keep-stamps'])
     assert 'header stamps moved' not in stderr
     refused = running.wait_status('trajectory', lambda v: v['reason'].startswith('path: stamp is'),
                                   'the stale path refused')
