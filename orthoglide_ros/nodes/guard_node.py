@@ -25,6 +25,9 @@ from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_m
 _LEVELS = {GuardState.OK: Level.OK, GuardState.SLOWING: Level.WARN, GuardState.HALTED: Level.ERROR}
 
 
+_STATUS_REPEAT_NS = 1_000_000_000    # ns: the status is repeated this often at least (links current)
+
+
 class GuardNode(SuiteNode):
     """Checks every joint_reference sample before the driver sees it."""
 
@@ -94,7 +97,8 @@ class GuardNode(SuiteNode):
         decision = self._monitor.on_tick(self._now_ns())
         if decision.status_changed:
             self._apply(decision, forward_msg=None)
-        if self._status_dirty and self._now_ns() - self._status_sent_ns >= self._status_period_ns:
+        since = self._now_ns() - self._status_sent_ns
+        if (self._status_dirty and since >= self._status_period_ns) or since >= _STATUS_REPEAT_NS:
             self._publish_status()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

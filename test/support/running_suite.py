@@ -65,6 +65,7 @@ class RunningSuite:
                            env=self.lease.environment())
         self.client: SuiteClient | None = None
         self.exit_codes: dict[str, int] | None = None
+        self.link_times: list[float] = []     # s from a restarted node up to its links complete
         try:
             self.suite.start()
             self.client = SuiteClient(self.lease.domain_id)
@@ -209,8 +210,23 @@ class RunningSuite:
             status.latest(STARTUP_TIMEOUT, f'the first {node}_status after the restart')
             if node == 'kinematics':     # and spinning with its publishers matched: tool_state
                 self.client.tool.latest(STARTUP_TIMEOUT, 'tool_state from the new kinematics')
+            up = time.monotonic()
+            self.wait_linked()
+            self.link_times.append(time.monotonic() - up)
         else:
             wait_until(self.bag.exists, STARTUP_TIMEOUT, f'the new bag {self.bag}')
+
+    def wait_linked(self, timeout: float = STARTUP_TIMEOUT) -> None:
+        """Until every link of the chain is matched in DDS as the graph lists it (the statuses'
+        ``links``, docs/architecture.md "Restarts") and the driver counts one commander: after a
+        restart, discovery of the new participant completes on each peer on its own time."""
+        for name in LINKED:
+            self.client.status[name].clear()
+            self.wait_status(name, lambda v: linked(v.get('links', '')),
+                             f'the links of {name} complete', timeout)
+        self.client.status['driver'].clear()
+        self.wait_status('driver', lambda v: v['publishers'] == '1', 'one commander at the driver',
+                         timeout)
 
     def reset(self) -> None:
         """Bring the suite back to operation: guard reset, driver reset / enable / home."""
@@ -259,6 +275,17 @@ class RunningSuite:
 
 
 # --- message helpers --------------------------------------------------------------------------
+LINKED = ('trajectory', 'kinematics', 'guard')     # the nodes whose status carries links
+
+
+def linked(links: str) -> bool:
+    """Whether every ``topic matched/listed`` of a status's links is complete: as many peers
+    matched as the graph lists, at least one."""
+    words = links.split()
+    counts = [word.split('/') for word in words[1::2]]
+    return bool(counts) and all(matched == listed != '0' for matched, listed in counts)
+
+
 def is_driver_state(message: JointState) -> bool:
     """A well-formed joint_states message (the driver's; garbage a test publishes never is)."""
     return (sorted(message.name) == sorted(JOINT_NAMES) and len(message.position) == 3

@@ -352,5 +352,8 @@ def test_every_node_of_the_chain_rejoins_after_kill_9(running: RunningSuite) -> 
             delays.append(time.monotonic() - up)
             running.wait_arrived(target)
             assert running.dead() == []
-    print(f'restarts: {len(delays)} of {len(delays)} rejoined; restart up -> moving again: '
-          f'median {np.median(delays):.1f} s, max {max(delays):.1f} s')
+    links = running.link_times[-len(delays):]
+    print(f'restarts: {len(delays)} of {len(delays)} rejoined; up -> links complete: median '
+          f'{np.median(links):.1f} s, max {max(links):.1f} s; links complete -> moving again '
+          f'(reset, re-homing after a driver restart): median {np.median(delays):.1f} s, '
+          f'max {max(delays):.1f} s')
