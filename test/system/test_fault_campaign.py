@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -43,13 +43,6 @@ FAR = np.array([WORKSPACE.cube_min * 0.8, WORKSPACE.cube_min * 0.8, WORKSPACE.cu
 VELOCITY_SLACK = 1.05
 FLOOD_RATE, FLOOD_SECONDS = 10_000.0, 3.0
 MAX_RSS_GROWTH = 50 * 2 ** 20    # bytes
-
-
-@pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('faults'))
-    yield suite
-    suite.close()
 
 
 # A full-speed move across the cube lasts about the trajectory node's lead (0.25 s): by the time

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import struct
 import time
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -20,13 +19,6 @@ from support.panel import free_port, start_foxglove
 from support.running_suite import MACHINE, RunningSuite
 
 MESSAGE_DATA = 1          # server binary opcode: u32 subscription id, u64 log time, payload
-
-
-@pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('foxglove'))
-    yield suite
-    suite.close()
 
 
 def _advertised(socket, wanted: set[str], timeout: float = 30.0) -> dict[str, dict]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import subprocess
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -24,13 +23,6 @@ from support.ros import wait_until
 WORKSPACE = MACHINE.workspace
 MIDDLE = 0.5 * (WORKSPACE.cube_min + WORKSPACE.cube_max)
 TOLERANCE = 5e-4    # m, the tool at a target (SuiteClient.run_path's default)
-
-
-@pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('integration'))
-    yield suite
-    suite.close()
 
 
 def test_readiness(running: RunningSuite) -> None:

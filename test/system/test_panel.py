@@ -22,13 +22,6 @@ TIMEOUT_MS = 30_000
 
 
 @pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('panel'))
-    yield suite
-    suite.close()
-
-
-@pytest.fixture(scope='module')
 def panel(running: RunningSuite) -> Iterator[str]:
     process, url = start_panel(running.lease.environment(), running.directory)
     yield url

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import subprocess
 import time
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -55,13 +54,6 @@ G0 Z5
 M2
 %
 """
-
-
-@pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('programs'))
-    yield suite
-    suite.close()
 
 
 def newest(running: RunningSuite) -> dict[str, str]:

@@ -14,7 +14,6 @@ import shutil
 import subprocess
 import time
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -36,13 +35,6 @@ def readme_replay_command() -> list[str]:
              if line.startswith('.venv/bin/orthoglide replay ')]
     assert len(lines) == 1, lines
     return shlex.split(lines[0].split('#', 1)[0])
-
-
-@pytest.fixture(scope='module')
-def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSuite]:
-    suite = RunningSuite(tmp_path_factory.mktemp('replay_live'))
-    yield suite
-    suite.close()
 
 
 @pytest.fixture(scope='module')
