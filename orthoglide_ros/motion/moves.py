@@ -7,8 +7,8 @@ k = d^3 rho / ds^3 along the line (maxima of |.| over points of the segment, per
 rho_dot = g sigma_dot, rho_ddot = g sigma_ddot + h sigma_dot^2 and
 rho_dddot = g sigma_dddot + 3 h sigma_dot sigma_ddot + k sigma_dot^3, so that
 G V <= v_max, G A + H V^2 <= a_max and G J + 3 H V A + K V^3 <= j_max bound every actuator.
-These are sufficient, not exact; :mod:`orthoglide_ros.motion.planner` checks every sample and
-time-scales the move to the tightest one. Moves re-planned from a moving state that is not
+These are sufficient, not exact; the planner (:mod:`orthoglide_ros.motion.verify`) checks every
+sample and time-scales the move to the tightest one. Moves re-planned from a moving state that is not
 collinear with the new direction are 3-DoF Ruckig trajectories instead (basis = identity).
 """
 from __future__ import annotations
@@ -297,6 +297,12 @@ class Move:
 
     def placed(self, start: int) -> 'Move':
         return replace(self, start=start)
+
+
+def cap_velocity(machine: MachineDescription, cap: float, factor: float) -> float:
+    """The speed a programmed speed ``cap`` (m/s) allows at speed ``factor``: cap x factor,
+    never past the feed limit ``max_feed_velocity`` (inf without a cap)."""
+    return min(cap * factor, machine.max_feed_velocity) if math.isfinite(cap) else math.inf
 
 
 def ruckig_trajectory(dofs: int, current: Sequence[FloatArray], limits: CartesianLimits,

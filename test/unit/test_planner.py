@@ -12,6 +12,7 @@ from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.tools.jobs import pocket_job
 from orthoglide_ros.core.machine import MachineDescription, load_machine
 from orthoglide_ros.core.settings import load_settings
+from orthoglide_ros.motion.pathtimer import PathTimer
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from support.reference import ReferenceStream, actuator_ratios, distance_to_polyline, jump_sizes
 
@@ -681,8 +682,8 @@ def test_a_chord_refused_by_the_guard_falls_back_to_the_programmed_vertex(monkey
     """Merged chords are guard-checked per batch of segments; one that fails undoes the batch,
     which is cut again chord by chord, the failing chord replaced by the programmed vertex
     (here a guard that refuses the straight line y = 0 in the middle of a shallow bump)."""
-    import orthoglide_ros.motion.planner as planner_module
-    real = planner_module.check_positions
+    import orthoglide_ros.motion.verify as verify_module
+    real = verify_module.check_positions
 
     def banned(points: np.ndarray) -> np.ndarray:
         points = np.atleast_2d(points)
@@ -694,7 +695,7 @@ def test_a_chord_refused_by_the_guard_falls_back_to_the_programmed_vertex(monkey
         if verdict.ok and hits.size:
             return replace(verdict, ok=False, rule='test', index=int(hits[0]), reason='test band')
         return verdict
-    monkeypatch.setattr(planner_module, 'check_positions', guard)
+    monkeypatch.setattr(verify_module, 'check_positions', guard)
     x = np.arange(1, 11) * 0.001
     bump = np.stack([x, 4e-5 * np.sin(np.pi * x / 0.01), np.zeros_like(x)], axis=1)
     # Two corners first: the bump's chords are cut in a batch, not with the first move.
@@ -831,7 +832,7 @@ def test_a_refused_resume_keeps_holding_without_a_jump(monkeypatch) -> None:
     def refuse(*args, **kwargs):
         raise PlanningError('no speed profile within the actuator limits along a path piece')
     with monkeypatch.context() as patch:
-        patch.setattr(Planner, '_commit_piece', refuse)
+        patch.setattr(PathTimer, 'commit_piece', refuse)
         with pytest.raises(PlanningError):
             plan.resume(plan.next_index)
     assert plan.state == 'holding'
