@@ -41,7 +41,7 @@ import numpy as np
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.motion.pathfit import FittedPath, fit_path
+from orthoglide_ros.motion.pathfit import FittedPath, distinct_vertices, fit_path
 
 _VELOCITY_MARGIN = 0.995 ** 2     # initial scale of the velocity-limit curve x
 _ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
@@ -154,27 +154,81 @@ class _Raw:
         return u, v0 + a0 * tau, a0, area
 
 
+class _SpeedLimit:
+    """The Cartesian speed allowed along the path, m/s: the feed limit ``max_feed_velocity``
+    times the override, and each chord's programmed cap times the override (never past the
+    feed limit). On the span of chord i the cap is the lower of chord i's and that of the
+    neighbour on the nearer side (the fitted curve runs between the vertices and the chord
+    middles, so a point near a vertex is as close to the chord after it as to its own).
+    """
+
+    def __init__(self, machine: MachineDescription, path: FittedPath, caps: FloatArray | None,
+                 feed_override: float) -> None:
+        self._path = path
+        self._feed = machine.max_feed_velocity * feed_override
+        self._caps = None
+        if caps is not None and np.any(np.isfinite(caps)):
+            self._caps = np.minimum(caps * feed_override, machine.max_feed_velocity)
+            # A sparse table of range minima over the chords: level k holds the minimum of
+            # 2^k consecutive chords from each index.
+            self._table = [self._caps]
+            while 2 ** len(self._table) <= len(self._caps):
+                last, width = self._table[-1], 2 ** (len(self._table) - 1)
+                self._table.append(np.minimum(last[:-width], last[width:]))
+
+    def at(self, w: FloatArray) -> FloatArray:
+        """The allowed speed at each w (a sample's place on the curve)."""
+        if self._caps is None:
+            return np.full(len(w), self._feed)
+        u = self._path.chord_of(w)
+        last = len(self._caps) - 1
+        chord = np.clip(np.floor(u).astype(np.int64), 0, last)
+        side = np.clip(np.where(u - chord < 0.5, chord - 1, chord + 1), 0, last)
+        return np.minimum(self._feed, np.minimum(self._caps[chord], self._caps[side]))
+
+    def around(self, w: FloatArray) -> FloatArray:
+        """The allowed speed at each grid point w_i: the lowest over the chords that the
+        curve from w_(i-1) to w_(i+1) touches (a short capped chord between grid points
+        counts)."""
+        if self._caps is None:
+            return np.full(len(w), self._feed)
+        u = self._path.chord_of(w)
+        last = len(self._caps) - 1
+        before = np.concatenate([u[:1], u[:-1]])
+        after = np.concatenate([u[1:], u[-1:]])
+        first = np.clip(np.floor(before - 0.5).astype(np.int64), 0, last)
+        final = np.clip(np.floor(after + 0.5).astype(np.int64), 0, last)
+        level = np.floor(np.log2(final - first + 1)).astype(np.int64)
+        lowest = np.empty(len(w))
+        for k in np.unique(level):
+            here = level == k
+            table, width = self._table[k], 2 ** k
+            lowest[here] = np.minimum(table[first[here]], table[final[here] - width + 1])
+        return np.minimum(self._feed, lowest)
+
+
 class _Envelope:
     """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
 
     def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
-                 stop: np.ndarray, feed_override: float) -> None:
+                 stop: np.ndarray, feed_override: float, speed_limit: FloatArray) -> None:
         p, d1, d2, d3 = path.at(u)
         _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
         self.du2 = 2.0 * np.diff(u)
         self.stop = stop
-        self.vmax = machine.max_actuator_velocity * feed_override
+        # An override above 1 raises the Cartesian feed caps only, never the actuators' limits.
+        self.vmax = machine.max_actuator_velocity * min(feed_override, 1.0)
         self.amax = machine.max_actuator_acceleration
         absr1 = np.abs(r1)
         flat = absr1 < _TINY
         self.slope = np.where(flat, 0.0, -r2 / np.where(flat, 1.0, r1))
         self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
-        # x-only bounds: velocity, the Cartesian feed cap, actuators with rho' = 0.
+        # x-only bounds: velocity, the Cartesian feed caps (``speed_limit``, m/s per grid
+        # point), actuators with rho' = 0.
         speed = np.linalg.norm(d1, axis=1)
-        feed = machine.max_feed_velocity * feed_override
         x_cap = np.min((self.vmax * self.inverse) ** 2, axis=1, initial=np.inf,
                        where=~flat) if np.any(~flat) else np.full(len(u), np.inf)
-        x_cap = np.minimum(x_cap, (feed / np.maximum(speed, _TINY)) ** 2)
+        x_cap = np.minimum(x_cap, (speed_limit / np.maximum(speed, _TINY)) ** 2)
         x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
         # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too.
         x_jerk = np.min((_JERK_SHARE * machine.max_actuator_jerk
@@ -256,17 +310,29 @@ def _waits(stop: np.ndarray, lo: int, hi: int, last: int) -> np.ndarray:
     return waits
 
 
-def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSettings
-              ) -> Iterator[PathSamples]:
+def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSettings,
+              caps: FloatArray | None = None) -> Iterator[PathSamples]:
     """Samples of the motion through ``points`` (N, 3) m, rest to rest, window by window.
 
-    Every sample is within the actuator velocity and acceleration limits and within
-    (1 + jerk_tolerance) of the jerk limit, and on the fitted curve (within ``tolerance`` of the
-    polyline). Raises PlanningError when a window cannot be made to pass.
+    ``caps`` (N - 1,) m/s: the programmed speed on each chord (points[i] to points[i + 1]) at
+    an override of 1, inf for none; the override scales them, the feed limit
+    ``max_feed_velocity`` bounds them. Every sample is within the actuator velocity and
+    acceleration limits and within (1 + jerk_tolerance) of the jerk limit, within the speed
+    caps, and on the fitted curve (within ``tolerance`` of the polyline). Raises
+    PlanningError when a window cannot be made to pass.
     """
+    points = np.asarray(points, dtype=np.float64)
+    chord_caps = None
+    if caps is not None:
+        caps = np.asarray(caps, dtype=np.float64)
+        if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
+            raise PlanningError(f'expected {len(points) - 1} speed caps > 0, got {caps.shape}')
+        # The caps of the chords the fit keeps: the one ending at each distinct vertex.
+        chord_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
     path = fit_path(points, settings.tolerance, settings.exact_stop)
     u, stop = _grid(path, settings.grid_step)
-    env = _Envelope(machine, path, u, stop, settings.feed_override)
+    limit = _SpeedLimit(machine, path, chord_caps, settings.feed_override)
+    env = _Envelope(machine, path, u, stop, settings.feed_override, limit.around(u))
     window = 2.0 * float(np.max(machine.max_actuator_acceleration / machine.max_actuator_jerk))
     dt = settings.sample_period
     jmax = machine.max_actuator_jerk * (1.0 + settings.jerk_tolerance)
@@ -295,7 +361,8 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
                 longer = raw.extended(*more)
             else:
                 checked, longer = times, trial
-            samples, worst = _filtered(path, longer, checked, window, dt, machine, env.vmax, jmax)
+            samples, worst = _filtered(path, longer, checked, window, dt, machine, env.vmax, jmax,
+                                       limit)
             if worst is None:
                 samples = tuple(s[:len(times)] for s in samples)
                 break
@@ -310,13 +377,15 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
 
 
 def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float, dt: float,
-              machine: MachineDescription, vmax: FloatArray, jmax: FloatArray
+              machine: MachineDescription, vmax: FloatArray, jmax: FloatArray,
+              limit: _SpeedLimit
               ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
     """The moving-average samples at ``times``; None or (violating samples, their excess).
 
-    The jerk counted is the larger of the instantaneous one and the forward difference of the
-    accelerations from the sample before (what a receiver sees, which catches a jerk pulse
-    between samples)."""
+    The velocity counted is the larger of the actuators' and the Cartesian speed against its
+    cap (``limit``); the jerk the larger of the instantaneous one and the forward difference
+    of the accelerations from the sample before (what a receiver sees, which catches a jerk
+    pulse between samples)."""
     times = np.concatenate([[times[0] - dt], times])    # the one before, for the difference
     u1, v1, a1, area1 = raw.at(times)
     u0, v0, a0, area0 = raw.at(times - window)
@@ -331,7 +400,8 @@ def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float, dt:
     seen = actuator_derivatives(p[1:], v[1:], a[1:], np.diff(a, axis=0) / dt,
                                 machine.leg_length)[3]
     p, v, a, j, rv, ra, rj = (x[1:] for x in (p, v, a, j, rv, ra, rj))
-    excess = np.stack([np.max(np.abs(rv) / vmax, axis=1),
+    speed = np.linalg.norm(v, axis=1) / limit.at(uf[1:])
+    excess = np.stack([np.maximum(np.max(np.abs(rv) / vmax, axis=1), speed),
                        np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
                        np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)
     bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]

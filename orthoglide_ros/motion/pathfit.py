@@ -72,13 +72,22 @@ class FittedPath:
         """p and its derivatives in w, which runs like u scaled by each run's mean chord length
         (so about the arc length, m, and comparable across runs; smooth inside a run, and at a
         stop the tool is at rest anyway)."""
+        u, run = self._vertex_parameter(w)
+        p, d1, d2, d3 = self.evaluate(u)
+        k = (1.0 / self.scale[run])[:, None]
+        return p, d1 * k, d2 * k ** 2, d3 * k ** 3
+
+    def chord_of(self, w: FloatArray) -> FloatArray:
+        """The vertex parameter u at each w: u in [i, i + 1] lies on the span of chord i."""
+        return self._vertex_parameter(w)[0]
+
+    def _vertex_parameter(self, w: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """u at each w, and the run each lies in."""
         origin, scale = self.stop_w, self.scale
         w = np.clip(np.asarray(w, dtype=np.float64), 0.0, origin[-1])
         run = np.clip(np.searchsorted(origin, w, side='right') - 1, 0, len(scale) - 1)
         u = self.stops[run] + (w - origin[run]) / scale[run]
-        p, d1, d2, d3 = self.evaluate(np.minimum(u, self.stops[run + 1]))
-        k = (1.0 / scale[run])[:, None]
-        return p, d1 * k, d2 * k ** 2, d3 * k ** 3
+        return np.minimum(u, self.stops[run + 1]), run
 
     def evaluate(self, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """p(u) m and dp/du, d2p/du2, d3p/du3 (m per unit of u), each (N, 3)."""
@@ -98,10 +107,11 @@ class FittedPath:
         return p, d1, d2, d3
 
 
-def _dedupe(points: FloatArray) -> FloatArray:
-    """Drop each vertex within _DUPLICATE of the one before it."""
+def distinct_vertices(points: FloatArray) -> np.ndarray:
+    """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it
+    is dropped."""
     step = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    return points[np.concatenate([[True], step > _DUPLICATE])]
+    return np.concatenate([[True], step > _DUPLICATE])
 
 
 def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.ndarray]:
@@ -142,7 +152,8 @@ def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False) -> 
     """
     if not tolerance > 0.0:
         raise PlanningError(f'path tolerance must be positive, got {tolerance}')
-    vertices = _dedupe(np.asarray(points, dtype=np.float64))
+    points = np.asarray(points, dtype=np.float64)
+    vertices = points[distinct_vertices(points)]
     if len(vertices) < 2:
         raise PlanningError('a path needs at least two distinct points')
     count = len(vertices) - 1

@@ -11,6 +11,7 @@ from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.motion.pathfeed import PathSettings, plan_path
 from orthoglide_ros.motion.pathfit import fit_path
 from orthoglide_ros.tools.jobs import pocket_job
+from support.programs import segment_distances
 from support.reference import actuator_ratios, distance_to_polyline, jump_sizes
 
 MACHINE = load_machine()
@@ -147,3 +148,60 @@ def test_bad_input_is_refused() -> None:
         list(plan_path(MACHINE, np.zeros((3, 3)), SETTINGS))
     with pytest.raises(PlanningError):
         fit_path(circle(0.01, 10), 0.0)
+
+
+def assert_within_chord_caps(p: np.ndarray, v: np.ndarray, points: np.ndarray, caps: np.ndarray,
+                             override: float) -> np.ndarray:
+    """Every sample's speed within the cap (x override, within the feed limit) of the chord it
+    is closest to; returns each sample's speed as a fraction of that cap."""
+    allowed = np.minimum(np.minimum(caps * override, MACHINE.max_feed_velocity),
+                         MACHINE.max_feed_velocity * override)
+    closest = np.argmin(segment_distances(p, points), axis=1)
+    ratio = np.linalg.norm(v, axis=1) / allowed[closest]
+    assert np.max(ratio) <= 1.0 + 1e-9, f'{np.max(ratio):.6f} of the cap of chord ' \
+        f'{closest[int(np.argmax(ratio))]}'
+    return ratio
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_curves_keep_per_chord_speed_caps(seed: int) -> None:
+    """Programmed feeds per chord (blocks of random caps, some far below what the curve
+    allows): every sample within the cap of its chord, the actuator limits and the tolerance,
+    at overrides below and above 1 (above 1 raises the caps, never the actuator limits)."""
+    rng = np.random.default_rng(300 + seed)
+    points = random_curve(rng)[:400]
+    edges = np.sort(rng.choice(np.arange(1, len(points) - 1), 3, replace=False))
+    caps = np.repeat(rng.uniform(0.01, 0.6, 4), np.diff(np.concatenate([[0], edges,
+                                                                         [len(points) - 1]])))
+    caps[rng.random(len(caps)) < 0.01] = np.inf
+    for override in (0.5, 2.0):
+        settings = PathSettings(feed_override=override)
+        parts = list(plan_path(MACHINE, points, settings, caps))
+        p, v, a, j = (np.concatenate([getattr(x, name) for x in parts]) for name in 'pvaj')
+        _, rv, ra, _ = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
+        assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * min(override, 1.0))) \
+            <= 1.0 + 1e-9
+        assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
+        assert np.max(distance_to_polyline(p, points)) <= settings.tolerance * (1 + 1e-9)
+        assert_within_chord_caps(p, v, points, caps, override)
+
+
+def test_a_slow_chord_between_grid_points_is_kept_and_caps_are_reached() -> None:
+    """A capped chord much shorter than the feed's grid step (0.1 mm chords, 0.5 mm grid) is
+    kept; a cap is a feed, not a vague bound: the long capped stretch cruises at it."""
+    points = np.linspace([-0.03, 0.0, 0.0], [0.03, 0.0, 0.0], 601)
+    caps = np.full(600, np.inf)
+    caps[300] = 0.02
+    caps[350:] = 0.05
+    for override in (0.5, 1.0):
+        parts = list(plan_path(MACHINE, points, PathSettings(feed_override=override), caps))
+        p, v = (np.concatenate([getattr(x, name) for x in parts]) for name in 'pv')
+        ratio = assert_within_chord_caps(p, v, points, caps, override)
+        assert np.max(ratio[p[:, 0] > 0.01]) > 0.99
+
+
+def test_bad_caps_are_refused() -> None:
+    points = circle(0.01, 10)
+    for caps in (np.ones(5), np.zeros(10), np.full(10, np.nan)):
+        with pytest.raises(PlanningError):
+            list(plan_path(MACHINE, points, SETTINGS, caps))
