@@ -39,18 +39,15 @@ from typing import Iterator
 import numpy as np
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
+from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.motion.pathfit import FittedPath, distinct_vertices, fit_path
+from orthoglide_ros.motion.pathfit import distinct_vertices, fit_path
+from orthoglide_ros.motion.reachability import (
+    Envelope, RawProfile, SpeedLimit, controllable, filtered, grid, passes, pieces, tighten, waits,
+)
 
-_VELOCITY_MARGIN = 0.995 ** 2     # initial scale of the velocity-limit curve x
-_ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
-_TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
 _ATTEMPTS = 16                    # re-plans of one window before giving up
-_TINY = 1e-12
-_SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
 _MOST_SAMPLES = 10_000_000       # samples of one window: beyond, the feed has stalled
-_JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
 _CHECK_AHEAD = 60              # grid points checked beyond the kept ones
 
 
@@ -79,235 +76,265 @@ class PathSamples:
     j: FloatArray
 
 
-def _grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
-    """Grid values of w about ``step`` apart (w is about the arc length); a mask of the stops."""
-    origin = path.stop_w
-    parts = [np.linspace(a, b, max(2, int(math.ceil((b - a) / step))) + 1)[:-1]
-             for a, b in zip(origin[:-1], origin[1:])]
-    w = np.concatenate(parts + [origin[-1:]])
-    # Where the parameter speed |dp/dw| changes fast, a step is split so that it changes by at
-    # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 dw y is a first-order step of a profile
-    # that must change with |dp/dw|, and overshoots (to a standstill) when the step is too long.
-    for _ in range(2):
-        _, d1, d2, _ = path.at(w)
-        rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
-        pieces = np.ceil(np.diff(w) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
-        pieces = np.clip(pieces, 1, 64).astype(np.int64)
-        if np.all(pieces == 1):
-            break
-        fractions = np.concatenate([np.arange(m) / m for m in pieces])
-        w = np.concatenate([np.repeat(w[:-1], pieces) + fractions * np.repeat(np.diff(w), pieces),
-                            origin[-1:]])
-    return w, np.isin(w, origin)
+class PathFeed:
+    """The feed along one path, planned window by window from rest, and re-planned from a
+    sample on: a hold (a stop as soon as the limits allow, on the path), a resume, a new feed
+    override (docs/planning.md, "The path engine").
 
-
-class _Raw:
-    """The unfiltered profile u(t): pieces of constant u_ddot, kept from ``keep`` s on."""
-
-    def __init__(self) -> None:
-        # start time s, u, u_dot, u_ddot, integral of u before the piece; a piece runs until the
-        # next one starts; the last one (at rest or not) runs on at its acceleration.
-        self.t = np.array([-1e9, 0.0])
-        self.u = np.zeros(2)
-        self.v = np.zeros(2)
-        self.acc = np.zeros(2)
-        self.area = np.zeros(2)
-
-    def extended(self, t0: FloatArray, u0: FloatArray, v0: FloatArray, acc: FloatArray,
-                 end: float) -> '_Raw':
-        """This profile with pieces appended from its last piece's start (replacing it)."""
-        out = _Raw.__new__(_Raw)
-        t = np.concatenate([self.t[:-1], t0, [end]])
-        u = np.concatenate([self.u[:-1], u0, [0.0]])
-        v = np.concatenate([self.v[:-1], v0, [0.0]])
-        a = np.concatenate([self.acc[:-1], acc, [0.0]])
-        dt = np.diff(t[-len(t0) - 2:])
-        last = slice(len(t) - len(t0) - 2, len(t) - 1)
-        ends_u = u[last] + v[last] * dt + 0.5 * a[last] * dt ** 2
-        u[-1] = ends_u[-1]
-        segment_area = u[last] * dt + 0.5 * v[last] * dt ** 2 + a[last] * dt ** 3 / 6.0
-        area = np.concatenate([self.area[:-1], np.zeros(len(t0) + 1)])
-        area[last.start + 1:] = area[last.start] + np.cumsum(segment_area)
-        out.t, out.u, out.v, out.acc, out.area = t, u, v, a, area
-        return out
-
-    def trimmed(self, before: float) -> '_Raw':
-        """Drop the pieces that end before ``before`` s (keep one piece at rest before them)."""
-        first = min(int(np.searchsorted(self.t, before, side='right')) - 2, len(self.t) - 2)
-        if first <= 1:
-            return self
-        out = _Raw.__new__(_Raw)
-        out.t = np.concatenate([[-1e9], self.t[first:]])
-        out.u = np.concatenate([[self.u[first]], self.u[first:]])
-        out.v = np.concatenate([[0.0], self.v[first:]])
-        out.acc = np.concatenate([[0.0], self.acc[first:]])
-        out.area = np.concatenate([[self.area[first]], self.area[first:]])
-        return out
-
-    def at(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """u, u_dot, u_ddot and the integral of u at times t."""
-        i = np.searchsorted(self.t, t, side='right') - 1
-        tau = t - self.t[i]
-        u0, v0, a0 = self.u[i], self.v[i], self.acc[i]
-        u = u0 + v0 * tau + 0.5 * a0 * tau ** 2
-        area = self.area[i] + u0 * tau + 0.5 * v0 * tau ** 2 + a0 * tau ** 3 / 6.0
-        return u, v0 + a0 * tau, a0, area
-
-
-class _SpeedLimit:
-    """The Cartesian speed allowed along the path, m/s: the feed limit ``max_feed_velocity``
-    times the override, and each chord's programmed cap times the override (never past the
-    feed limit). On the span of chord i the cap is the lower of chord i's and that of the
-    neighbour on the nearer side (the fitted curve runs between the vertices and the chord
-    middles, so a point near a vertex is as close to the chord after it as to its own).
+    Sample indices are local: sample n is at n * sample_period from the start at rest at the
+    first point. A re-plan at sample s keeps every sample before s: the raw profile is kept up
+    to the first grid point it leaves at or after s (the moving average at t depends on the raw
+    profile up to t only), and planned again from there. ``history`` (s) is how far back from
+    the last sample produced a re-plan may reach.
     """
 
-    def __init__(self, machine: MachineDescription, path: FittedPath, caps: FloatArray | None,
-                 feed_override: float) -> None:
-        self._path = path
-        self._feed = machine.max_feed_velocity * feed_override
-        self._caps = None
-        if caps is not None and np.any(np.isfinite(caps)):
-            self._caps = np.minimum(caps * feed_override, machine.max_feed_velocity)
-            # A sparse table of range minima over the chords: level k holds the minimum of
-            # 2^k consecutive chords from each index.
-            self._table = [self._caps]
-            while 2 ** len(self._table) <= len(self._caps):
-                last, width = self._table[-1], 2 ** (len(self._table) - 1)
-                self._table.append(np.minimum(last[:-width], last[width:]))
+    def __init__(self, machine: MachineDescription, points: FloatArray, settings: PathSettings,
+                 caps: FloatArray | None = None, history: float = 0.5) -> None:
+        points = np.asarray(points, dtype=np.float64)
+        chord_caps = None
+        if caps is not None:
+            caps = np.asarray(caps, dtype=np.float64)
+            if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
+                raise PlanningError(f'expected {len(points) - 1} speed caps > 0, got {caps.shape}')
+            # The caps of the chords the fit keeps: the one ending at each distinct vertex.
+            chord_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
+        self._machine = machine
+        self._settings = settings
+        self.path = fit_path(points, settings.tolerance, settings.exact_stop)
+        self._u, self._stop = grid(self.path, settings.grid_step)
+        self._programmed = self._stop.copy()        # the path's own stops
+        self._limit = SpeedLimit(machine, self.path, chord_caps)
+        self._env = Envelope(machine, self.path, self._u, self._stop)
+        self._override = settings.feed_override
+        self._checked_override = self._override     # the limits samples are checked against
+        self._env.set_speed(self._override, self._limit.around(self._u, self._override))
+        self._window = 2.0 * float(np.max(machine.max_actuator_acceleration
+                                          / machine.max_actuator_jerk))
+        self._dt = settings.sample_period
+        self._history = history
+        self._end = len(self._u) - 1
+        self._last = self._end          # the grid point the plan ends at (a hold's: earlier)
+        self._raw, self._lo, self._x0, self._now, self._n = RawProfile(), 0, 0.0, 0.0, 0
+        # The grid points passed so far: the time the raw profile leaves each, and its x there.
+        self._leave = np.zeros(0)
+        self._passed_x = np.zeros(0)
+        self._arrival = 0.0             # when the raw profile arrived at the last grid point
+        self._holding = False           # a hold's stop is in place (at self._last)
+        self._raw_from = -math.inf      # s: the raw profile is kept from then on
+        self._first = 0                 # local index of the first sample kept in the buffer
+        self._buffer = tuple(np.zeros((0, 3)) for _ in range(4))
+        self.finished = False   # every sample up to the end (at rest) has been produced
 
-    def at(self, w: FloatArray) -> FloatArray:
-        """The allowed speed at each w (a sample's place on the curve)."""
-        if self._caps is None:
-            return np.full(len(w), self._feed)
-        u = self._path.chord_of(w)
-        last = len(self._caps) - 1
-        chord = np.clip(np.floor(u).astype(np.int64), 0, last)
-        side = np.clip(np.where(u - chord < 0.5, chord - 1, chord + 1), 0, last)
-        return np.minimum(self._feed, np.minimum(self._caps[chord], self._caps[side]))
+    # --- samples ------------------------------------------------------------------------------
+    @property
+    def produced(self) -> int:
+        """How many samples (local 0 .. produced - 1) have been produced."""
+        return self._n
 
-    def around(self, w: FloatArray) -> FloatArray:
-        """The allowed speed at each grid point w_i: the lowest over the chords that the
-        curve from w_(i-1) to w_(i+1) touches (a short capped chord between grid points
-        counts)."""
-        if self._caps is None:
-            return np.full(len(w), self._feed)
-        u = self._path.chord_of(w)
-        last = len(self._caps) - 1
-        before = np.concatenate([u[:1], u[:-1]])
-        after = np.concatenate([u[1:], u[-1:]])
-        first = np.clip(np.floor(before - 0.5).astype(np.int64), 0, last)
-        final = np.clip(np.floor(after + 0.5).astype(np.int64), 0, last)
-        level = np.floor(np.log2(final - first + 1)).astype(np.int64)
-        lowest = np.empty(len(w))
-        for k in np.unique(level):
-            here = level == k
-            table, width = self._table[k], 2 ** k
-            lowest[here] = np.minimum(table[first[here]], table[final[here] - width + 1])
-        return np.minimum(self._feed, lowest)
+    @property
+    def final(self) -> FloatArray:
+        """Where the plan ends at rest (m): the path's end, or where a hold stops."""
+        return self.path.at(np.array([self._u[self._last]]))[0][0]
 
+    def produce(self, until: int) -> None:
+        """Plan until sample ``until`` (local) is produced, or the plan is finished."""
+        while not self.finished and self._n <= until:
+            self._step()
 
-class _Envelope:
-    """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
+    def states(self, local: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """p, v, a, j at local sample indices (produced and still kept; beyond the end of a
+        finished plan: at rest at its end)."""
+        if len(local) and not self.finished:
+            self.produce(int(np.max(local)))
+        rows = np.clip(local - self._first, 0, len(self._buffer[0]) - 1)
+        if np.any(local < self._first):
+            raise PlanningError('a re-plan reached back before the samples kept')
+        out = [x[rows] for x in self._buffer]
+        after = local >= self._n
+        if np.any(after):
+            out[0][after] = self._buffer[0][-1]
+            for x in out[1:]:
+                x[after] = 0.0
+        return out[0], out[1], out[2], out[3]
 
-    def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
-                 stop: np.ndarray, feed_override: float, speed_limit: FloatArray) -> None:
-        p, d1, d2, d3 = path.at(u)
-        _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
-        self.du2 = 2.0 * np.diff(u)
-        self.stop = stop
-        # An override above 1 raises the Cartesian feed caps only, never the actuators' limits.
-        self.vmax = machine.max_actuator_velocity * min(feed_override, 1.0)
-        self.amax = machine.max_actuator_acceleration
-        absr1 = np.abs(r1)
-        flat = absr1 < _TINY
-        self.slope = np.where(flat, 0.0, -r2 / np.where(flat, 1.0, r1))
-        self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
-        # x-only bounds: velocity, the Cartesian feed caps (``speed_limit``, m/s per grid
-        # point), actuators with rho' = 0.
-        speed = np.linalg.norm(d1, axis=1)
-        x_cap = np.min((self.vmax * self.inverse) ** 2, axis=1, initial=np.inf,
-                       where=~flat) if np.any(~flat) else np.full(len(u), np.inf)
-        x_cap = np.minimum(x_cap, (speed_limit / np.maximum(speed, _TINY)) ** 2)
-        x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
-        # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too.
-        x_jerk = np.min((_JERK_SHARE * machine.max_actuator_jerk
-                         / np.maximum(np.abs(r3), _TINY)) ** (2.0 / 3.0), axis=1)
-        self.x_fixed = np.minimum(np.minimum(x_cap, np.min(x_flat, axis=1)), x_jerk)
-        self.eta_x = np.full(len(u), _VELOCITY_MARGIN)
-        self.eta_a = np.full(len(u), _ACCELERATION_MARGIN)
+    def forget(self, before: int) -> None:
+        """Samples before local ``before`` will not be asked for again."""
+        drop = min(before, self._n - 1) - self._first
+        if drop > 4096:
+            self._buffer = tuple(x[drop:] for x in self._buffer)
+            self._first += drop
 
-    def bands(self, lo: int, hi: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """slope c_k, half-width h_k of the y band, and the largest x, for points lo..hi."""
-        half = self.amax * self.inverse[lo:hi + 1] * self.eta_a[lo:hi + 1, None]
-        half = np.where(self.inverse[lo:hi + 1] > 0.0, half, np.inf)
-        slope = self.slope[lo:hi + 1]
-        x = self.x_fixed[lo:hi + 1]
-        for k in range(3):
-            for m in range(3):
-                gap = slope[:, k] - slope[:, m]
-                with np.errstate(invalid='ignore', divide='ignore'):
-                    bound = np.where(gap > _TINY, (half[:, k] + half[:, m]) / gap, np.inf)
-                x = np.minimum(x, bound)
-        x = np.where(self.stop[lo:hi + 1], 0.0, x * self.eta_x[lo:hi + 1])
-        return slope, half, x
+    # --- re-plans -----------------------------------------------------------------------------
+    def hold(self, at: int) -> None:
+        """Stop on the path as soon as the limits allow from sample ``at`` on (or at the first
+        stop of the path before that point); the rest of the path is kept for :meth:`resume`."""
+        self._cut(at)
+        self._holding = True
+        self._last = self._end
+        self._move_hold_stop()
 
+    def resume(self, at: int) -> None:
+        """Go on along the rest of the path after a hold, from sample ``at`` on."""
+        held = self._last
+        self._cut(at)
+        self._stop[held] = self._programmed[held]
+        self._last = self._end
+        self._holding = False
+        if self._lo == held and self._x0 == 0.0:
+            # At rest there: leave no sooner than ``at`` (and, at a corner of the path, only
+            # once the filtered tool has come to rest on it).
+            leave = max(at * self._dt, self._now)
+            if self._programmed[held]:
+                leave = max(leave, self._arrival + self._window)
+            if leave > self._now:
+                self._raw = self._raw.extended(np.array([self._now]), self._u[held:held + 1],
+                                               np.zeros(1), np.zeros(1), leave)
+                self._now = leave
+        self.finished = self.finished and self._lo >= self._last
 
-def _passes(env: _Envelope, lo: int, hi: int, x0: float) -> FloatArray:
-    """Backward (stop at ``hi``) then forward (from x0 at ``lo``) pass: x at points lo..hi."""
-    slope, half, xmax = env.bands(lo, hi)
-    du2 = env.du2[lo:hi].tolist()
-    c, h, cap = slope.tolist(), half.tolist(), xmax.tolist()
-    count = hi - lo + 1
-    reach = [0.0] * count
-    for i in range(count - 2, -1, -1):
-        d, bound, x = du2[i], reach[i + 1], cap[i]
-        for ck, hk in zip(c[i], h[i]):
-            den = 1.0 + d * ck
-            if den > 0.0:       # the slowest step must not overshoot K_(i+1)
-                x = min(x, (bound + d * hk) / den)
-            elif den < 0.0:     # the fastest step must not fall below 0
-                x = min(x, d * hk / -den)
-        reach[i] = max(x, 0.0)
-    out = [0.0] * count
-    out[0] = x = x0
-    stop = env.stop[lo:hi + 1].tolist()
-    for i in range(count - 1):
-        d = du2[i]
-        fastest = x + d * min(ck * x + hk for ck, hk in zip(c[i], h[i]))
-        slowest = x + d * max(ck * x - hk for ck, hk in zip(c[i], h[i]))
-        # The largest x that stays controllable, never braking beyond the bands (after a
-        # tightening the kept state may lie above the new controllable set).
-        x = max(min(fastest, reach[i + 1]), slowest) if slowest <= fastest else reach[i + 1]
-        x = 0.0 if stop[i + 1] else max(x, _TINY)
-        out[i + 1] = x
-    return np.array(out)
+    def drop_rest(self) -> None:
+        """After :meth:`hold`: the path ends where the hold stops (no resume)."""
+        self._end = self._last
 
+    def set_override(self, override: float, at: int) -> None:
+        """A new feed override (the speed factor, > 0) from sample ``at`` on. When it is
+        lower, the samples are checked against the higher one until the feed is back within
+        the new envelope (the tool slows down as fast as the limits allow)."""
+        self._cut(at)
+        previous = self._override
+        self._override = override
+        self._env.set_speed(override, self._limit.around(self._u, override))
+        self._checked_override = max(previous, override)
 
-def _pieces(u: FloatArray, x: FloatArray, waits: np.ndarray, start: float, dwell: float
-            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
-    """Constant-u_ddot pieces between grid points, and a dwell after each point of ``waits``
-    (the interior stops, mask of u[1:]): t0, u0, v0, acc, and the end time, s."""
-    v = np.sqrt(x)
-    du = np.diff(u)
-    duration = 2.0 * du / np.maximum(v[:-1] + v[1:], _TINY)
-    acc = (x[1:] - x[:-1]) / (2.0 * du)
-    extra = np.where(waits, dwell, 0.0)
-    starts = start + np.concatenate([[0.0], np.cumsum(duration + extra)[:-1]])
-    t0 = np.concatenate([starts, starts[waits] + duration[waits]])
-    u0 = np.concatenate([u[:-1], u[1:][waits]])
-    v0 = np.concatenate([v[:-1], np.zeros(int(waits.sum()))])
-    a0 = np.concatenate([acc, np.zeros(int(waits.sum()))])
-    order = np.argsort(t0, kind='stable')
-    end = float(starts[-1] + duration[-1] + extra[-1]) if len(starts) else start
-    return t0[order], u0[order], v0[order], a0[order], end
+    def _cut(self, at: int) -> None:
+        """Keep the raw profile up to the first grid point passed at or after sample ``at``
+        (or up to what is planned when it has passed none since), drop the samples after it."""
+        if at * self._dt < self._raw_from + 2 * self._window:
+            raise PlanningError('a re-plan reached back before the samples kept')
+        passed = int(np.searchsorted(self._leave, at * self._dt - 1e-12, side='left'))
+        if passed < len(self._leave):
+            self._raw = self._raw.cut(float(self._leave[passed]))
+            self._lo, self._x0 = passed, float(self._passed_x[passed])
+            self._now = float(self._leave[passed])
+            self._leave, self._passed_x = self._leave[:passed], self._passed_x[:passed]
+        first_changed = min(self._n, math.ceil(self._now / self._dt - 1e-9))
+        if first_changed < self._first:
+            raise PlanningError('a re-plan reached back before the samples kept')
+        if first_changed < self._n:
+            self._buffer = tuple(x[:first_changed - self._first] for x in self._buffer)
+            self._n = first_changed
+            self.finished = False
 
+    def _move_hold_stop(self) -> None:
+        """Put the stop of a hold at the nearest grid point from which the frontier's x is
+        controllable (the backward pass from a stop there reaches it: the hardest braking the
+        bands allow), found by doubling then bisection; only ever further on (the bands shrink
+        as samples are checked)."""
+        lo, x0 = self._lo, self._x0 * (1.0 + 1e-9)
+        held = self._stop[self._last]
+        self._stop[self._last] = self._programmed[self._last]     # not in the way of the search
 
-def _waits(stop: np.ndarray, lo: int, hi: int, last: int) -> np.ndarray:
-    """The interior stops among grid points lo + 1..hi (the path's end has no dwell)."""
-    waits = stop[lo + 1:hi + 1].copy()
-    waits[-1] &= hi != last
-    return waits
+        def fits(stop: int) -> bool:
+            # The hardest braking from x0 lands where the tool can still brake to the stop
+            # (above a tightened velocity cap the forward pass brakes as hard as it can).
+            if stop >= self._end:
+                return True
+            reach, c, h = controllable(self._env, lo, stop, capped=False)
+            slowest = x0 + self._env.du2[lo] * max(ck * x0 - hk for ck, hk in zip(c[0], h[0]))
+            return slowest <= reach[1]
+        stop = lo
+        if x0 > 0.0:
+            low, step = lo, 4
+            while not fits(min(lo + step, self._end)):
+                low, step = lo + step, 2 * step
+            high = min(lo + step, self._end)
+            while high - low > 1:
+                middle = (low + high) // 2
+                low, high = (low, middle) if fits(middle) else (middle, high)
+            stop = high
+        if stop > self._last or self._last == self._end:
+            self._last = stop
+        else:
+            self._stop[self._last] = held
+        self._stop[self._last] = True
+
+    # --- planning -----------------------------------------------------------------------------
+    def _step(self) -> None:
+        """Plan the next window (or, at the end, the filter's settling) and produce its samples."""
+        settings, env, u = self._settings, self._env, self._u
+        dt, window, lo, n = self._dt, self._window, self._lo, self._n
+        if self._holding:
+            self._move_hold_stop()
+        last = self._last
+        if lo >= last:
+            upto = math.ceil((self._now + window) / dt - 1e-9)
+            self._emit(*self._samples(self._raw, np.arange(n, upto + 1) * dt)[0])
+            self.finished = True
+            return
+        hi = min(lo + settings.window, last)
+        keep = hi if hi == last else lo + settings.commit
+        if self._x0 <= float(env.bands(lo, lo)[2][0]) * (1.0 + 1e-9):
+            self._checked_override = self._override     # back within the current envelope
+        for _ in range(_ATTEMPTS):
+            x = passes(env, lo, hi, self._x0)
+            t0, u0, v0, a0, end, starts = pieces(u[lo:keep + 1], x[:keep - lo + 1],
+                                                  waits(self._stop, lo, keep, last), self._now,
+                                                  window)
+            trial = self._raw.extended(t0, u0, v0, a0, end)
+            upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
+                    else math.ceil(end / dt) - 1)
+            if upto - n > _MOST_SAMPLES:
+                raise PlanningError(f'the feed came to a standstill {u[lo]:.4f} m along the path')
+            times = np.arange(n, upto + 1) * dt
+            # Checked a little beyond what is kept (with the rest of this window's plan), so that
+            # a sample whose average reaches into the kept part can still change it.
+            ahead = min(keep + _CHECK_AHEAD, hi)
+            if ahead > keep:
+                more = pieces(u[lo:ahead + 1], x[:ahead - lo + 1],
+                               waits(self._stop, lo, ahead, last), self._now, window)[:5]
+                checked = np.arange(n, math.ceil(more[4] / dt)) * dt
+                longer = self._raw.extended(*more)
+            else:
+                checked, longer = times, trial
+            samples, worst = self._samples(longer, checked)
+            if worst is None:
+                break
+            frontier = env.eta_x[lo], env.eta_a[lo]
+            tighten(env, u, longer, checked, window, worst, lo, hi)
+            if self._holding:
+                # The braking begins at the frontier's given x: its own bands stay as they
+                # were (narrower ones could leave it no braking at all), the later ones shrink
+                # and may need a longer braking: plan the window to its stop.
+                env.eta_x[lo], env.eta_a[lo] = frontier
+                self._move_hold_stop()
+                last = self._last
+                hi = min(lo + settings.window, last)
+                keep = hi if hi == last else lo + settings.commit
+        else:
+            raise PlanningError(f'the path could not be planned within the limits near '
+                                f'{u[lo]:.4f} m along it')
+        self._raw_from = max(self._raw_from, n * dt - self._history - 2 * window)
+        self._raw = trial.trimmed(self._raw_from)
+        self._leave = np.concatenate([self._leave, starts])
+        self._passed_x = np.concatenate([self._passed_x, x[:keep - lo]])
+        self._lo, self._x0, self._now = keep, float(x[keep - lo]), end
+        if keep == last:
+            self._arrival = end
+        self._emit(*(s[:len(times)] for s in samples))
+        self.finished = keep == last
+
+    def _samples(self, raw: RawProfile, times: FloatArray
+                 ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
+        if not len(times):
+            return tuple(np.zeros((0, 3)) for _ in range(4)), None
+        return filtered(self.path, raw, times, self._window, self._dt, self._machine,
+                         self._limit, self._checked_override,
+                         self._machine.max_actuator_jerk * (1.0 + self._settings.jerk_tolerance))
+
+    def _emit(self, p: FloatArray, v: FloatArray, a: FloatArray, j: FloatArray) -> None:
+        self._buffer = tuple(np.concatenate([old, new])
+                             for old, new in zip(self._buffer, (p, v, a, j)))
+        self._n += len(p)
 
 
 def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSettings,
@@ -321,108 +348,11 @@ def plan_path(machine: MachineDescription, points: FloatArray, settings: PathSet
     caps, and on the fitted curve (within ``tolerance`` of the polyline). Raises
     PlanningError when a window cannot be made to pass.
     """
-    points = np.asarray(points, dtype=np.float64)
-    chord_caps = None
-    if caps is not None:
-        caps = np.asarray(caps, dtype=np.float64)
-        if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
-            raise PlanningError(f'expected {len(points) - 1} speed caps > 0, got {caps.shape}')
-        # The caps of the chords the fit keeps: the one ending at each distinct vertex.
-        chord_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
-    path = fit_path(points, settings.tolerance, settings.exact_stop)
-    u, stop = _grid(path, settings.grid_step)
-    limit = _SpeedLimit(machine, path, chord_caps, settings.feed_override)
-    env = _Envelope(machine, path, u, stop, settings.feed_override, limit.around(u))
-    window = 2.0 * float(np.max(machine.max_actuator_acceleration / machine.max_actuator_jerk))
-    dt = settings.sample_period
-    jmax = machine.max_actuator_jerk * (1.0 + settings.jerk_tolerance)
-    last = len(u) - 1
-    raw, lo, x0, now, n = _Raw(), 0, 0.0, 0.0, 0
-    while lo < last:
-        hi = min(lo + settings.window, last)
-        keep = hi if hi == last else lo + settings.commit
-        for _ in range(_ATTEMPTS):
-            x = _passes(env, lo, hi, x0)
-            t0, u0, v0, a0, end = _pieces(u[lo:keep + 1], x[:keep - lo + 1],
-                                          _waits(stop, lo, keep, last), now, window)
-            trial = raw.extended(t0, u0, v0, a0, end)
-            upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
-                    else math.ceil(end / dt) - 1)
-            if upto - n > _MOST_SAMPLES:
-                raise PlanningError(f'the feed came to a standstill {u[lo]:.4f} m along the path')
-            times = np.arange(n, upto + 1) * dt
-            # Checked a little beyond what is kept (with the rest of this window's plan), so that
-            # a sample whose average reaches into the kept part can still change it.
-            ahead = min(keep + _CHECK_AHEAD, hi)
-            if ahead > keep:
-                more = _pieces(u[lo:ahead + 1], x[:ahead - lo + 1], _waits(stop, lo, ahead, last),
-                               now, window)
-                checked = np.arange(n, math.ceil(more[4] / dt)) * dt
-                longer = raw.extended(*more)
-            else:
-                checked, longer = times, trial
-            samples, worst = _filtered(path, longer, checked, window, dt, machine, env.vmax, jmax,
-                                       limit)
-            if worst is None:
-                samples = tuple(s[:len(times)] for s in samples)
-                break
-            _tighten(env, u, longer, checked, window, worst, lo, hi)
-        else:
-            raise PlanningError(f'the path could not be planned within the limits near '
-                                f'{u[lo]:.4f} m along it')
-        raw, lo, x0, now = trial.trimmed(n * dt - 2 * window), keep, float(x[keep - lo]), end
-        if len(times):
-            yield PathSamples(n, *samples)
-            n += len(times)
-
-
-def _filtered(path: FittedPath, raw: _Raw, times: FloatArray, window: float, dt: float,
-              machine: MachineDescription, vmax: FloatArray, jmax: FloatArray,
-              limit: _SpeedLimit
-              ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
-    """The moving-average samples at ``times``; None or (violating samples, their excess).
-
-    The velocity counted is the larger of the actuators' and the Cartesian speed against its
-    cap (``limit``); the jerk the larger of the instantaneous one and the forward difference
-    of the accelerations from the sample before (what a receiver sees, which catches a jerk
-    pulse between samples)."""
-    times = np.concatenate([[times[0] - dt], times])    # the one before, for the difference
-    u1, v1, a1, area1 = raw.at(times)
-    u0, v0, a0, area0 = raw.at(times - window)
-    uf = np.clip((area1 - area0) / window, 0.0, path.stop_w[-1])
-    uf1, uf2, uf3 = (u1 - u0) / window, (v1 - v0) / window, (a1 - a0) / window
-    p, d1, d2, d3 = path.at(uf)
-    v = d1 * uf1[:, None]
-    a = d2 * (uf1 ** 2)[:, None] + d1 * uf2[:, None]
-    j = d3 * (uf1 ** 3)[:, None] + 3.0 * d2 * (uf1 * uf2)[:, None] + d1 * uf3[:, None]
-    _, rv, ra, rj = actuator_derivatives(p, v, a, j, machine.leg_length)
-    # What a receiver sees of the jerk: the forward difference of the accelerations.
-    seen = actuator_derivatives(p[1:], v[1:], a[1:], np.diff(a, axis=0) / dt,
-                                machine.leg_length)[3]
-    p, v, a, j, rv, ra, rj = (x[1:] for x in (p, v, a, j, rv, ra, rj))
-    speed = np.linalg.norm(v, axis=1) / limit.at(uf[1:])
-    excess = np.stack([np.maximum(np.max(np.abs(rv) / vmax, axis=1), speed),
-                       np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
-                       np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)
-    bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]
-    return (p, v, a, j), (None if bad.size == 0 else (bad, excess[bad]))
-
-
-def _tighten(env: _Envelope, u: FloatArray, raw: _Raw, times: FloatArray, window: float,
-             worst: tuple[np.ndarray, FloatArray], lo: int, hi: int) -> None:
-    """Scale the limits of the grid points each violating sample's average covered."""
-    bad, excess = worst
-    begin = raw.at(times[bad] - window)[0]
-    finish = raw.at(times[bad])[0]
-    first = np.clip(np.searchsorted(u, begin, side='right') - 2, lo, hi)
-    after = np.clip(np.searchsorted(u, finish, side='left') + 2, lo, hi)
-    rv, ra, rj = (np.maximum(excess[:, k], 1.0) for k in range(3))
-    scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
-    scale_a = 1.0 / (np.maximum(ra, rj) * _TIGHTEN)
-    fx, fa = np.ones(len(u)), np.ones(len(u))
-    for k in range(len(first)):
-        segment = slice(int(first[k]), int(after[k]) + 1)
-        fx[segment] = np.minimum(fx[segment], scale_x[k])
-        fa[segment] = np.minimum(fa[segment], scale_a[k])
-    env.eta_x *= fx
-    env.eta_a *= fa
+    feed = PathFeed(machine, points, settings, caps)
+    while not feed.finished:
+        first = feed.produced
+        feed.produce(first)
+        feed.forget(first)
+        if feed.produced > first:
+            yield PathSamples(first, *(x.copy() for x in
+                                       feed.states(np.arange(first, feed.produced))))

@@ -1,0 +1,347 @@
+"""Reachability along a fitted path: the grid, the velocity-limit curve and acceleration bands,
+the backward and forward passes, the raw profile, the moving-average samples (pure).
+
+The primitives of :mod:`orthoglide_ros.motion.pathfeed` (its docstring gives the method):
+with x = w_dot^2 and y = w_ddot on a grid of the curve parameter w, each actuator's
+acceleration bound is a band y in [c x - h, c x + h]; :func:`controllable` is TOPP-RA's backward pass,
+:func:`passes` adds the forward one, :class:`RawProfile` holds the resulting constant-w_ddot
+profile and :func:`filtered` its moving average, checked sample by sample.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
+from orthoglide_ros.core.machine import MachineDescription
+from orthoglide_ros.motion.pathfit import FittedPath
+
+_VELOCITY_MARGIN = 0.995 ** 2     # initial scale of the velocity-limit curve x
+_ACCELERATION_MARGIN = 0.97       # initial scale of the acceleration bands
+_TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
+_TINY = 1e-12
+_SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
+_JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
+
+
+def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
+    """Grid values of w about ``step`` apart (w is about the arc length); a mask of the stops."""
+    origin = path.stop_w
+    parts = [np.linspace(a, b, max(2, int(math.ceil((b - a) / step))) + 1)[:-1]
+             for a, b in zip(origin[:-1], origin[1:])]
+    w = np.concatenate(parts + [origin[-1:]])
+    # Where the parameter speed |dp/dw| changes fast, a step is split so that it changes by at
+    # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 dw y is a first-order step of a profile
+    # that must change with |dp/dw|, and overshoots (to a standstill) when the step is too long.
+    for _ in range(2):
+        _, d1, d2, _ = path.at(w)
+        rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
+        pieces = np.ceil(np.diff(w) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
+        pieces = np.clip(pieces, 1, 64).astype(np.int64)
+        if np.all(pieces == 1):
+            break
+        fractions = np.concatenate([np.arange(m) / m for m in pieces])
+        w = np.concatenate([np.repeat(w[:-1], pieces) + fractions * np.repeat(np.diff(w), pieces),
+                            origin[-1:]])
+    return w, np.isin(w, origin)
+
+
+class RawProfile:
+    """The unfiltered profile u(t): pieces of constant u_ddot, kept from ``keep`` s on."""
+
+    def __init__(self) -> None:
+        # start time s, u, u_dot, u_ddot, integral of u before the piece; a piece runs until the
+        # next one starts; the last one (at rest or not) runs on at its acceleration.
+        self.t = np.array([-1e9, 0.0])
+        self.u = np.zeros(2)
+        self.v = np.zeros(2)
+        self.acc = np.zeros(2)
+        self.area = np.zeros(2)
+
+    def extended(self, t0: FloatArray, u0: FloatArray, v0: FloatArray, acc: FloatArray,
+                 end: float) -> 'RawProfile':
+        """This profile with pieces appended from its last piece's start (replacing it)."""
+        out = RawProfile.__new__(RawProfile)
+        t = np.concatenate([self.t[:-1], t0, [end]])
+        u = np.concatenate([self.u[:-1], u0, [0.0]])
+        v = np.concatenate([self.v[:-1], v0, [0.0]])
+        a = np.concatenate([self.acc[:-1], acc, [0.0]])
+        dt = np.diff(t[-len(t0) - 2:])
+        last = slice(len(t) - len(t0) - 2, len(t) - 1)
+        ends_u = u[last] + v[last] * dt + 0.5 * a[last] * dt ** 2
+        u[-1] = ends_u[-1]
+        segment_area = u[last] * dt + 0.5 * v[last] * dt ** 2 + a[last] * dt ** 3 / 6.0
+        area = np.concatenate([self.area[:-1], np.zeros(len(t0) + 1)])
+        area[last.start + 1:] = area[last.start] + np.cumsum(segment_area)
+        out.t, out.u, out.v, out.acc, out.area = t, u, v, a, area
+        return out
+
+    def cut(self, at: float) -> 'RawProfile':
+        """This profile up to ``at`` s (the pieces from then on dropped, to be extended)."""
+        kept = int(np.searchsorted(self.t, at, side='left'))
+        u, _, _, area = self.at(np.array([at]))
+        out = RawProfile.__new__(RawProfile)
+        out.t = np.concatenate([self.t[:kept], [at]])
+        out.u = np.concatenate([self.u[:kept], u])
+        out.v = np.concatenate([self.v[:kept], [0.0]])
+        out.acc = np.concatenate([self.acc[:kept], [0.0]])
+        out.area = np.concatenate([self.area[:kept], area])
+        return out
+
+    def trimmed(self, before: float) -> 'RawProfile':
+        """Drop the pieces that end before ``before`` s (keep one piece at rest before them)."""
+        first = min(int(np.searchsorted(self.t, before, side='right')) - 2, len(self.t) - 2)
+        if first <= 1:
+            return self
+        out = RawProfile.__new__(RawProfile)
+        out.t = np.concatenate([[-1e9], self.t[first:]])
+        out.u = np.concatenate([[self.u[first]], self.u[first:]])
+        out.v = np.concatenate([[0.0], self.v[first:]])
+        out.acc = np.concatenate([[0.0], self.acc[first:]])
+        out.area = np.concatenate([[self.area[first]], self.area[first:]])
+        return out
+
+    def at(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """u, u_dot, u_ddot and the integral of u at times t."""
+        i = np.searchsorted(self.t, t, side='right') - 1
+        tau = t - self.t[i]
+        u0, v0, a0 = self.u[i], self.v[i], self.acc[i]
+        u = u0 + v0 * tau + 0.5 * a0 * tau ** 2
+        area = self.area[i] + u0 * tau + 0.5 * v0 * tau ** 2 + a0 * tau ** 3 / 6.0
+        return u, v0 + a0 * tau, a0, area
+
+
+class SpeedLimit:
+    """The Cartesian speed allowed along the path at a feed override, m/s: the feed limit
+    ``max_feed_velocity`` times the override, and each chord's programmed cap times the
+    override (never past the feed limit). On the span of chord i the cap is the lower of
+    chord i's and that of the neighbour on the nearer side (the fitted curve runs between the
+    vertices and the chord middles, so a point near a vertex is as close to the chord after it
+    as to its own).
+    """
+
+    def __init__(self, machine: MachineDescription, path: FittedPath, caps: FloatArray | None
+                 ) -> None:
+        self._path = path
+        self._feed = machine.max_feed_velocity
+        self._caps = None
+        if caps is not None and np.any(np.isfinite(caps)):
+            self._caps = caps
+            # A sparse table of range minima over the chords: level k holds the minimum of
+            # 2^k consecutive chords from each index.
+            self._table = [caps]
+            while 2 ** len(self._table) <= len(caps):
+                last, width = self._table[-1], 2 ** (len(self._table) - 1)
+                self._table.append(np.minimum(last[:-width], last[width:]))
+
+    def _allowed(self, caps: FloatArray, override: float) -> FloatArray:
+        """Speed caps at an override: within the feed limit, which the override scales too."""
+        return np.minimum(np.minimum(caps * override, self._feed), self._feed * override)
+
+    def at(self, w: FloatArray, override: float) -> FloatArray:
+        """The allowed speed at each w (a sample's place on the curve)."""
+        if self._caps is None:
+            return np.full(len(w), self._feed * override)
+        u = self._path.chord_of(w)
+        last = len(self._caps) - 1
+        chord = np.clip(np.floor(u).astype(np.int64), 0, last)
+        side = np.clip(np.where(u - chord < 0.5, chord - 1, chord + 1), 0, last)
+        return self._allowed(np.minimum(self._caps[chord], self._caps[side]), override)
+
+    def around(self, w: FloatArray, override: float) -> FloatArray:
+        """The allowed speed at each grid point w_i: the lowest over the chords that the
+        curve from w_(i-1) to w_(i+1) touches (a short capped chord between grid points
+        counts)."""
+        if self._caps is None:
+            return np.full(len(w), self._feed * override)
+        u = self._path.chord_of(w)
+        last = len(self._caps) - 1
+        before = np.concatenate([u[:1], u[:-1]])
+        after = np.concatenate([u[1:], u[-1:]])
+        first = np.clip(np.floor(before - 0.5).astype(np.int64), 0, last)
+        final = np.clip(np.floor(after + 0.5).astype(np.int64), 0, last)
+        level = np.floor(np.log2(final - first + 1)).astype(np.int64)
+        lowest = np.empty(len(w))
+        for k in np.unique(level):
+            here = level == k
+            table, width = self._table[k], 2 ** k
+            lowest[here] = np.minimum(table[first[here]], table[final[here] - width + 1])
+        return self._allowed(lowest, override)
+
+
+class Envelope:
+    """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
+
+    def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
+                 stop: np.ndarray) -> None:
+        p, d1, d2, d3 = path.at(u)
+        _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
+        self._machine = machine
+        self.du2 = 2.0 * np.diff(u)
+        self.stop = stop
+        self.amax = machine.max_actuator_acceleration
+        absr1 = np.abs(r1)
+        self._flat = absr1 < _TINY
+        flat = self._flat
+        self.slope = np.where(flat, 0.0, -r2 / np.where(flat, 1.0, r1))
+        self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
+        self._speed = np.linalg.norm(d1, axis=1)
+        x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
+        # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too.
+        x_jerk = np.min((_JERK_SHARE * machine.max_actuator_jerk
+                         / np.maximum(np.abs(r3), _TINY)) ** (2.0 / 3.0), axis=1)
+        self._x_shape = np.minimum(np.min(x_flat, axis=1), x_jerk)
+        self.eta_x = np.full(len(u), _VELOCITY_MARGIN)
+        self.eta_a = np.full(len(u), _ACCELERATION_MARGIN)
+        self.vmax = machine.max_actuator_velocity
+        self.x_fixed = self._x_shape
+
+    def set_speed(self, feed_override: float, speed_limit: FloatArray) -> None:
+        """The x-only bounds at a feed override: the actuator velocity limits (an override
+        above 1 raises the Cartesian feed caps only, never these), the Cartesian feed caps
+        ``speed_limit`` (m/s per grid point), actuators with rho' = 0, the turn jerk."""
+        flat = self._flat
+        self.vmax = self._machine.max_actuator_velocity * min(feed_override, 1.0)
+        x_cap = np.min((self.vmax * self.inverse) ** 2, axis=1, initial=np.inf,
+                       where=~flat) if np.any(~flat) else np.full(len(self._speed), np.inf)
+        x_cap = np.minimum(x_cap, (speed_limit / np.maximum(self._speed, _TINY)) ** 2)
+        self.x_fixed = np.minimum(x_cap, self._x_shape)
+
+    def bands(self, lo: int, hi: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """slope c_k, half-width h_k of the y band, and the largest x, for points lo..hi."""
+        half = self.amax * self.inverse[lo:hi + 1] * self.eta_a[lo:hi + 1, None]
+        half = np.where(self.inverse[lo:hi + 1] > 0.0, half, np.inf)
+        slope = self.slope[lo:hi + 1]
+        x = self.x_fixed[lo:hi + 1]
+        for k in range(3):
+            for m in range(3):
+                gap = slope[:, k] - slope[:, m]
+                with np.errstate(invalid='ignore', divide='ignore'):
+                    bound = np.where(gap > _TINY, (half[:, k] + half[:, m]) / gap, np.inf)
+                x = np.minimum(x, bound)
+        x = np.where(self.stop[lo:hi + 1], 0.0, x * self.eta_x[lo:hi + 1])
+        return slope, half, x
+
+
+def controllable(env: Envelope, lo: int, hi: int, capped: bool = True
+           ) -> tuple[list[float], list, list]:
+    """The backward pass (stop at ``hi``): the largest controllable x at points lo..hi (not
+    ``capped``: the largest x from which the tool can still brake to the stops, whatever the
+    velocity-limit curve); and the bands' slopes and half-widths there (lists)."""
+    slope, half, xmax = env.bands(lo, hi)
+    if not capped:
+        xmax = np.where(env.stop[lo:hi + 1], 0.0, np.inf)
+    du2 = env.du2[lo:hi].tolist()
+    c, h, cap = slope.tolist(), half.tolist(), xmax.tolist()
+    count = hi - lo + 1
+    reach = [0.0] * count
+    for i in range(count - 2, -1, -1):
+        d, bound, x = du2[i], reach[i + 1], cap[i]
+        for ck, hk in zip(c[i], h[i]):
+            den = 1.0 + d * ck
+            if den > 0.0:       # the slowest step must not overshoot K_(i+1)
+                x = min(x, (bound + d * hk) / den)
+            elif den < 0.0:     # the fastest step must not fall below 0
+                x = min(x, d * hk / -den)
+        reach[i] = max(x, 0.0)
+    return reach, c, h
+
+
+def passes(env: Envelope, lo: int, hi: int, x0: float) -> FloatArray:
+    """Backward (stop at ``hi``) then forward (from x0 at ``lo``) pass: x at points lo..hi."""
+    reach, c, h = controllable(env, lo, hi)
+    du2 = env.du2[lo:hi].tolist()
+    count = hi - lo + 1
+    out = [0.0] * count
+    out[0] = x = x0
+    stop = env.stop[lo:hi + 1].tolist()
+    for i in range(count - 1):
+        d = du2[i]
+        fastest = x + d * min(ck * x + hk for ck, hk in zip(c[i], h[i]))
+        slowest = x + d * max(ck * x - hk for ck, hk in zip(c[i], h[i]))
+        # The largest x that stays controllable, never braking beyond the bands (after a
+        # tightening the kept state may lie above the new controllable set).
+        x = max(min(fastest, reach[i + 1]), slowest) if slowest <= fastest else reach[i + 1]
+        x = 0.0 if stop[i + 1] else max(x, _TINY)
+        out[i + 1] = x
+    return np.array(out)
+
+
+def pieces(u: FloatArray, x: FloatArray, waits: np.ndarray, start: float, dwell: float
+            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, FloatArray]:
+    """Constant-u_ddot pieces between grid points, and a dwell after each point of ``waits``
+    (the interior stops, mask of u[1:]): t0, u0, v0, acc, the end time, s, and the time the
+    profile leaves each grid point but the last."""
+    v = np.sqrt(x)
+    du = np.diff(u)
+    duration = 2.0 * du / np.maximum(v[:-1] + v[1:], _TINY)
+    acc = (x[1:] - x[:-1]) / (2.0 * du)
+    extra = np.where(waits, dwell, 0.0)
+    starts = start + np.concatenate([[0.0], np.cumsum(duration + extra)[:-1]])
+    t0 = np.concatenate([starts, starts[waits] + duration[waits]])
+    u0 = np.concatenate([u[:-1], u[1:][waits]])
+    v0 = np.concatenate([v[:-1], np.zeros(int(waits.sum()))])
+    a0 = np.concatenate([acc, np.zeros(int(waits.sum()))])
+    order = np.argsort(t0, kind='stable')
+    end = float(starts[-1] + duration[-1] + extra[-1]) if len(starts) else start
+    return t0[order], u0[order], v0[order], a0[order], end, starts
+
+
+def waits(stop: np.ndarray, lo: int, hi: int, last: int) -> np.ndarray:
+    """The interior stops among grid points lo + 1..hi (the path's end has no dwell)."""
+    waits = stop[lo + 1:hi + 1].copy()
+    waits[-1] &= hi != last
+    return waits
+
+
+def filtered(path: FittedPath, raw: RawProfile, times: FloatArray, window: float, dt: float,
+              machine: MachineDescription, limit: SpeedLimit, override: float, jmax: FloatArray
+              ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
+    """The moving-average samples at ``times``; None or (violating samples, their excess).
+
+    The velocity counted is the larger of the actuators' (times ``override`` when below 1) and
+    the Cartesian speed against its cap (``limit`` at ``override``); the jerk the larger of the instantaneous one and the forward difference
+    of the accelerations from the sample before (what a receiver sees, which catches a jerk
+    pulse between samples)."""
+    times = np.concatenate([[times[0] - dt], times])    # the one before, for the difference
+    u1, v1, a1, area1 = raw.at(times)
+    u0, v0, a0, area0 = raw.at(times - window)
+    uf = np.clip((area1 - area0) / window, 0.0, path.stop_w[-1])
+    uf1, uf2, uf3 = (u1 - u0) / window, (v1 - v0) / window, (a1 - a0) / window
+    p, d1, d2, d3 = path.at(uf)
+    v = d1 * uf1[:, None]
+    a = d2 * (uf1 ** 2)[:, None] + d1 * uf2[:, None]
+    j = d3 * (uf1 ** 3)[:, None] + 3.0 * d2 * (uf1 * uf2)[:, None] + d1 * uf3[:, None]
+    _, rv, ra, rj = actuator_derivatives(p, v, a, j, machine.leg_length)
+    # What a receiver sees of the jerk: the forward difference of the accelerations.
+    seen = actuator_derivatives(p[1:], v[1:], a[1:], np.diff(a, axis=0) / dt,
+                                machine.leg_length)[3]
+    p, v, a, j, rv, ra, rj = (x[1:] for x in (p, v, a, j, rv, ra, rj))
+    vmax = machine.max_actuator_velocity * min(override, 1.0)
+    speed = np.linalg.norm(v, axis=1) / limit.at(uf[1:], override)
+    excess = np.stack([np.maximum(np.max(np.abs(rv) / vmax, axis=1), speed),
+                       np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
+                       np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)
+    bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]
+    return (p, v, a, j), (None if bad.size == 0 else (bad, excess[bad]))
+
+
+def tighten(env: Envelope, u: FloatArray, raw: RawProfile, times: FloatArray, window: float,
+             worst: tuple[np.ndarray, FloatArray], lo: int, hi: int) -> None:
+    """Scale the limits of the grid points each violating sample's average covered."""
+    bad, excess = worst
+    begin = raw.at(times[bad] - window)[0]
+    finish = raw.at(times[bad])[0]
+    first = np.clip(np.searchsorted(u, begin, side='right') - 2, lo, hi)
+    after = np.clip(np.searchsorted(u, finish, side='left') + 2, lo, hi)
+    rv, ra, rj = (np.maximum(excess[:, k], 1.0) for k in range(3))
+    scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
+    scale_a = 1.0 / (np.maximum(ra, rj) * _TIGHTEN)
+    fx, fa = np.ones(len(u)), np.ones(len(u))
+    for k in range(len(first)):
+        segment = slice(int(first[k]), int(after[k]) + 1)
+        fx[segment] = np.minimum(fx[segment], scale_x[k])
+        fa[segment] = np.minimum(fa[segment], scale_a[k])
+    env.eta_x *= fx
+    env.eta_a *= fa
