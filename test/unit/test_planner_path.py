@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import actuator_derivatives
@@ -205,3 +206,58 @@ def test_bad_caps_are_refused() -> None:
     for caps in (np.ones(5), np.zeros(10), np.full(10, np.nan)):
         with pytest.raises(PlanningError):
             list(plan_path(MACHINE, points, SETTINGS, caps))
+
+
+def checked_until_refused(points: np.ndarray, path_settings: PathSettings,
+                          caps: np.ndarray | None) -> tuple[np.ndarray, ...] | None:
+    """Every sample the engine returns for ``points``, or None when it refused part of the path
+    (PlanningError): then the samples returned before the refusal are checked on their own."""
+    parts = []
+    try:
+        for part in plan_path(MACHINE, points, path_settings, caps):
+            parts.append(part)
+    except PlanningError:
+        pass
+    else:
+        return tuple(np.concatenate([getattr(x, name) for x in parts]) for name in 'pvaj')
+    if parts:
+        p, v, a, j = (np.concatenate([getattr(x, name) for x in parts]) for name in 'pvaj')
+        _, rv, ra, _ = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
+        assert np.max(np.abs(rv) / MACHINE.max_actuator_velocity) <= 1.0 + 1e-9
+        assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
+        assert np.max(distance_to_polyline(p, points)) <= path_settings.tolerance * (1 + 1e-9)
+    return None
+
+
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 32 - 1), tolerance=st.sampled_from([1e-6, 1e-5, 1e-4]),
+       override=st.sampled_from([0.5, 1.0, 2.0]), capped=st.booleans())
+def test_random_curves_any_tolerance_override_and_caps(seed: int, tolerance: float,
+                                                       override: float, capped: bool) -> None:
+    """Random curves (hypothesis): at any tolerance, override and with or without per-chord
+    caps, every sample within the actuator limits (velocity x the override below 1), the
+    jerk tolerance, continuous, within the tolerance, rest to rest; or the engine refuses (a
+    window it cannot make pass) and what it returned before is within the limits."""
+    rng = np.random.default_rng(seed)
+    points = random_curve(rng)
+    caps = rng.uniform(0.02, 1.0, len(points) - 1) if capped else None
+    path_settings = PathSettings(tolerance=tolerance, feed_override=override)
+    samples = checked_until_refused(points, path_settings, caps)
+    if samples is None:
+        return
+    p, v, a, j = samples
+    _, rv, ra, rj = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
+    assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * min(override, 1.0))) <= 1.0 + 1e-9
+    assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
+    assert np.max(np.abs(rj) / MACHINE.max_actuator_jerk) <= 1.0 + path_settings.jerk_tolerance + 1e-9
+    assert actuator_ratios(MACHINE, p, v, a, DT)[2] <= 1.0 + path_settings.jerk_tolerance + 0.05
+    dp, dv, da = jump_sizes(p, v, a, DT)
+    jerk = 2.0 * float(np.max(np.linalg.norm(j, axis=1)))
+    assert dp <= jerk * DT ** 3 / 6 + 1e-12 and dv <= jerk * DT ** 2 / 2 + 1e-12
+    assert da <= jerk * DT + 1e-9
+    assert np.max(distance_to_polyline(p, points)) <= tolerance * (1 + 1e-9)
+    assert np.allclose(p[0], points[0], atol=1e-12) and np.allclose(p[-1], points[-1], atol=1e-9)
+    assert np.allclose(v[[0, -1]], 0.0, atol=1e-12) and np.allclose(a[[0, -1]], 0.0, atol=1e-12)
+    if caps is not None:
+        assert_within_chord_caps(p, v, points, caps, override)
