@@ -8,8 +8,8 @@ rho_dot = g sigma_dot, rho_ddot = g sigma_ddot + h sigma_dot^2 and
 rho_dddot = g sigma_dddot + 3 h sigma_dot sigma_ddot + k sigma_dot^3, so that
 G V <= v_max, G A + H V^2 <= a_max and G J + 3 H V A + K V^3 <= j_max bound every actuator.
 These are sufficient, not exact; the planner (:mod:`orthoglide_ros.motion.verify`) checks every
-sample and time-scales the move to the tightest one. Moves re-planned from a moving state that is not
-collinear with the new direction are 3-DoF Ruckig trajectories instead (basis = identity).
+sample and time-scales the move to the tightest one. Moves re-planned from a moving state that is
+not collinear with the new direction are 3-DoF Ruckig trajectories instead (basis = identity).
 """
 from __future__ import annotations
 

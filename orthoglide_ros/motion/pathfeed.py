@@ -192,10 +192,6 @@ class PathFeed:
                 self._now = leave
         self.finished = self.finished and self._lo >= self._last
 
-    def drop_rest(self) -> None:
-        """After :meth:`hold`: the path ends where the hold stops (no resume)."""
-        self._end = self._last
-
     def set_override(self, override: float, at: int) -> None:
         """A new feed override (the speed factor, > 0) from sample ``at`` on. When it is
         lower, the samples are checked against the higher one until the feed is back within
