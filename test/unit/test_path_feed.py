@@ -6,11 +6,9 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.core.kinematics import actuator_derivatives
 from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
-from support.reference import actuator_ratios, distance_to_polyline, jump_sizes
-from test_planner_path import MACHINE, DT, circle, random_curve
 from orthoglide_ros.tools.jobs import pocket_job
+from test_planner_path import MACHINE, assert_samples, circle, random_curve
 
 SETTINGS = PathSettings()
 
@@ -22,18 +20,8 @@ def all_samples(feed: PathFeed) -> tuple[np.ndarray, ...]:
 
 def check_samples(p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray,
                   points: np.ndarray, speed: float = 1.0) -> None:
-    """Actuator limits (velocity times ``speed``), jerk within the tolerance (instantaneous and
-    forward difference), no jump, within the tolerance of the polyline, at rest at the end."""
-    _, rv, ra, rj = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
-    assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * speed)) <= 1.0 + 1e-9
-    assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
-    assert np.max(np.abs(rj) / MACHINE.max_actuator_jerk) <= 1.0 + SETTINGS.jerk_tolerance + 1e-9
-    assert actuator_ratios(MACHINE, p, v, a, DT)[2] <= 1.0 + SETTINGS.jerk_tolerance + 0.05
-    jerk = 2.0 * float(np.max(np.linalg.norm(j, axis=1)))
-    dp, dv, da = jump_sizes(p, v, a, DT)
-    assert dp <= jerk * DT ** 3 / 6 + 1e-12 and dv <= jerk * DT ** 2 / 2 + 1e-12
-    assert da <= jerk * DT + 1e-9
-    assert np.max(distance_to_polyline(p, points)) <= SETTINGS.tolerance * (1 + 1e-9)
+    """The checks of every sample (test_planner_path.assert_samples), and at rest at the end."""
+    assert_samples(p, v, a, j, points, SETTINGS, speed)
     assert np.allclose(v[-1], 0.0, atol=1e-12) and np.allclose(a[-1], 0.0, atol=1e-12)
 
 

@@ -34,6 +34,18 @@ def check(points: np.ndarray, settings: PathSettings = SETTINGS, speed: float = 
     velocity), instantaneous jerk within the tolerance, no jump, within the path tolerance,
     rest to rest from the first to the last point."""
     p, v, a, j = run(points, settings)
+    assert_samples(p, v, a, j, points, settings, speed)
+    assert np.allclose(p[0], points[0], atol=1e-12) and np.allclose(p[-1], points[-1], atol=1e-9)
+    for state in (v, a):
+        assert np.allclose(state[[0, -1]], 0.0, atol=1e-12)
+    return p, v, a
+
+
+def assert_samples(p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray,
+                   points: np.ndarray, settings: PathSettings, speed: float = 1.0) -> None:
+    """Every sample: actuator v, a within the limits (times ``speed`` for the velocity), jerk
+    within the tolerance (instantaneous and forward difference), no jump, within the path
+    tolerance of the polyline ``points``."""
     _, rv, ra, rj = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
     assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * speed)) <= 1.0 + 1e-9
     assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
@@ -47,10 +59,6 @@ def check(points: np.ndarray, settings: PathSettings = SETTINGS, speed: float = 
     assert dp <= jerk * DT ** 3 / 6 + 1e-12 and dv <= jerk * DT ** 2 / 2 + 1e-12
     assert da <= jerk * DT + 1e-9
     assert np.max(distance_to_polyline(p, points)) <= settings.tolerance * (1 + 1e-9)
-    assert np.allclose(p[0], points[0], atol=1e-12) and np.allclose(p[-1], points[-1], atol=1e-9)
-    for state in (v, a):
-        assert np.allclose(state[[0, -1]], 0.0, atol=1e-12)
-    return p, v, a
 
 
 def circle(radius: float, chords: int, turns: float = 1.0) -> np.ndarray:
@@ -247,16 +255,7 @@ def test_random_curves_any_tolerance_override_and_caps(seed: int, tolerance: flo
     if samples is None:
         return
     p, v, a, j = samples
-    _, rv, ra, rj = actuator_derivatives(p, v, a, j, MACHINE.leg_length)
-    assert np.max(np.abs(rv) / (MACHINE.max_actuator_velocity * min(override, 1.0))) <= 1.0 + 1e-9
-    assert np.max(np.abs(ra) / MACHINE.max_actuator_acceleration) <= 1.0 + 1e-9
-    assert np.max(np.abs(rj) / MACHINE.max_actuator_jerk) <= 1.0 + path_settings.jerk_tolerance + 1e-9
-    assert actuator_ratios(MACHINE, p, v, a, DT)[2] <= 1.0 + path_settings.jerk_tolerance + 0.05
-    dp, dv, da = jump_sizes(p, v, a, DT)
-    jerk = 2.0 * float(np.max(np.linalg.norm(j, axis=1)))
-    assert dp <= jerk * DT ** 3 / 6 + 1e-12 and dv <= jerk * DT ** 2 / 2 + 1e-12
-    assert da <= jerk * DT + 1e-9
-    assert np.max(distance_to_polyline(p, points)) <= tolerance * (1 + 1e-9)
+    assert_samples(p, v, a, j, points, path_settings, min(override, 1.0))
     assert np.allclose(p[0], points[0], atol=1e-12) and np.allclose(p[-1], points[-1], atol=1e-9)
     assert np.allclose(v[[0, -1]], 0.0, atol=1e-12) and np.allclose(a[[0, -1]], 0.0, atol=1e-12)
     if caps is not None:
