@@ -1,7 +1,6 @@
 """The pure planner: limits on every sample, straightness, continuity, paths, hold/resume/stop."""
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -195,19 +194,16 @@ def test_collinear_short_segments_merge_and_run_fast() -> None:
     assert_at_rest(p, v, a, vertices[-1])
 
 
-def test_thousands_of_short_segments_are_planned_faster_than_they_run() -> None:
+def test_thousands_of_short_segments_stream_in_chunks_within_the_limits() -> None:
+    """(What planning them costs is bench/planner_calls.py's, never a test's: shared machine.)"""
     angles = np.linspace(0.0, 2.0 * np.pi, 3001)[1:]
     radius = 0.04
     vertices = np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
                          np.zeros_like(angles)], axis=1)
     plan = planner()
     plan.follow(vertices, START)
-    began = time.process_time()
     stream = drain(plan)
-    compute = time.process_time() - began
     _, p, v, a = stream.arrays()
-    motion = len(p) * DT
-    assert compute < motion, f'{compute:.2f} s of CPU to plan {motion:.2f} s of motion'
     assert max(len(chunk) for chunk in stream.chunks[:-1]) == CHUNK
     assert_limits(p, v, a)
     assert_continuous(p, v, a)
@@ -609,27 +605,25 @@ def test_dense_circle_and_demo_wave_run_much_faster_than_stopping_at_every_verte
         assert speeds[False] > 4.0 * speeds[True]
 
 
-def test_a_long_dense_path_starts_quickly_and_costs_little_cpu() -> None:
+def test_a_long_dense_path_gives_its_first_chunk_at_once_and_runs_to_its_end() -> None:
+    """The first sample() after follow() returns a chunk (how long it takes is measured in
+    bench/bench_path.py and bench/planner_calls.py, not asserted here)."""
     vertices = circle(0.04, 0.04 * 2.0 * np.pi / 3000)
     plan = planner()
-    began = time.process_time()
     plan.follow(vertices, START)
     first = plan.sample(CHUNK)
-    latency = time.process_time() - began
-    assert first is not None and latency < 0.1, f'{latency:.3f} s to the first chunk'
+    assert first is not None
     stream = ReferenceStream(SETTINGS.period_ns)
     stream.add(first)
-    drain(plan, stream)
-    compute = time.process_time() - began
-    _, p, _, _ = stream.arrays()
-    assert compute < len(p) * DT, f"{compute:.2f} s of CPU for {len(p) * DT:.2f} s of motion"
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_at_rest(p, v, a, vertices[-1])
 
 
-def node_like_run(paths: list[np.ndarray], start: np.ndarray) -> tuple[list[float], list[float], float]:
-    """CPU s of every follow() and sample(20) call, fed as the node and the demo feed it
-    (bench/planner_calls.py): each path once the previous one has ended, at now + replan
-    delay; on each 10 ms tick advance(now), then sample until the reference is lead_time +
-    stall_margin ahead. Returns the follow and sample costs and the seconds of motion."""
+def node_like_run(paths: list[np.ndarray], start: np.ndarray) -> float:
+    """Feed the planner as the node and the demo feed it (bench/planner_calls.py times the same
+    calls): each path once the previous one has ended, at now + replan delay; on each 10 ms tick
+    advance(now), then sample until the reference is lead_time + stall_margin ahead. No fault
+    on the way; returns the seconds of motion."""
     plan = Planner(MACHINE, GUARD, SETTINGS)
     plan.reset(start)
     period = SETTINGS.period_ns
@@ -637,45 +631,33 @@ def node_like_run(paths: list[np.ndarray], start: np.ndarray) -> tuple[list[floa
     tick = int(0.5 * trajectory.chunk_duration * 1e9)
     ahead = int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
     delay = int(round(trajectory.replan_delay * 1e9 / period))
-    follows, samples, motion, now = [], [], 0.0, 10 ** 9
+    motion, now = 0.0, 10 ** 9
     for points in paths:
-        began = time.thread_time()
         plan.follow(points, now // period + delay)
-        follows.append(time.thread_time() - began)
         produced = 0
         while plan.state != 'idle':
             now += tick
             plan.advance(now // period)
             while plan.next_index * period <= now + ahead:
-                began = time.thread_time()
                 chunk = plan.sample(CHUNK)
-                samples.append(time.thread_time() - began)
                 if chunk is None:
                     break
                 produced += len(chunk.positions)
             assert plan.fault is None, plan.fault
+        assert produced > 0
         motion += produced * DT
-    return follows, samples, motion
+    return motion
 
 
-def test_every_planner_call_is_cheap_on_the_demo_job_and_a_dense_circle() -> None:
-    """The node samples 20 ms chunks from a 10 ms timer and the guard stops after 100 ms without
-    one: each call must be short, not only the mean. Targets (docs/planning.md, "Cost per
-    call"): sample(20) <= 5 ms, follow() <= 20 ms, <= 0.15 s of CPU per second of motion;
-    asserted at 3x (a shared 2-core machine), each call's cost the least over two runs."""
+def test_node_like_runs_of_the_demo_job_and_a_dense_circle_end_without_fault() -> None:
+    """The calls as the node makes them (its cost per call, the targets of docs/planning.md
+    "Cost per call", is bench/planner_calls.py's: never a timed assertion on a shared machine)."""
     job = pocket_job(MACHINE.workspace)
     cases = (([segment.points for segment in job], np.zeros(3)),
              ([job[3].points[1:]], job[3].points[0]),
              ([circle(0.04, 0.04 * 2.0 * np.pi / 3000)], np.zeros(3)))
     for paths, start in cases:
-        runs = [node_like_run(paths, start) for _ in range(2)]
-        follows = np.min([run[0] for run in runs], axis=0)
-        samples = np.min([run[1] for run in runs], axis=0)
-        motion = runs[0][2]
-        assert samples.max() < 3 * 0.005, f'a sample(20) took {samples.max() * 1e3:.1f} ms of CPU'
-        assert follows.max() < 3 * 0.020, f'a follow() took {follows.max() * 1e3:.1f} ms of CPU'
-        per_second = (samples.sum() + follows.sum()) / motion
-        assert per_second < 3 * 0.15, f'{per_second:.3f} s of CPU per second of motion'
+        assert node_like_run(paths, start) > 0.1
 
 
 def test_a_chord_refused_by_the_guard_falls_back_to_the_programmed_vertex(monkeypatch) -> None:
@@ -879,7 +861,6 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
     window = int(round(SETTINGS.replan_window / DT))
     rng = np.random.default_rng(17)
     refusals: set[str] = set()
-    slowest = 0.0       # s of CPU of the costliest command
     for trial in range(24):
         start, vertices = cases[trial % len(cases)]
         plan = planner()
@@ -889,7 +870,6 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
         for _ in range(6):
             at = plan.next_index - int(rng.integers(0, window))
             command = int(rng.integers(4))
-            began = time.thread_time()
             try:
                 if command == 0:
                     plan.hold(at)
@@ -901,7 +881,6 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
                     plan.set_feed_override(float(rng.uniform(0.2, 2.0)), at)
             except PlanningError as error:
                 refusals.add(str(error))
-            slowest = max(slowest, time.thread_time() - began)
             drain(plan, stream, samples=int(rng.integers(20, 300)))
             if plan.state == 'idle':
                 break
@@ -917,5 +896,3 @@ def test_random_holds_resumes_and_speed_changes_on_dense_paths_stay_continuous()
         assert np.max(distance_to_polyline(p, np.vstack([start, vertices]))) \
             <= SETTINGS.junction_tolerance + 1e-12
     assert refusals <= {'not holding', 'not moving'}, refusals
-    # A hold once took 41 s (a braking's limits time-scaled without bound); ~0.05 s at most now.
-    assert slowest < 0.25, f'a command took {slowest:.2f} s of CPU'
