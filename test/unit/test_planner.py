@@ -30,12 +30,13 @@ def planner(machine: MachineDescription = MACHINE, **changes) -> Planner:
     return result
 
 
-def follow_checked(plan: Planner, start: np.ndarray, vertices: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Follow ``vertices`` from rest at ``start`` to the end and check the samples: limits,
-    continuity, at rest at the last vertex, within the junction tolerance of the polyline."""
+def follow_checked(plan: Planner, start: np.ndarray, vertices: np.ndarray,
+                   speeds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Follow ``vertices`` (with per-segment feed caps ``speeds``) from rest at ``start`` to the
+    end and check the samples: limits, continuity, at rest at the last vertex, within the
+    junction tolerance of the polyline."""
     plan.reset(start)
-    plan.follow(vertices, plan.next_index + 5)
+    plan.follow(vertices, plan.next_index + 5, speeds=speeds)
     _, p, v, a = drain(plan).arrays()
     assert_limits(p, v, a)
     assert_continuous(p, v, a)

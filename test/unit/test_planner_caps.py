@@ -11,8 +11,8 @@ import pytest
 
 from orthoglide_ros.core.errors import PlanningError
 from test_planner import (
-    CHUNK, MACHINE, SETTINGS, START, assert_at_rest, assert_continuous, assert_limits, drain,
-    planner, random_points,
+    CHUNK, MACHINE, START, assert_at_rest, assert_continuous, assert_limits, drain,
+    follow_checked, planner, random_points,
 )
 from support.programs import segment_distances
 from support.reference import distance_to_polyline
@@ -34,16 +34,8 @@ def assert_within_caps(p: np.ndarray, v: np.ndarray, polyline: np.ndarray, caps:
 
 def run_capped(vertices: np.ndarray, caps: np.ndarray, start: np.ndarray, override: float = 1.0,
                exact_stop: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    plan = planner(feed_override=override, exact_stop=exact_stop)
-    plan.reset(start)
-    plan.follow(vertices, START, speeds=caps)
-    _, p, v, a = drain(plan).arrays()
-    assert_limits(p, v, a)
-    assert_continuous(p, v, a)
-    assert_at_rest(p, v, a, vertices[-1])
-    polyline = np.vstack([start, vertices])
-    assert np.max(distance_to_polyline(p, polyline)) <= SETTINGS.junction_tolerance + 1e-12
-    return p, v, a
+    return follow_checked(planner(feed_override=override, exact_stop=exact_stop), start,
+                          vertices, speeds=caps)
 
 
 @pytest.mark.parametrize('exact_stop', [False, True])
