@@ -91,7 +91,7 @@ class PathFeed:
     def __init__(self, machine: MachineDescription, points: FloatArray, settings: PathSettings,
                  caps: FloatArray | None = None, history: float = 0.5) -> None:
         points = np.asarray(points, dtype=np.float64)
-        chord_caps = None
+        chord_caps = None       # the caps of the chords of path.vertices (None: none)
         if caps is not None:
             caps = np.asarray(caps, dtype=np.float64)
             if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
@@ -103,10 +103,12 @@ class PathFeed:
         self.path = fit_path(points, settings.tolerance, settings.exact_stop)
         self._u, self._stop = grid(self.path, settings.grid_step)
         self._programmed = self._stop.copy()        # the path's own stops
+        self.chord_caps = chord_caps
         self._limit = SpeedLimit(machine, self.path, chord_caps)
         self._env = Envelope(machine, self.path, self._u, self._stop)
         self._override = settings.feed_override
         self._checked_override = self._override     # the limits samples are checked against
+        self._within_since = 0.0        # s: the raw profile is within the envelope since then
         self._env.set_speed(self._override, self._limit.around(self._u, self._override))
         self._window = 2.0 * float(np.max(machine.max_actuator_acceleration
                                           / machine.max_actuator_jerk))
@@ -122,7 +124,8 @@ class PathFeed:
         self._holding = False           # a hold's stop is in place (at self._last)
         self._raw_from = -math.inf      # s: the raw profile is kept from then on
         self._first = 0                 # local index of the first sample kept in the buffer
-        self._buffer = tuple(np.zeros((0, 3)) for _ in range(4))
+        # p, v, a, j (N, 3) and w (N,) of the samples kept
+        self._buffer = tuple(np.zeros((0, 3)) for _ in range(4)) + (np.zeros(0),)
         self.finished = False   # every sample up to the end (at rest) has been produced
 
     # --- samples ------------------------------------------------------------------------------
@@ -149,13 +152,29 @@ class PathFeed:
         rows = np.clip(local - self._first, 0, len(self._buffer[0]) - 1)
         if np.any(local < self._first):
             raise PlanningError('a re-plan reached back before the samples kept')
-        out = [x[rows] for x in self._buffer]
+        out = [x[rows] for x in self._buffer[:4]]
         after = local >= self._n
         if np.any(after):
             out[0][after] = self._buffer[0][-1]
             for x in out[1:]:
                 x[after] = 0.0
         return out[0], out[1], out[2], out[3]
+
+    def vertex_after(self, local: int) -> int:
+        """The index in ``path.vertices`` of the first vertex not yet passed at the produced
+        sample ``local`` (its place on the curve, mapped to the chord it lies on)."""
+        w = self._buffer[4][min(max(local - self._first, 0), len(self._buffer[4]) - 1)]
+        return min(int(math.floor(float(self.path.chord_of(np.array([w]))[0]))) + 1,
+                   len(self.path.vertices) - 1)
+
+    @property
+    def first_kept(self) -> int:
+        """The local index of the oldest sample kept (:meth:`forget`)."""
+        return self._first
+
+    @property
+    def sample_period(self) -> float:
+        return self._dt
 
     def forget(self, before: int) -> None:
         """Samples before local ``before`` will not be asked for again."""
@@ -177,6 +196,7 @@ class PathFeed:
         """Go on along the rest of the path after a hold, from sample ``at`` on."""
         held = self._last
         self._cut(at)
+        self._env.brake[self._lo:] = np.inf      # the hold's softer braking is over
         self._stop[held] = self._programmed[held]
         self._last = self._end
         self._holding = False
@@ -201,6 +221,7 @@ class PathFeed:
         self._override = override
         self._env.set_speed(override, self._limit.around(self._u, override))
         self._checked_override = max(previous, override)
+        self._within_since = math.inf
 
     def _cut(self, at: int) -> None:
         """Keep the raw profile up to the first grid point passed at or after sample ``at``
@@ -237,7 +258,9 @@ class PathFeed:
                 return True
             reach, c, h = controllable(self._env, lo, stop, capped=False)
             slowest = x0 + self._env.du2[lo] * max(ck * x0 - hk for ck, hk in zip(c[0], h[0]))
-            return slowest <= reach[1]
+            # (within rounding: a frontier already braking its hardest for a stop of the path
+            # lies exactly on the boundary)
+            return slowest <= reach[1] * (1.0 + 1e-8)
         stop = lo
         if x0 > 0.0:
             low, step = lo, 4
@@ -248,6 +271,12 @@ class PathFeed:
                 middle = (low + high) // 2
                 low, high = (low, middle) if fits(middle) else (middle, high)
             stop = high
+        # Never next to a stop of the path (two grid points at rest in a row make a step of
+        # no speed): there instead, where the tool stops anyway.
+        if stop < self._end and self._programmed[stop + 1]:
+            stop += 1
+        elif stop - 1 >= lo and self._programmed[stop - 1]:
+            stop -= 1
         if stop > self._last or self._last == self._end:
             self._last = stop
         else:
@@ -269,8 +298,14 @@ class PathFeed:
             return
         hi = min(lo + settings.window, last)
         keep = hi if hi == last else lo + settings.commit
-        if self._x0 <= float(env.bands(lo, lo)[2][0]) * (1.0 + 1e-9):
-            self._checked_override = self._override     # back within the current envelope
+        # Back within the current envelope, for a whole filter window (the samples average the
+        # raw profile over the window before them): checked against the current override.
+        if self._x0 > float(env.bands(lo, lo)[2][0]) * (1.0 + 1e-9):
+            self._within_since = math.inf
+        else:
+            self._within_since = min(self._within_since, self._now)
+            if self._now >= self._within_since + window:
+                self._checked_override = self._override
         for _ in range(_ATTEMPTS):
             x = passes(env, lo, hi, self._x0)
             t0, u0, v0, a0, end, starts = pieces(u[lo:keep + 1], x[:keep - lo + 1],
@@ -296,7 +331,8 @@ class PathFeed:
             if worst is None:
                 break
             frontier = env.eta_x[lo], env.eta_a[lo]
-            tighten(env, u, longer, checked, window, worst, lo, hi)
+            tighten(env, u, longer, checked, window, worst, lo, hi,
+                    braking=self._holding or self._checked_override > self._override)
             if self._holding:
                 # The braking begins at the frontier's given x: its own bands stay as they
                 # were (narrower ones could leave it no braking at all), the later ones shrink
@@ -322,14 +358,15 @@ class PathFeed:
     def _samples(self, raw: RawProfile, times: FloatArray
                  ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
         if not len(times):
-            return tuple(np.zeros((0, 3)) for _ in range(4)), None
+            return tuple(np.zeros((0, 3)) for _ in range(4)) + (np.zeros(0),), None
         return filtered(self.path, raw, times, self._window, self._dt, self._machine,
                          self._limit, self._checked_override,
                          self._machine.max_actuator_jerk * (1.0 + self._settings.jerk_tolerance))
 
-    def _emit(self, p: FloatArray, v: FloatArray, a: FloatArray, j: FloatArray) -> None:
+    def _emit(self, p: FloatArray, v: FloatArray, a: FloatArray, j: FloatArray, w: FloatArray
+              ) -> None:
         self._buffer = tuple(np.concatenate([old, new])
-                             for old, new in zip(self._buffer, (p, v, a, j)))
+                             for old, new in zip(self._buffer, (p, v, a, j, w)))
         self._n += len(p)
 
 

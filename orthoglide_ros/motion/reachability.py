@@ -23,6 +23,7 @@ _TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
 _TINY = 1e-12
 _SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
 _JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
+_BRAKE_FLOOR = 0.1             # a braking's |w_ddot| cap stays above this share of the bands
 
 
 def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
@@ -194,6 +195,10 @@ class Envelope:
         self._x_shape = np.minimum(np.min(x_flat, axis=1), x_jerk)
         self.eta_x = np.full(len(u), _VELOCITY_MARGIN)
         self.eta_a = np.full(len(u), _ACCELERATION_MARGIN)
+        # A cap on |w_ddot| per grid point (a fourth band, slope 0): none until a braking's
+        # jerk needs it (:func:`tighten`).
+        self.brake = np.full(len(u), np.inf)
+        self.narrowest = np.min(np.where(flat, np.inf, self.amax * self.inverse), axis=1)
         self.vmax = machine.max_actuator_velocity
         self.x_fixed = self._x_shape
 
@@ -212,10 +217,11 @@ class Envelope:
         """slope c_k, half-width h_k of the y band, and the largest x, for points lo..hi."""
         half = self.amax * self.inverse[lo:hi + 1] * self.eta_a[lo:hi + 1, None]
         half = np.where(self.inverse[lo:hi + 1] > 0.0, half, np.inf)
-        slope = self.slope[lo:hi + 1]
+        half = np.concatenate([half, self.brake[lo:hi + 1, None]], axis=1)
+        slope = np.concatenate([self.slope[lo:hi + 1], np.zeros((hi + 1 - lo, 1))], axis=1)
         x = self.x_fixed[lo:hi + 1]
-        for k in range(3):
-            for m in range(3):
+        for k in range(4):
+            for m in range(4):
                 gap = slope[:, k] - slope[:, m]
                 with np.errstate(invalid='ignore', divide='ignore'):
                     bound = np.where(gap > _TINY, (half[:, k] + half[:, m]) / gap, np.inf)
@@ -298,7 +304,8 @@ def waits(stop: np.ndarray, lo: int, hi: int, last: int) -> np.ndarray:
 def filtered(path: FittedPath, raw: RawProfile, times: FloatArray, window: float, dt: float,
               machine: MachineDescription, limit: SpeedLimit, override: float, jmax: FloatArray
               ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:
-    """The moving-average samples at ``times``; None or (violating samples, their excess).
+    """The moving-average samples at ``times`` (p, v, a, j and the place w on the curve); None
+    or (violating samples, their excess).
 
     The velocity counted is the larger of the actuators' (times ``override`` when below 1) and
     the Cartesian speed against its cap (``limit`` at ``override``); the jerk the larger of the instantaneous one and the forward difference
@@ -324,24 +331,37 @@ def filtered(path: FittedPath, raw: RawProfile, times: FloatArray, window: float
                        np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
                        np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)
     bad = np.nonzero(np.any(excess > 1.0, axis=1))[0]
-    return (p, v, a, j), (None if bad.size == 0 else (bad, excess[bad]))
+    return (p, v, a, j, uf[1:]), (None if bad.size == 0 else (bad, excess[bad]))
 
 
 def tighten(env: Envelope, u: FloatArray, raw: RawProfile, times: FloatArray, window: float,
-             worst: tuple[np.ndarray, FloatArray], lo: int, hi: int) -> None:
-    """Scale the limits of the grid points each violating sample's average covered."""
+             worst: tuple[np.ndarray, FloatArray], lo: int, hi: int, braking: bool = False
+             ) -> None:
+    """Scale the limits of the grid points each violating sample's average covered.
+
+    ``braking`` (towards a hold's stop): an acceleration or jerk excess caps |w_ddot| there
+    instead (a softer braking) and leaves the speed cap and the bands alone: on a curve at full speed those
+    leave no room below the speed being braked from, and a braking could not follow them."""
     bad, excess = worst
     begin = raw.at(times[bad] - window)[0]
     finish = raw.at(times[bad])[0]
     first = np.clip(np.searchsorted(u, begin, side='right') - 2, lo, hi)
     after = np.clip(np.searchsorted(u, finish, side='left') + 2, lo, hi)
     rv, ra, rj = (np.maximum(excess[:, k], 1.0) for k in range(3))
-    scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
-    scale_a = 1.0 / (np.maximum(ra, rj) * _TIGHTEN)
+    if braking:
+        scale_x = 1.0 / (rv ** 2 * _TIGHTEN)
+        scale_a = np.ones(len(bad))
+        cap = np.abs(raw.at(times[bad])[2]) / (np.maximum(ra, rj) * _TIGHTEN)
+    else:
+        scale_x = 1.0 / (np.maximum(rv ** 2, rj ** (2.0 / 3.0)) * _TIGHTEN)
+        scale_a = 1.0 / (np.maximum(ra, rj) * _TIGHTEN)
+        cap = np.full(len(bad), np.inf)
     fx, fa = np.ones(len(u)), np.ones(len(u))
     for k in range(len(first)):
         segment = slice(int(first[k]), int(after[k]) + 1)
         fx[segment] = np.minimum(fx[segment], scale_x[k])
         fa[segment] = np.minimum(fa[segment], scale_a[k])
+        env.brake[segment] = np.maximum(np.minimum(env.brake[segment], cap[k]),
+                                        _BRAKE_FLOOR * env.narrowest[segment])
     env.eta_x *= fx
     env.eta_a *= fa
