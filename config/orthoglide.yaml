@@ -125,6 +125,7 @@
       replan_delay: 0.2            # s from a command to the first re-planned sample (covers 4 Python hops and CPU bursts at a motion start)
       setpoint_interval: 0.1       # s between re-plans by setpoints (latest wins in between)
       exact_stop: false
+      path_engine: true            # dense contours from rest: the path engine (docs/planning.md)
       feed_override: 1.0           # [0, 2], dynamic
       rapid_override: 1.0          # [0, 1], dynamic: G0 moves of a part program
       junction_tolerance: 1.0e-4   # m from the programmed path at merged vertices and corners

@@ -161,6 +161,9 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
                   's', minimum=0.0, maximum=1.0),
     ParameterSpec('trajectory.exact_stop', Kind.BOOL, 'Stop at every corner of a path instead of '
                   'blending it within junction_tolerance'),
+    ParameterSpec('trajectory.path_engine', Kind.BOOL, 'Run dense contours (from rest) with the '
+                  'path engine: a smooth curve within the path tolerance, the feed from the '
+                  'actuator limits along it (false: every path with the chord pieces)'),
     ParameterSpec('trajectory.feed_override', Kind.DOUBLE, 'Feed override: scales the speed '
                   'of feed moves and setpoints (above 1 only up to the machine limits)', minimum=0.0, maximum=2.0),
     ParameterSpec('trajectory.rapid_override', Kind.DOUBLE, 'Rapid override: scales the speed '

@@ -35,22 +35,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
-from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.chunk import AT_REST, TrajectoryChunk
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import TrajectorySettings
 from orthoglide_ros.motion.builder import MIN_SPEED_FACTOR, MoveBuilder
+from orthoglide_ros.motion.feedmove import FeedMove, check_curve, suits_engine
+from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
 from orthoglide_ros.motion.pathqueue import CUT_PER_CALL, PathQueue
 from orthoglide_ros.motion.pathtimer import PathTimer
 from orthoglide_ros.motion.replan import Replanner
 from orthoglide_ros.motion.timeline import Timeline
 from orthoglide_ros.motion.verify import Verifier
 from orthoglide_ros.safety.rules import GuardLimits
+
+
+_FEED_HISTORY = 2.0    # s: how far back of what the path engine produced a re-plan may reach,
+                       # beyond the re-plan window (it produces ahead of what is sent)
+_FEED_TRIES = 8        # a change the path engine refuses is tried this many times,
+_FEED_TRY_STEP = 10    # samples later each time
 
 
 @dataclass(frozen=True)
@@ -65,6 +73,7 @@ class PlannerSettings:
     jerk_tolerance: float         # allowed relative excess of actuator jerk on a sample
     feed_override: float          # initial feed override, [0, 2]
     rapid_override: float = 1.0   # initial rapid override, [0, 1]
+    path_engine: bool = True      # dense contours from rest go to the path engine
 
     @classmethod
     def from_settings(cls, trajectory: TrajectorySettings) -> 'PlannerSettings':
@@ -75,7 +84,8 @@ class PlannerSettings:
                    max_path_segments=trajectory.max_path_segments,
                    jerk_tolerance=trajectory.jerk_tolerance,
                    feed_override=trajectory.feed_override,
-                   rapid_override=trajectory.rapid_override)
+                   rapid_override=trajectory.rapid_override,
+                   path_engine=trajectory.path_engine)
 
     @property
     def period_ns(self) -> int:
@@ -103,7 +113,7 @@ class Planner:
         self._timeline = Timeline(settings.period_ns, settings.window_samples)
         self._queue = PathQueue(self._verifier, lambda: self.speed_factor,
                                 settings.junction_tolerance, settings.exact_stop)
-        builder = MoveBuilder(self._verifier, self._timeline.dt)
+        self._builder = builder = MoveBuilder(self._verifier, self._timeline.dt)
         self._timer = PathTimer(self._timeline, self._queue, builder, self._verifier,
                                 lambda: self.speed_factor)
         self._replanner = Replanner(self._timeline, self._queue, self._timer, builder,
@@ -114,6 +124,7 @@ class Planner:
         self._rapid_override = settings.rapid_override
         self._rapid = False             # the motion is a rapid: the rapid override scales it
         self._speed_scale = 1.0
+        self._held_feed: FeedMove | None = None    # the path engine's motion, held
 
     # --- configuration ------------------------------------------------------------------------
     @property
@@ -266,7 +277,13 @@ class Planner:
         kept_tolerance = self._queue.tolerance
         self._queue.tolerance = self._settings.junction_tolerance if tolerance is None else tolerance
         try:
-            self._replanner.replan(start, list(targets), caps)
+            feed = self._path_feed(start, np.vstack([origin, targets]), caps)
+            if feed is None:
+                self._replanner.replan(start, list(targets), caps)
+            else:
+                self._queue.drop()
+                self._timeline.replace([feed], feed.changed_at, restart=True)
+            self._held_feed = None
         except PlanningError:
             self._rapid, self._queue.tolerance = kept, kept_tolerance
             raise
@@ -291,9 +308,10 @@ class Planner:
     def stop(self, at: int) -> None:
         """Decelerate to rest and drop the queue."""
         if self._timeline.moves:
-            self._replanner.brake(self._timeline.start_index(at), keep_queue=False)
+            self._brake(self._timeline.start_index(at), keep_queue=False)
         self._queue.drop()
         self._holding = self._hold_by_user = False
+        self._held_feed = None
 
     def set_feed_override(self, value: float, at: int) -> None:
         """The dynamic feed override in [0, 2]: re-plans a feed motion smoothly."""
@@ -321,7 +339,10 @@ class Planner:
         if not timeline.moves or timeline.ended:
             return None
         self._queue.cut_budget = CUT_PER_CALL
-        if not self._holding:
+        feed = self._feed_move()
+        if feed is not None:
+            self._prepare_feed(feed, timeline.next_index + count - 1)
+        elif not self._holding:
             self._timer.extend(timeline.next_index + count - 1)
         return timeline.sample(count, chain_ends=self._holding or not self._queue.pending)
 
@@ -339,20 +360,130 @@ class Planner:
         self._timeline.clear()
         self._queue.drop()
         self._holding = self._hold_by_user = False
+        self._held_feed = None
 
     def _enter_hold(self, at: int) -> None:
         if not self._holding:
-            self._replanner.brake(self._timeline.start_index(at), keep_queue=True)
+            self._brake(self._timeline.start_index(at), keep_queue=True)
             self._holding = True
 
     def _leave_hold(self, at: int) -> None:
         start = self._timeline.start_index(at)
+        feed = self._feed_move()
         self._holding = False
         try:
-            self._replanner.replan_remaining(start, patient=True)
+            if feed is not None:
+                factor = self.speed_factor
+
+                def resume(engine: PathFeed, local: int) -> None:
+                    engine.set_override(factor, local)
+                    engine.resume(local)
+                self._change_feed(feed, resume, start)
+                self._timeline.replace([feed], feed.changed_at, restart=True)
+                self._held_feed = None
+            else:
+                self._replanner.replan_remaining(start, patient=True)
         except PlanningError:
             self._holding = True    # refused: still held, the braking as planned
             raise
+
+    # --- the path engine ----------------------------------------------------------------------
+    def _path_feed(self, start: int, points: FloatArray, caps: list[float]) -> FeedMove | None:
+        """The path engine's motion through ``points`` (from the rest state at ``start``), or
+        None when the chord-piece engine takes it: moving at ``start``, exact stop, a path
+        that is not a dense contour (:func:`~orthoglide_ros.motion.feedmove.suits_engine`), or a
+        smoothed curve the guard refuses."""
+        state = self._timeline.state_at(start)
+        if (not self._settings.path_engine or self._settings.exact_stop or len(points) < 3
+                or np.linalg.norm(state.v) > AT_REST or np.linalg.norm(state.a) > AT_REST):
+            return None
+        settings = PathSettings(tolerance=self._queue.tolerance,
+                                sample_period=self._timeline.dt,
+                                feed_override=self.speed_factor,
+                                jerk_tolerance=self._settings.jerk_tolerance)
+        machine = self._verifier.machine
+        feed = PathFeed(machine, points, settings, np.asarray(caps, dtype=np.float64),
+                        history=self._settings.replan_window + _FEED_HISTORY)
+        if not suits_engine(feed.path):
+            return None
+        try:
+            check_curve(self._verifier, feed.path)
+        except PlanningError:
+            return None         # the chord pieces keep to the polyline, checked piece by piece
+        move = FeedMove(feed, start)
+        try:
+            move.prepare(start + self._timeline.window, self._timeline.window)
+        except PlanningError:
+            return None
+        return move
+
+    def _feed_move(self) -> FeedMove | None:
+        """The path engine's motion: what the timeline holds, or the held one (at rest, the
+        timeline is over but the rest of the path waits for a resume)."""
+        moves = self._timeline.moves
+        if len(moves) == 1 and isinstance(moves[0], FeedMove):
+            return moves[0]
+        return self._held_feed if self._holding else None
+
+    def _prepare_feed(self, feed: FeedMove, until: int) -> None:
+        """Produce the feed up to ``until``; when it fails (only ever after a change, beyond the
+        samples :meth:`_change_feed` produced), a jerk-limited stop from the last sample that
+        passed drops the path, and :attr:`fault` says why."""
+        try:
+            feed.prepare(until, self._timeline.window)
+        except PlanningError as error:
+            # From the first sample not sent, when the feed produced it (else its last one).
+            last = max(min(feed.start + feed.feed.produced - 1, self._timeline.next_index),
+                       feed.start)
+            self._stop_off_path(feed, last, keep_queue=False)
+            self._holding = self._hold_by_user = False
+            self._timer.fault = f'path engine: {error}; stopped'
+
+    def _change_feed(self, feed: FeedMove, change: Callable[[PathFeed, int], None],
+                     start: int) -> None:
+        """A hold, resume or new speed of the feed from ``start`` (not before the last change),
+        or from a little later when the feed refuses it there (a braking that begins later); PlanningError when it refuses
+        every one, the feed as it was."""
+        refusal = PlanningError('nothing to change')
+        # Never before the last change (as a re-plan of the chord pieces never reaches back
+        # before the move it started): the feed's state before it is another plan's.
+        start = max(start, feed.changed_at)
+        for tries in range(_FEED_TRIES):
+            try:
+                feed.change(change, start + tries * _FEED_TRY_STEP, self._timeline.window)
+                return
+            except PlanningError as error:
+                refusal = error
+        raise refusal
+
+    def _stop_off_path(self, feed: FeedMove, start: int, keep_queue: bool) -> None:
+        """A jerk-limited 3-DoF stop from the feed's state at ``start`` (it may leave the curve;
+        guard-checked); a hold keeps the vertices not yet passed for a resume by the chord
+        pieces (back to where the braking began, then on through them)."""
+        targets, caps = feed.remaining(start)
+        move = self._builder.free_move(start, self._timeline.state_at(start), None,
+                                       self.speed_factor)
+        self._timeline.replace([move], start, restart=True)
+        self._queue.drop()
+        self._held_feed = None
+        if keep_queue:
+            self._queue.set_queue(targets, caps)
+
+    def _brake(self, start: int, keep_queue: bool) -> None:
+        """Stop on the path as soon as the limits allow from ``start`` (a hold keeps the rest of
+        the path for a resume, a stop drops it)."""
+        feed = self._feed_move()
+        if feed is None:
+            self._replanner.brake(start, keep_queue=keep_queue)
+            return
+        try:
+            self._change_feed(feed, lambda engine, local: engine.hold(local), start)
+        except PlanningError:
+            self._stop_off_path(feed, start, keep_queue)
+            return
+        feed.stopping = not keep_queue
+        self._held_feed = feed if keep_queue else None
+        self._timeline.replace([feed], feed.changed_at)
 
     def _set_factors(self, feed_override: float, rapid_override: float, speed_scale: float,
                      at: int) -> None:
@@ -370,7 +501,14 @@ class Planner:
                 if not self._hold_by_user:
                     self._leave_hold(at)
             elif self._timeline.moves and abs(after - before) > 1e-3 * before:
-                self._replanner.replan_remaining(self._timeline.start_index(at))
+                start = self._timeline.start_index(at)
+                feed = self._feed_move()
+                if feed is None:
+                    self._replanner.replan_remaining(start)
+                else:
+                    self._change_feed(feed, lambda engine, local: engine.set_override(
+                        after, local), start)
+                    self._timeline.replace([feed], feed.changed_at)
         except PlanningError:
             # Refused: the motion goes on as planned, at the factors it was planned with.
             self._feed_override, self._rapid_override, self._speed_scale = kept
