@@ -695,11 +695,12 @@ def test_a_chord_refused_by_the_guard_falls_back_to_the_programmed_vertex(monkey
 
 
 def test_hold_and_resume_inside_blends_stay_on_the_path() -> None:
-    """Holds at many moments of a dense curve: braking follows the blends, resume continues."""
+    """Holds at many moments of a dense curve run by the chord pieces: braking follows the
+    blends, resume continues."""
     vertices = circle(0.02, 0.001)[:60]
     polyline = np.vstack([np.zeros(3), vertices])
     for delay in (37, 81, 143, 205):
-        plan = planner()
+        plan = planner(path_engine=False)
         plan.follow(vertices, START)
         stream = drain(plan, samples=delay)
         plan.hold(plan.next_index - 20)
@@ -805,8 +806,8 @@ def test_the_incremental_backward_pass_gives_the_full_passes_first_junction_spee
 def test_a_refused_resume_keeps_holding_without_a_jump(monkeypatch) -> None:
     """A resume the planner cannot plan (here: every piece refused) is refused and the tool
     stays held where it stopped (before: the state became 'moving' and the stream jumped by
-    centimetres)."""
-    plan = planner()
+    centimetres). The chord pieces' resume (the path engine's: test_planner_feed)."""
+    plan = planner(path_engine=False)
     plan.follow(circle(0.04, 0.04 * 2.0 * np.pi / 3000), START)
     stream = drain(plan, samples=200)
     plan.hold(plan.next_index - 1)
@@ -829,11 +830,12 @@ def test_a_refused_resume_keeps_holding_without_a_jump(monkeypatch) -> None:
 def test_resume_during_the_braking_of_a_hold_on_a_dense_curve() -> None:
     """Hold, then resume 100 ms later while still braking, at many moments of the
     3000-segment circle. Before: refused in most holds ("no speed profile ...": the rest of
-    the piece was re-timed as if the braking's deceleration were zero)."""
+    the piece was re-timed as if the braking's deceleration were zero). The chord pieces (the
+    path engine: test_planner_feed)."""
     vertices = circle(0.04, 0.04 * 2.0 * np.pi / 3000)
     polyline = np.vstack([np.zeros(3), vertices])
     for delay in range(150, 900, 150):
-        plan = planner()
+        plan = planner(path_engine=False)
         plan.follow(vertices, START)
         stream = drain(plan, samples=delay)
         plan.hold(plan.next_index - 1)

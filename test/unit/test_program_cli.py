@@ -7,6 +7,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from test_cli import ORTHOGLIDE, assert_bad_input, run
@@ -70,8 +71,13 @@ def test_unreadable_files_exit_2(tmp_path: Path) -> None:
                      'not a finite number')
 
 
-def test_a_progress_bar_on_a_terminal_only() -> None:
-    demo = str(REPOSITORY / 'programs' / 'demo.ngc')
+def test_a_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
+    """A check long enough to show the bar (over 0.5 s of planning): 20 turns of a 10 mm
+    circle in 0.2 mm G1 segments at F3000, about 25 s of motion."""
+    angles = np.linspace(0.0, 40.0 * np.pi, 6284)
+    lines = ['G21 G90 G64 P0.01', 'G0 X10 Y0 Z0', 'G1 F3000'] + [
+        f'X{10 * np.cos(t):.4f} Y{10 * np.sin(t):.4f}' for t in angles[1:]] + ['M2']
+    demo = write(tmp_path, '\n'.join(lines) + '\n', 'circles.ngc')
     parent, child = os.openpty()
     try:
         result = subprocess.run([ORTHOGLIDE, 'program', 'check', demo], stdout=subprocess.PIPE,

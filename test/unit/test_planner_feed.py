@@ -1,0 +1,191 @@
+"""The planner with the path engine (motion.feedmove, trajectory.path_engine): which paths it
+takes, how much faster they run than with the chord pieces, hold / resume / stop / speed
+changes along the fitted curve, and the stops when the engine refuses, with the limits,
+continuity and the path tolerance on every sample."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.motion.feedmove import check_curve, suits_engine
+from orthoglide_ros.motion.pathfeed import PathFeed
+from orthoglide_ros.motion.pathfit import fit_path
+from orthoglide_ros.motion.verify import Verifier
+from support.reference import distance_to_polyline
+from test_planner import (GUARD, MACHINE, SETTINGS, START, assert_at_rest, assert_continuous,
+                          assert_limits, circle, demo_wave, drain, planner)
+
+TOLERANCE = SETTINGS.junction_tolerance
+
+
+def tight_circle() -> np.ndarray:
+    """Two turns of a 20 mm circle of 1 mm chords: the full speed leaves little acceleration
+    for braking (the case that refused holds before the braking cap)."""
+    one = circle(0.02, 0.001)
+    return np.vstack([one, one[1:]])
+
+
+def dense_circle() -> np.ndarray:
+    return circle(0.04, 0.04 * 2.0 * np.pi / 3000)
+
+
+def check_stream(p: np.ndarray, v: np.ndarray, a: np.ndarray, start: np.ndarray,
+                 vertices: np.ndarray) -> None:
+    """Limits, continuity, within the tolerance of the polyline from ``start``."""
+    assert_limits(p, v, a)
+    assert_continuous(p, v, a)
+    assert np.max(distance_to_polyline(p, np.vstack([start, vertices]))) <= TOLERANCE + 1e-12
+
+
+def test_dense_contours_go_to_the_engine_and_sparse_polylines_do_not() -> None:
+    """The rule of which engine takes a path: dense curved runs yes; a square, a straight
+    line of collinear points and a coarse polygon (every corner an exact stop) no."""
+    wave = demo_wave()
+    assert suits_engine(fit_path(dense_circle(), TOLERANCE))
+    assert suits_engine(fit_path(wave, TOLERANCE))
+    square = np.array([[0, 0, 0], [0.02, 0, 0], [0.02, 0.02, 0], [0, 0.02, 0], [0, 0, 0.0]])
+    line = np.linspace([0, 0, 0], [0.05, 0.01, 0], 200)
+    polygon = circle(0.02, 0.0105)
+    for points in (square, line, polygon):
+        assert not suits_engine(fit_path(points, TOLERANCE))
+
+
+def test_the_engine_runs_dense_curves_far_faster_than_the_chord_pieces() -> None:
+    """Motion time (in samples, deterministic) through the planner with and without the path
+    engine: the engine takes well under 0.6 of the chord pieces' time (bench_path: about 0.4),
+    every sample within the limits and the tolerance, at rest at the end."""
+    wave = demo_wave()
+    for start, vertices in ((np.zeros(3), dense_circle()), (np.zeros(3), tight_circle()),
+                            (wave[0], wave[1:])):
+        samples = {}
+        for engine in (True, False):
+            plan = planner(path_engine=engine)
+            plan.reset(start)
+            plan.follow(vertices, START)
+            _, p, v, a = drain(plan).arrays()
+            check_stream(p, v, a, start, vertices)
+            assert_at_rest(p, v, a, vertices[-1])
+            assert plan.fault is None
+            samples[engine] = len(p)
+        assert samples[True] < 0.6 * samples[False], samples
+
+
+@pytest.mark.parametrize('vertices', [dense_circle()[:2500], tight_circle()[:-30]],
+                         ids=['r40', 'r20'])
+def test_holds_from_full_speed_stop_on_the_curve_and_resumes_finish_it(vertices) -> None:
+    """Holds at many moments (up to 250 ms back from what was sent), resumed at rest or
+    100 ms later while still braking: the braking stays on the curve within the limits and
+    the tolerance, the hold stops before the end, the resume reaches it."""
+    for delay in range(60, 700, 80):
+        for resume_after in (100, None):
+            plan = planner()
+            plan.follow(vertices, START)
+            stream = drain(plan, samples=delay)
+            if plan.state != 'moving':
+                break
+            plan.hold(plan.next_index - 200)
+            assert plan.state == 'holding'
+            drain(plan, stream, samples=resume_after)
+            if resume_after is None:
+                _, p, v, a = stream.arrays()
+                assert not np.any(v[-1]) and not np.any(a[-1])
+                assert np.linalg.norm(p[-1] - vertices[-1]) > 1e-3, 'the hold did not stop early'
+            plan.resume(plan.next_index + 5)
+            assert plan.state == 'moving'
+            _, p, v, a = drain(plan, stream).arrays()
+            assert plan.fault is None, plan.fault
+            check_stream(p, v, a, np.zeros(3), vertices)
+            assert_at_rest(p, v, a, vertices[-1])
+
+
+def test_a_stop_brakes_on_the_curve_and_drops_the_rest() -> None:
+    plan = planner()
+    vertices = tight_circle()[:-30]
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=300)
+    plan.stop(plan.next_index - 100)
+    _, p, v, a = drain(plan, stream).arrays()
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert not np.any(v[-1]) and not np.any(a[-1])
+    assert plan.state == 'idle' and plan.target is None
+    assert np.linalg.norm(p[-1] - vertices[-1]) > 1e-3
+    with pytest.raises(PlanningError, match='not holding'):
+        plan.resume(plan.next_index)
+
+
+def test_speed_changes_along_the_curve_stay_on_it_and_within_the_limits() -> None:
+    """Feed override down and up and the guard's speed scale through 0 (a hold) and back."""
+    plan = planner()
+    vertices = tight_circle()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=200)
+    for change, value in (('feed', 0.3), ('scale', 0.0), ('scale', 1.0), ('feed', 1.5),
+                          ('feed', 1.0)):
+        at = plan.next_index - 150
+        if change == 'feed':
+            plan.set_feed_override(value, at)
+        else:
+            plan.set_speed_scale(value, at)
+        drain(plan, stream, samples=150)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert plan.fault is None, plan.fault
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert_at_rest(p, v, a, vertices[-1])
+
+
+def test_a_hold_the_engine_refuses_stops_off_the_curve_and_resumes_by_the_chord_pieces(
+        monkeypatch) -> None:
+    """When the feed refuses a hold at every try, a jerk-limited 3-DoF stop takes over (it may
+    leave the curve: within the limits, continuous); the resume goes back to where the
+    braking began and on through the vertices not yet passed, to the end."""
+    plan = planner()
+    vertices = dense_circle()
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=200)
+
+    def refuse(self, at: int) -> None:
+        raise PlanningError('refused by the test')
+    with monkeypatch.context() as patch:
+        patch.setattr(PathFeed, 'hold', refuse)
+        plan.hold(plan.next_index - 10)
+    assert plan.state == 'holding'
+    drain(plan, stream)
+    plan.resume(plan.next_index + 5)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert_limits(p, v, a)
+    assert_continuous(p, v, a)
+    assert_at_rest(p, v, a, vertices[-1])
+
+
+def test_a_feed_that_fails_while_sampling_stops_with_a_fault(monkeypatch) -> None:
+    """The engine failing beyond what a change produced (never seen on its own; forced here):
+    a jerk-limited stop from the last sample that passed, the path dropped, the fault said."""
+    plan = planner()
+    turn = dense_circle()
+    vertices = np.vstack([turn, turn[1:], turn[1:]])
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=100)
+
+    def fail(self) -> None:
+        raise PlanningError('forced by the test')
+    with monkeypatch.context() as patch:
+        patch.setattr(PathFeed, '_step', fail)
+        drain(plan, stream, samples=400)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert 'forced by the test' in plan.fault
+    assert_limits(p, v, a)
+    assert_continuous(p, v, a)
+    assert not np.any(v[-1]) and not np.any(a[-1])
+    assert plan.state == 'idle'
+
+
+def test_the_guard_rules_check_the_smoothed_curve() -> None:
+    """check_curve: the fitted curve of the demo wave passes; one pushed out of the cube is
+    refused with the guard's reason (the planner then keeps the path to the chord pieces)."""
+    verifier = Verifier(MACHINE, GUARD, SETTINGS.jerk_tolerance)
+    wave = demo_wave()
+    check_curve(verifier, fit_path(wave, TOLERANCE))
+    outside = wave + np.array([MACHINE.workspace.side, 0.0, 0.0])
+    with pytest.raises(PlanningError, match='smoothed path'):
+        check_curve(verifier, fit_path(outside, TOLERANCE))
