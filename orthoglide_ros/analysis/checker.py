@@ -382,15 +382,26 @@ def motion_segments(stream: Stream, rest_speed: float) -> list[tuple[int, int]]:
     return [(max(0, int(a) - 1), min(len(stream) - 1, int(b) + 1)) for a, b in zip(starts, stops)]
 
 
-def _programmed_polyline(run: RunData, start_ns: int, start: FloatArray, end: FloatArray) -> FloatArray:
+def programmed_polyline(paths: list[tuple[int, FloatArray]], start_ns: int, start: FloatArray,
+                        end: FloatArray) -> FloatArray:
     """The polyline a rest-to-rest motion was programmed to follow.
 
-    A motion that ends where the last Path received before it ends follows that path (from
-    where it started); any other motion (a setpoint) is the straight line from start to end.
+    ``paths``: the Paths received, (log time ns, points). A motion that ends at a vertex of the
+    last Path received before it began follows that path up to that vertex: from the vertex it
+    starts at when it starts at one (a stop inside the path: an exact stop, or a corner the
+    path engine stops at), else from where it started. Any other motion (a setpoint) is the
+    straight line from start to end.
     """
-    before = [points for log_time, points in run.paths if log_time <= start_ns and len(points)]
-    if before and np.linalg.norm(before[-1][-1] - end) < 1e-6:
-        return np.vstack([start, before[-1]])
+    before = [points for log_time, points in paths if log_time <= start_ns and len(points)]
+    if before:
+        path = before[-1]
+        ends = np.flatnonzero(np.linalg.norm(path - end, axis=1) < 1e-6)
+        if ends.size:
+            last = int(ends[-1])
+            starts = np.flatnonzero(np.linalg.norm(path[:last] - start, axis=1) < 1e-6)
+            if starts.size:
+                return path[int(starts[-1]):last + 1]
+            return np.vstack([start, path[:last + 1]])
     return np.stack([start, end])
 
 
@@ -410,7 +421,7 @@ def _straightness_check(run: RunData) -> CheckResult:
             redirected += 1        # redirected while moving: not meant to be straight
             continue
         points = stream.positions[first:last + 1]
-        polyline = _programmed_polyline(run, int(span[0]), points[0], points[-1])
+        polyline = programmed_polyline(run.paths, int(span[0]), points[0], points[-1])
         starts, ends = polyline[:-1], polyline[1:]
         deviation = np.min(segment_distance(points[:, np.newaxis, :], starts, ends), axis=1)
         allowed = limit if len(polyline) == 2 else max(limit, path_tolerance)

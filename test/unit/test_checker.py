@@ -9,11 +9,12 @@ import sys
 from io import StringIO
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from orthoglide_ros.bag import BagReader, BagWriter
 from orthoglide_ros.bag.definitions import full_definition
-from orthoglide_ros.analysis.checker import CheckReport, check_run
+from orthoglide_ros.analysis.checker import CheckReport, check_run, programmed_polyline
 from orthoglide_ros.cli import main
 from orthoglide_ros.cli.bag import ProgressBar
 from orthoglide_ros.analysis.run_data import load_run
@@ -179,3 +180,21 @@ def test_progress_bar_draws_to_100_percent() -> None:
     text = stream.getvalue()
     assert text.count('\r') == 3 and text.endswith('[##########] 100%\n')
     assert '[#####.....]  50%' in text
+
+
+def test_a_motion_stopping_inside_a_path_is_checked_against_that_path() -> None:
+    """The path engine stops at a path's sharp corners: each rest-to-rest piece is checked
+    against the path between the vertices it joins (the first from where it started); a motion
+    ending elsewhere is a setpoint line."""
+    square = np.array([[0.01, 0, 0], [0.01, 0.01, 0], [0, 0.01, 0], [0, 0, 0.0]])
+    paths = [(100, square)]
+    origin = np.array([0.0, 0.0, 0.0])
+    first = programmed_polyline(paths, 200, origin, square[1])
+    assert np.array_equal(first, np.vstack([origin, square[:2]]))
+    middle = programmed_polyline(paths, 300, square[1], square[2])
+    assert np.array_equal(middle, square[1:3])
+    assert np.array_equal(programmed_polyline(paths, 300, square[2], square[3]), square[2:])
+    off = np.array([0.005, 0.005, 0.0])
+    assert np.array_equal(programmed_polyline(paths, 300, square[1], off), np.stack([square[1], off]))
+    assert np.array_equal(programmed_polyline(paths, 50, origin, square[1]),
+                          np.stack([origin, square[1]]))      # the path came after it began
