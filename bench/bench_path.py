@@ -123,12 +123,14 @@ def deviation(polyline: np.ndarray, p: np.ndarray) -> float:
     return worst
 
 
-def run_planner(planner: Planner, vertices: np.ndarray
+def run_planner(planner: Planner, vertices: np.ndarray, speeds: np.ndarray | None = None,
+                tolerance: float | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Samples (p, v, a) of Planner.follow through the polyline, and the CPU it took (s)."""
+    """Samples (p, v, a) of Planner.follow through the polyline (with per-segment ``speeds``
+    and a path ``tolerance``, as a program gives them), and the CPU it took (s)."""
     planner.reset(vertices[0])
     began = time.process_time()
-    planner.follow(vertices[1:], planner.next_index + 1)
+    planner.follow(vertices[1:], planner.next_index + 1, speeds=speeds, tolerance=tolerance)
     chunks = []
     while (chunk := planner.sample(CHUNK)) is not None:
         chunks.append(chunk)

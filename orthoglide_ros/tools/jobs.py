@@ -93,3 +93,25 @@ def pocket_job(workspace: WorkspaceDesign, step: float = 0.001) -> list[JobSegme
         if not np.all(workspace.contains(segment.points)):
             raise WorkspaceError(f'job segment {segment.name!r} leaves the workspace cube')
     return job
+
+
+def random_curve(cube: WorkspaceDesign, rng: np.random.Generator) -> FloatArray:
+    """A random smooth curve in the cube (three random harmonics per axis), chords of random,
+    smoothly varying length, sometimes with a sharp corner or a straight run spliced in: what
+    the path engine's tests and campaign (bench_random_paths) run."""
+    middle, half = 0.5 * (cube.cube_min + cube.cube_max), 0.45 * cube.side
+    chords = int(rng.integers(30, 1500))
+    theta = np.cumsum(rng.uniform(0.3, 1.0, chords + 1))
+    theta = (theta - theta[0]) / (theta[-1] - theta[0]) * rng.uniform(1.0, 2 * np.pi)
+    harmonics = np.arange(1, 4)
+    amplitude = rng.normal(size=(3, 3)) / harmonics
+    phase = rng.uniform(0, 2 * np.pi, (3, 3))
+    points = np.stack([np.sin(np.outer(theta, harmonics) + phase[k]) @ amplitude[k]
+                       for k in range(3)], axis=1)
+    points = middle + (points - points.mean(axis=0)) / np.max(np.abs(points - points.mean(axis=0))) \
+        * half * rng.uniform(0.2, 1.0)
+    if rng.random() < 0.3:       # a straight run to a corner
+        corner = points[-1] + rng.uniform(-0.02, 0.02, 3)
+        corner = np.clip(corner, cube.cube_min + 1e-3, cube.cube_max - 1e-3)
+        points = np.vstack([points, np.linspace(points[-1], corner, 5)[1:]])
+    return points

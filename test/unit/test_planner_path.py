@@ -11,6 +11,7 @@ from orthoglide_ros.core.kinematics import actuator_derivatives
 from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.motion.pathfeed import PathSettings, plan_path
 from orthoglide_ros.motion.pathfit import fit_path
+from orthoglide_ros.tools import jobs
 from orthoglide_ros.tools.jobs import pocket_job
 from support.programs import segment_distances
 from support.reference import actuator_ratios, distance_to_polyline, jump_sizes
@@ -68,25 +69,8 @@ def circle(radius: float, chords: int, turns: float = 1.0) -> np.ndarray:
 
 
 def random_curve(rng: np.random.Generator) -> np.ndarray:
-    """A random smooth curve in the cube (three random harmonics per axis), chords of random,
-    smoothly varying length, sometimes with a sharp corner or a straight run spliced in."""
-    cube = MACHINE.workspace
-    middle, half = 0.5 * (cube.cube_min + cube.cube_max), 0.45 * cube.side
-    chords = int(rng.integers(30, 1500))
-    theta = np.cumsum(rng.uniform(0.3, 1.0, chords + 1))
-    theta = (theta - theta[0]) / (theta[-1] - theta[0]) * rng.uniform(1.0, 2 * np.pi)
-    harmonics = np.arange(1, 4)
-    amplitude = rng.normal(size=(3, 3)) / harmonics
-    phase = rng.uniform(0, 2 * np.pi, (3, 3))
-    points = np.stack([np.sin(np.outer(theta, harmonics) + phase[k]) @ amplitude[k]
-                       for k in range(3)], axis=1)
-    points = middle + (points - points.mean(axis=0)) / np.max(np.abs(points - points.mean(axis=0))) \
-        * half * rng.uniform(0.2, 1.0)
-    if rng.random() < 0.3:       # a straight run to a corner
-        corner = points[-1] + rng.uniform(-0.02, 0.02, 3)
-        corner = np.clip(corner, cube.cube_min + 1e-3, cube.cube_max - 1e-3)
-        points = np.vstack([points, np.linspace(points[-1], corner, 5)[1:]])
-    return points
+    """A random curve in the workspace cube (tools.jobs.random_curve)."""
+    return jobs.random_curve(MACHINE.workspace, rng)
 
 
 def test_fit_stays_within_the_tolerance_between_vertices() -> None:
