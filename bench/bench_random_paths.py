@@ -77,14 +77,16 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
 def main() -> str:
     count = int(os.environ.get('ORTHOGLIDE_RANDOM_CURVES', '1000'))
     began = time.monotonic()
+    results = []
     with multiprocessing.Pool(os.cpu_count()) as pool:
-        results = pool.map(one_curve, range(SEED, SEED + count), chunksize=8)
+        # One line per curve as it finishes, so that a campaign cut short still says what ran.
+        for result in pool.imap_unordered(one_curve, range(SEED, SEED + count), chunksize=4):
+            results.append(result)
+            print(*result, flush=True)
     wall = time.monotonic() - began
     violations = [r for r in results if r[1].startswith('VIOLATION')]
     refusals = [r for r in results if r[1].startswith('refused')]
     on_engine = sum(1 for r in results if r[2])
-    for seed, verdict, engine, _ in violations + refusals:
-        print(seed, 'engine' if engine else 'chords', verdict, flush=True)
     rows = [[count, on_engine, len(violations), len(refusals),
              float(sum(r[3] for r in results)), wall]]
     result = table(['curves', 'on the path engine', 'violations', 'refusals',
