@@ -40,7 +40,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from orthoglide_ros.core.chunk import AT_REST, TrajectoryChunk
-from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.errors import KinematicsError, PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import TrajectorySettings
@@ -401,19 +401,18 @@ class Planner:
                                 sample_period=self._timeline.dt,
                                 feed_override=self.speed_factor,
                                 jerk_tolerance=self._settings.jerk_tolerance)
-        machine = self._verifier.machine
-        feed = PathFeed(machine, points, settings, np.asarray(caps, dtype=np.float64),
-                        history=self._settings.replan_window + _FEED_HISTORY)
-        if not suits_engine(feed.path):
-            return None
         try:
+            feed = PathFeed(self._verifier.machine, points, settings,
+                            np.asarray(caps, dtype=np.float64),
+                            history=self._settings.replan_window + _FEED_HISTORY)
+            if not suits_engine(feed.path):
+                return None
+            # The chord pieces keep to the polyline, checked piece by piece, where the fit or
+            # its curve is refused (a path of repeated points, a curve the guard refuses).
             check_curve(self._verifier, feed.path)
-        except PlanningError:
-            return None         # the chord pieces keep to the polyline, checked piece by piece
-        move = FeedMove(feed, start)
-        try:
+            move = FeedMove(feed, start)
             move.prepare(start + self._timeline.window, self._timeline.window)
-        except PlanningError:
+        except (PlanningError, KinematicsError):
             return None
         return move
 

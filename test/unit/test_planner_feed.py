@@ -189,3 +189,12 @@ def test_the_guard_rules_check_the_smoothed_curve() -> None:
     outside = wave + np.array([MACHINE.workspace.side, 0.0, 0.0])
     with pytest.raises(PlanningError, match='smoothed path'):
         check_curve(verifier, fit_path(outside, TOLERANCE))
+
+
+def test_a_path_the_fit_refuses_goes_to_the_chord_pieces() -> None:
+    """Repeated points (no two distinct ones for the fit): the chord pieces take the path, as
+    without the engine (here: at rest already, nothing moves)."""
+    plan = planner()
+    plan.follow(np.zeros((5, 3)), START)
+    assert plan.sample(20) is None or plan.state != 'moving'
+    assert np.array_equal(plan.rest_position, np.zeros(3))
