@@ -111,16 +111,22 @@ def ratios(machine: MachineDescription, p: np.ndarray, v: np.ndarray, a: np.ndar
 
 def deviation(polyline: np.ndarray, p: np.ndarray) -> float:
     """Largest distance of the samples p from the polyline, m (nearest of all chords)."""
-    worst = 0.0
+    return float(np.max(closest_chords(polyline, p)[0]))
+
+
+def closest_chords(polyline: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's distance to the nearest chord of the polyline (m) and that chord's index."""
     a, b = polyline[:-1], polyline[1:]
     d = b - a
     length2 = np.maximum(np.sum(d * d, axis=1), 1e-30)
+    distances, chords = [], []
     for block in np.array_split(p, max(1, len(p) // 200)):
         t = np.clip(np.einsum('nk,mk->nm', block, d) - np.sum(a * d, axis=1), 0.0, length2) / length2
         closest = a[None] + t[..., None] * d[None]
-        worst = max(worst, float(np.max(np.min(np.linalg.norm(block[:, None] - closest, axis=2),
-                                               axis=1))))
-    return worst
+        gaps = np.linalg.norm(block[:, None] - closest, axis=2)
+        chords.append(np.argmin(gaps, axis=1))
+        distances.append(gaps[np.arange(len(block)), chords[-1]])
+    return np.concatenate(distances), np.concatenate(chords)
 
 
 def run_planner(planner: Planner, vertices: np.ndarray, speeds: np.ndarray | None = None,

@@ -6,8 +6,9 @@ chords, sometimes a straight run to a corner), at a path tolerance of 0.01 or 0.
 other one with random per-segment speed caps of 0.02-1 m/s (a program's F). Per curve: the worst
 actuator v, a (limit: 1) and j (forward difference; limit: 1 + jerk_tolerance, plus 5 % for
 what the difference catches between samples, as the planner tests), the largest distance from
-the polyline (limit: the tolerance), the speed against the caps, rest at the last point, and
-whether the path engine took it. A refusal (PlanningError) is counted, never a violation.
+the polyline (limit: the tolerance), the speed against the caps of its nearest chord and the
+chords either side, rest at the last point, no fault (a path abandoned), and whether the
+path engine took it. A refusal (PlanningError) is counted, never a violation.
 ``ORTHOGLIDE_RANDOM_CURVES`` sets the count (default 1000), spread over the cores.
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ import time
 
 import numpy as np
 
-from bench.bench_path import deviation, ratios, run_planner
+from bench.bench_path import closest_chords, ratios, run_planner
 from bench.report import machine_line, table
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.machine import load_machine
@@ -46,6 +47,7 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
     engine = suits_engine(fit_path(points, tolerance))
     try:
         p, v, a, _ = run_planner(planner, points, speeds, tolerance)
+        fault = planner.fault
     except PlanningError as error:
         return seed, f'refused: {error}', engine, 0.0
     worst = ratios(machine, p, v, a, settings.sample_period)
@@ -54,18 +56,19 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
         problems.append(f'actuator v/a at {worst[0]:.6f}/{worst[1]:.6f}')
     if worst[2] > 1.0 + settings.jerk_tolerance + 0.05:
         problems.append(f'actuator jerk at {worst[2]:.4f}')
-    off = deviation(points, p)
-    if off > tolerance + 1e-12:
-        problems.append(f'{off * 1e6:.3f} um from the polyline')
+    off, chord = closest_chords(points, p)
+    if np.max(off) > tolerance + 1e-12:
+        problems.append(f'{np.max(off) * 1e6:.3f} um from the polyline')
     if not (np.allclose(p[-1], points[-1], atol=1e-9) and not np.any(v[-1]) and not np.any(a[-1])):
         problems.append('not at rest at the last point')
+    if fault is not None:
+        problems.append(f'fault: {fault}')
     if speeds is not None:
-        # Each sample within the feed limit and the larger cap of the two chords at its
-        # nearest vertex (blends and the fit keep the lower of neighbouring caps).
-        nearest = np.argmin(np.linalg.norm(p[:, None] - points[None], axis=2), axis=1)
+        # Each sample within the feed limit and the largest cap of its nearest chord and the
+        # chords either side (near a vertex a sample may lie closest to the next chord).
         last = len(speeds) - 1
-        allowed = np.minimum(np.maximum(speeds[np.clip(nearest - 1, 0, last)],
-                                        speeds[np.clip(nearest, 0, last)]),
+        allowed = np.minimum(np.maximum.reduce([speeds[np.clip(chord + k, 0, last)]
+                                                for k in (-1, 0, 1)]),
                              machine.max_feed_velocity)
         fast = np.linalg.norm(v, axis=1) / allowed
         if np.max(fast) > 1.0 + 1e-6:

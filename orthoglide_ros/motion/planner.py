@@ -125,6 +125,9 @@ class Planner:
         self._rapid = False             # the motion is a rapid: the rapid override scales it
         self._speed_scale = 1.0
         self._held_feed: FeedMove | None = None    # the path engine's motion, held
+        # A feed that failed ahead and is stopping on its curve: once at rest, the chord pieces
+        # take on the vertices not yet passed.
+        self._after_feed: FeedMove | None = None
 
     # --- configuration ------------------------------------------------------------------------
     @property
@@ -169,7 +172,7 @@ class Planner:
     def state(self) -> str:
         if self._holding:
             return 'holding'
-        return 'moving' if self._timeline.moves else 'idle'
+        return 'moving' if self._timeline.moves or self._after_feed is not None else 'idle'
 
     @property
     def next_index(self) -> int:
@@ -199,8 +202,9 @@ class Planner:
 
     @property
     def rest_position(self) -> FloatArray | None:
-        """Where the stream produced so far rests (m): idle, or held or done at rest; else None."""
-        return self._timeline.rest_position()
+        """Where the stream produced so far rests (m): idle, or held or done at rest; else None
+        (also while a hand-over from the path engine is pending: the motion is not over)."""
+        return None if self._after_feed is not None else self._timeline.rest_position()
 
     @property
     def target(self) -> FloatArray | None:
@@ -283,7 +287,7 @@ class Planner:
             else:
                 self._queue.drop()
                 self._timeline.replace([feed], feed.changed_at, restart=True)
-            self._held_feed = None
+            self._held_feed = self._after_feed = None
         except PlanningError:
             self._rapid, self._queue.tolerance = kept, kept_tolerance
             raise
@@ -311,7 +315,7 @@ class Planner:
             self._brake(self._timeline.start_index(at), keep_queue=False)
         self._queue.drop()
         self._holding = self._hold_by_user = False
-        self._held_feed = None
+        self._held_feed = self._after_feed = None
 
     def set_feed_override(self, value: float, at: int) -> None:
         """The dynamic feed override in [0, 2]: re-plans a feed motion smoothly."""
@@ -336,6 +340,9 @@ class Planner:
         Returns None when there is nothing to send (idle, or held at rest).
         """
         timeline = self._timeline
+        if self._after_feed is not None and not self._holding and (timeline.ended
+                                                                  or not timeline.moves):
+            self._hand_over()
         if not timeline.moves or timeline.ended:
             return None
         self._queue.cut_budget = CUT_PER_CALL
@@ -360,7 +367,7 @@ class Planner:
         self._timeline.clear()
         self._queue.drop()
         self._holding = self._hold_by_user = False
-        self._held_feed = None
+        self._held_feed = self._after_feed = None
 
     def _enter_hold(self, at: int) -> None:
         if not self._holding:
@@ -371,6 +378,8 @@ class Planner:
         start = self._timeline.start_index(at)
         feed = self._feed_move()
         self._holding = False
+        if self._after_feed is not None:
+            return          # on to rest, then the chord pieces take over (sample())
         try:
             if feed is not None:
                 factor = self.speed_factor
@@ -425,18 +434,41 @@ class Planner:
         return self._held_feed if self._holding else None
 
     def _prepare_feed(self, feed: FeedMove, until: int) -> None:
-        """Produce the feed up to ``until``; when it fails (only ever after a change, beyond the
-        samples :meth:`_change_feed` produced), a jerk-limited stop from the last sample that
-        passed drops the path, and :attr:`fault` says why."""
+        """Produce the feed up to ``until``. When a window ahead fails (the feed cannot plan it
+        within the limits), the feed stops on its curve from the first sample not yet sent and
+        the chord pieces take on the rest of the path from there (:meth:`_hand_over`); when
+        even that stop is refused, a jerk-limited 3-DoF stop drops the path and :attr:`fault`
+        says why."""
         try:
             feed.prepare(until, self._timeline.window)
         except PlanningError as error:
-            # From the first sample not sent, when the feed produced it (else its last one).
-            last = max(min(feed.start + feed.feed.produced - 1, self._timeline.next_index),
-                       feed.start)
-            self._stop_off_path(feed, last, keep_queue=False)
-            self._holding = self._hold_by_user = False
-            self._timer.fault = f'path engine: {error}; stopped'
+            start = self._timeline.next_index
+            try:
+                self._change_feed(feed, lambda engine, local: engine.hold(local), start)
+                feed.prepare(until, self._timeline.window)
+            except PlanningError:
+                # From the first sample not sent, when the feed produced it (else its last).
+                last = max(min(feed.start + feed.feed.produced - 1, start), feed.start)
+                self._stop_off_path(feed, last, keep_queue=False)
+                self._holding = self._hold_by_user = False
+                self._after_feed = None
+                self._timer.fault = f'path engine: {error}; stopped'
+                return
+            feed.stopping = True
+            self._held_feed = None
+            self._after_feed = feed
+            self._timeline.replace([feed], feed.changed_at)
+
+    def _hand_over(self) -> None:
+        """A failed feed has come to rest on its curve: the chord pieces go on from there
+        through the vertices not yet passed (a fault when they refuse)."""
+        feed, self._after_feed = self._after_feed, None
+        targets, caps = feed.remaining(feed.end)
+        start = self._timeline.start_index(self._timeline.next_index)
+        try:
+            self._replanner.replan(start, targets, caps)
+        except PlanningError as error:
+            self._timer.fault = f'path engine handed over, then: {error}'
 
     def _change_feed(self, feed: FeedMove, change: Callable[[PathFeed, int], None],
                      start: int) -> None:

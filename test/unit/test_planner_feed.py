@@ -158,9 +158,39 @@ def test_a_hold_the_engine_refuses_stops_off_the_curve_and_resumes_by_the_chord_
     assert_at_rest(p, v, a, vertices[-1])
 
 
+def test_a_window_the_feed_cannot_plan_stops_on_the_curve_and_the_chord_pieces_finish(
+        monkeypatch) -> None:
+    """A window ahead that the feed cannot plan (seen on 1 random curve in a few hundred;
+    forced here once): the feed stops on its curve from the first sample not sent, then the
+    chord pieces take the rest of the path from there, to its end, without a fault."""
+    plan = planner()
+    turn = dense_circle()
+    vertices = np.vstack([turn, turn[1:], turn[1:]])
+    plan.follow(vertices, START)
+    stream = drain(plan, samples=100)
+    step = PathFeed._step
+    failures = []
+
+    def fail_once(self) -> None:
+        if not self._holding and not failures:
+            failures.append(self.produced)
+            raise PlanningError('forced by the test')
+        step(self)
+    with monkeypatch.context() as patch:
+        patch.setattr(PathFeed, '_step', fail_once)
+        drain(plan, stream, samples=400)
+    assert failures
+    _, p, v, a = drain(plan, stream).arrays()
+    assert plan.fault is None, plan.fault
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert_at_rest(p, v, a, vertices[-1])
+    assert plan.state == 'idle'
+
+
 def test_a_feed_that_fails_while_sampling_stops_with_a_fault(monkeypatch) -> None:
-    """The engine failing beyond what a change produced (never seen on its own; forced here):
-    a jerk-limited stop from the last sample that passed, the path dropped, the fault said."""
+    """The engine failing beyond what a change produced and refusing the stop on its curve as
+    well (forced here): a jerk-limited stop from the first sample not sent, the path dropped,
+    the fault said."""
     plan = planner()
     turn = dense_circle()
     vertices = np.vstack([turn, turn[1:], turn[1:]])
