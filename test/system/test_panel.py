@@ -152,7 +152,8 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     good.write_text('G21 G90 G94\nG1 X10 F120\nG1 Y10\nG1 X0\nG1 Y0\nM2\n')  # 2 mm/s
     page.set_input_files('#program-file', str(good))
     page.wait_for_selector('#program-check:has-text("square.ngc: runnable")')
-    assert int(page.get_attribute('#view3d', 'data-preview-points')) >= 5
+    # The preview comes with the program's lines, not with the check's status: it may follow.
+    page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5')
     start = running.tool()
     page.click('button[data-cmd="program_run"]')
     page.wait_for_selector('#program-time:has-text("running")')
