@@ -51,6 +51,8 @@ SWITCHES = {
     'single_block': 'trajectory/program/single_block',
     'optional_stop': 'trajectory/program/optional_stop',
 }
+ENABLE_SERVICE = 'driver/enable'
+PARAMETERS_SERVICE = 'trajectory/set_parameters'
 # Dynamic parameters of the trajectory node the page's sliders set.
 OVERRIDES = {'feed_override': 'trajectory.feed_override',
              'rapid_override': 'trajectory.rapid_override'}
@@ -92,6 +94,13 @@ class PanelBridge(RosSession):
         self.node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
         self._setpoint = self.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
         self._jog = self.node.create_publisher(TwistStamped, 'jog', INPUT_QOS)
+        # Every service the page can call, matched before the operator's first click: a feed
+        # hold must not wait for discovery.
+        for service in TRIGGERS.values():
+            self.client(Trigger, service)
+        for service in (ENABLE_SERVICE, *SWITCHES.values()):
+            self.client(SetBool, service)
+        self.client(SetParameters, PARAMETERS_SERVICE)
 
     # --- inputs -------------------------------------------------------------------------------
     def _on_status(self, node: str, message: DiagnosticStatus) -> None:
@@ -186,7 +195,7 @@ class PanelBridge(RosSession):
         return response.success, response.message
 
     def enable(self, on: bool) -> tuple[bool, str]:
-        response = self.call(SetBool, 'driver/enable', SetBool.Request(data=on), SERVICE_TIMEOUT_S)
+        response = self.call(SetBool, ENABLE_SERVICE, SetBool.Request(data=on), SERVICE_TIMEOUT_S)
         return response.success, response.message
 
     def switch(self, command: str, on: bool) -> tuple[bool, str]:
@@ -199,7 +208,7 @@ class PanelBridge(RosSession):
         request = SetParameters.Request(parameters=[Parameter(
             name=OVERRIDES[command],
             value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
-        result = self.call(SetParameters, 'trajectory/set_parameters', request,
+        result = self.call(SetParameters, PARAMETERS_SERVICE, request,
                            SERVICE_TIMEOUT_S).results[0]
         return result.successful, result.reason or f'{OVERRIDES[command]} = {value:g}'
 

@@ -195,17 +195,24 @@ class RosSession:
         self.node.create_subscription(msg_type, topic, inbox.append, qos, raw=raw)
         return inbox
 
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
-        """Call a service once it is available; the response (SuiteError on a time-out).
+    def client(self, srv_type: type, name: str) -> Client:
+        """The session's client of service ``name``, created on first use.
 
         One client per service, kept until :meth:`close`: destroying a client from this thread
         while the spin thread waits on it could kill the spin thread (and with it every
-        subscription of the session), as seen once in an integration run.
+        subscription of the session), as seen once in an integration run. Creating the clients
+        a session will call up front lets DDS match them before the first call, which
+        otherwise waits for discovery (seconds on a loaded machine).
         """
         key = (srv_type, name)
         client = self._clients.get(key)
         if client is None:
             client = self._clients[key] = self.node.create_client(srv_type, name)
+        return client
+
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 30.0) -> Any:
+        """Call a service once it is available; the response (SuiteError on a time-out)."""
+        client = self.client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise SuiteError(f'service {name} is not available after {timeout:g} s')
         future = client.call_async(request)

@@ -78,6 +78,7 @@ def test_hold_resume_and_stop(running: RunningSuite) -> None:
     assert resumed.success, resumed.message
     running.wait_arrived(far)
     assert running.trigger('trajectory/resume').success is False    # "not holding"
+    running.client.status['trajectory'].clear()      # 'moving' from this setpoint, not before
     running.publish_setpoint(np.zeros(3))
     running.wait_status('trajectory', lambda v: v['state'] == 'moving', 'the trajectory moving home')
     running.client.status['trajectory'].clear()      # an 'idle' from before the move must not count

@@ -53,19 +53,20 @@ def test_a_step_jog_from_the_page_moves_the_machine(running: RunningSuite, page)
     page.click('button.jog[data-axis="2"][data-dir="-1"]')
     running.wait_arrived(start + [1e-3, 0.0, -1e-3])
     # The DRO shows where the machine is (mm, three decimals): within the encoder's 1 um step
-    # and the last digit's rounding of the measured position (seen: a 1 um difference).
-    expected = running.tool()[2] * 1e3
-    page.wait_for_function(
-        f'Math.abs(parseFloat(document.getElementById("tool-2").textContent) - ({expected:.6f}))'
-        ' <= 0.0025')
+    # and the last digit's rounding of the measured position. At rest the tool reads flip
+    # between neighbouring encoder steps, so each look compares with a fresh measurement.
+    running.wait_at_rest()
+    wait_until(lambda: abs(float(page.inner_text('#tool-2')) - running.tool()[2] * 1e3) <= 0.0025,
+               TIMEOUT_MS / 1e3, 'the DRO showing the measured z')
 
 
 def test_feed_hold_and_resume_from_the_page(running: RunningSuite, page) -> None:
-    running.set_feed_override(0.003)     # 10 mm take seconds: time to hold on the way
+    running.set_feed_override(0.002)     # 10 mm take 4 s: time to hold on the way
     try:
         start = running.tool()
         page.check('input[name="jog-mode"][value="step"]')
         page.select_option('#jog-step', '0.01')
+        running.client.status['trajectory'].clear()      # 'moving' from this step, not before
         page.click('button.jog[data-axis="1"][data-dir="1"]')
         running.wait_status('trajectory', lambda v: v['state'] == 'moving', 'the step jog moving')
         page.click('button[data-cmd="hold"]')
@@ -98,6 +99,7 @@ def test_another_page_is_read_only_and_its_commands_are_refused(running: Running
             pass
     assert refused['ok'] is False and 'read-only' in refused['message']
     other.close()
+    page.bring_to_front()     # a page left in the background gets no animation frames
 
 
 def test_a_refusal_shows_as_an_alarm_with_the_nodes_reason(running: RunningSuite, page) -> None:
@@ -153,7 +155,12 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     page.set_input_files('#program-file', str(good))
     page.wait_for_selector('#program-check:has-text("square.ngc: runnable")')
     # The preview comes with the program's lines, not with the check's status: it may follow.
-    page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5')
+    import time
+    for _ in range(12):
+        print('DEBUG', page.evaluate('document.getElementById("view3d").dataset.previewPoints'), page.evaluate('document.getElementById("program-lines").children.length'), page.inner_text('#program-check'), page.inner_text('#connection'), page.inner_text('#control-state'), flush=True)
+        time.sleep(1)
+    page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5',
+                           polling=100)
     start = running.tool()
     page.click('button[data-cmd="program_run"]')
     page.wait_for_selector('#program-time:has-text("running")')

@@ -72,6 +72,15 @@ def wait_program(running: RunningSuite, what: str, **expected: str) -> dict[str,
     return running.client.program_status.wait_for(match, TIMEOUT, what)
 
 
+def newest_stamp(raw: list[bytes]) -> float:
+    """The stamp (s) of the newest driver joint_states among ``raw`` messages (-inf: none)."""
+    for data in reversed(raw[-20:]):
+        message = deserialize_message(data, JointState)
+        if is_driver_state(message):
+            return stamp_s(message.header.stamp)
+    return -np.inf
+
+
 def no_job(running: RunningSuite) -> None:
     """No job left active by a test before (so that each test stands on its own)."""
     if newest(running).get('state') in ('running', 'held', 'stopped'):
@@ -144,6 +153,11 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
     call(running, 'program/start')
     wait_program(running, 'done', state='done')
     running.wait_at_rest()
+    # This process takes the record's messages one executor wake-up each, next to the suite's
+    # subscriptions: it can fall seconds behind the shallow joint_states the rest is judged on.
+    caught_up = stamp_s(running.measured(1)[-1].header.stamp)
+    wait_until(lambda: newest_stamp(record.messages) >= caught_up, TIMEOUT,
+               'the timed run\'s record to catch up with the rest')
     messages = [m for m in (deserialize_message(data, JointState) for data in record.messages)
                 if is_driver_state(m)]
     tool = forward_kinematics(np.array([driver_positions(m) for m in messages]), L)
