@@ -3,7 +3,9 @@
 :class:`FeedMove` places a :class:`~orthoglide_ros.motion.pathfeed.PathFeed` on the sample grid
 from sample ``start`` (its local sample 0, at rest at the path's first point) and gives the
 timeline what it asks of a :class:`~orthoglide_ros.motion.moves.Move`: states at sample indices,
-the end, the final position. It owns the rule of which engine takes a path
+the end, the final position. :class:`FeedRunner` is the planner's path-engine side: it starts a
+feed, produces it ahead, applies holds, resumes and speed changes to it, and hands a failed one
+over to the chord pieces. The module owns the rule of which engine takes a path
 (:func:`suits_engine`, docs/planning.md "Which engine takes a path") and the guard check of the
 fitted curve (:func:`check_curve`).
 """
@@ -15,11 +17,17 @@ from typing import Callable
 
 import numpy as np
 
-from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.chunk import AT_REST
+from orthoglide_ros.core.errors import KinematicsError, PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
+from orthoglide_ros.motion.builder import MoveBuilder
 from orthoglide_ros.motion.moves import States
-from orthoglide_ros.motion.pathfeed import PathFeed
+from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
 from orthoglide_ros.motion.pathfit import FittedPath
+from orthoglide_ros.motion.pathqueue import PathQueue
+from orthoglide_ros.motion.pathtimer import PathTimer
+from orthoglide_ros.motion.replan import Replanner
+from orthoglide_ros.motion.timeline import Timeline
 from orthoglide_ros.motion.verify import Verifier
 
 # A path goes to the path engine when its fitted runs hold at least this many smooth turning
@@ -31,6 +39,10 @@ from orthoglide_ros.motion.verify import Verifier
 SMOOTH_VERTICES_PER_RUN = 40
 _TURN = 1e-6        # rad: a vertex whose chords turn by less counts as collinear
 KEPT = 10.0         # s of samples kept before the re-plan window
+_HISTORY = 2.0      # s: how far back of what the path engine produced a re-plan may reach,
+                    # beyond the re-plan window (it produces ahead of what is sent)
+_TRIES = 8          # a change the path engine refuses is tried this many times,
+_TRY_STEP = 10      # samples later each time
 
 
 def suits_engine(path: FittedPath) -> bool:
@@ -134,3 +146,158 @@ class FeedMove:
         chord_caps = ([math.inf] * (len(vertices) - first) if caps is None
                       else [float(c) for c in caps[first - 1:]])
         return [v.copy() for v in vertices[first:]], chord_caps
+
+
+class FeedRunner:
+    """The planner's path-engine side: the feed on the timeline, the held one, the failed one.
+
+    ``held``: the feed held at rest once the timeline has run out (the rest of its path waits
+    for a resume). ``after``: a feed that failed ahead and is stopping on its curve; once at
+    rest, :meth:`hand_over` gives the vertices not yet passed to the chord pieces.
+    """
+
+    def __init__(self, timeline: Timeline, queue: PathQueue, builder: MoveBuilder,
+                 replanner: Replanner, timer: PathTimer, verifier: Verifier,
+                 speed_factor: Callable[[], float]) -> None:
+        self._timeline = timeline
+        self._queue = queue
+        self._builder = builder
+        self._replanner = replanner
+        self._timer = timer
+        self._verifier = verifier
+        self._speed_factor = speed_factor
+        self.held: FeedMove | None = None
+        self.after: FeedMove | None = None
+
+    def drop(self) -> None:
+        self.held = self.after = None
+
+    def start(self, start: int, points: FloatArray, caps: list[float], replan_window: float,
+              jerk_tolerance: float) -> FeedMove | None:
+        """The path engine's motion through ``points`` (from the rest state at ``start``),
+        prepared one re-plan window ahead, or None when the chord pieces take it: moving at
+        ``start``, a path that is not a dense contour (:func:`suits_engine`), or one the fit, the
+        guard (:func:`check_curve`) or the first window refuses."""
+        state = self._timeline.state_at(start)
+        if (len(points) < 3 or np.linalg.norm(state.v) > AT_REST
+                or np.linalg.norm(state.a) > AT_REST):
+            return None
+        settings = PathSettings(tolerance=self._queue.tolerance, sample_period=self._timeline.dt,
+                                feed_override=self._speed_factor(),
+                                jerk_tolerance=jerk_tolerance)
+        try:
+            feed = PathFeed(self._verifier.machine, points, settings,
+                            np.asarray(caps, dtype=np.float64), history=replan_window + _HISTORY)
+            if not suits_engine(feed.path):
+                return None
+            check_curve(self._verifier, feed.path)
+            move = FeedMove(feed, start)
+            move.prepare(start + self._timeline.window, self._timeline.window)
+        except (PlanningError, KinematicsError):
+            return None
+        return move
+
+    def current(self, holding: bool) -> FeedMove | None:
+        """The path engine's motion: what the timeline holds, or the held one (at rest, the
+        timeline is over but the rest of the path waits for a resume)."""
+        moves = self._timeline.moves
+        if len(moves) == 1 and isinstance(moves[0], FeedMove):
+            return moves[0]
+        return self.held if holding else None
+
+    def prepare(self, feed: FeedMove, until: int) -> bool:
+        """Produce the feed up to ``until``; False when it failed and stopped off its curve.
+
+        When a window ahead fails (the feed cannot plan it within the limits), the feed stops on
+        its curve from the first sample not yet sent and the chord pieces take on the rest of
+        the path once it is at rest (:meth:`hand_over`); when even that stop is refused, a
+        jerk-limited 3-DoF stop drops the path and the timer's fault says why.
+        """
+        try:
+            feed.prepare(until, self._timeline.window)
+            return True
+        except PlanningError as error:
+            start = self._timeline.next_index
+            try:
+                self.change(feed, lambda engine, local: engine.hold(local), start)
+                feed.prepare(until, self._timeline.window)
+            except PlanningError:
+                # From the first sample not sent, when the feed produced it (else its last).
+                last = max(min(feed.start + feed.feed.produced - 1, start), feed.start)
+                self.stop_off_path(feed, last, keep_queue=False)
+                self.after = None
+                self._timer.fault = f'path engine: {error}; stopped'
+                return False
+            feed.stopping = True
+            self.held = None
+            self.after = feed
+            self._timeline.replace([feed], feed.changed_at)
+            return True
+
+    def hand_over(self) -> None:
+        """A failed feed has come to rest on its curve: the chord pieces go on from there
+        through the vertices not yet passed (a fault when they refuse)."""
+        feed, self.after = self.after, None
+        targets, caps = feed.remaining(feed.end)
+        start = self._timeline.start_index(self._timeline.next_index)
+        try:
+            self._replanner.replan(start, targets, caps)
+        except PlanningError as error:
+            self._timer.fault = f'path engine handed over, then: {error}'
+
+    def change(self, feed: FeedMove, change: Callable[[PathFeed, int], None], start: int) -> None:
+        """A hold, resume or new speed of the feed from ``start`` (not before the last change),
+        or from a little later when the feed refuses it there (a braking that begins later);
+        PlanningError when it refuses every one, the feed as it was."""
+        refusal = PlanningError('nothing to change')
+        # Never before the last change (as a re-plan of the chord pieces never reaches back
+        # before the move it started): the feed's state before it is another plan's.
+        start = max(start, feed.changed_at)
+        for tries in range(_TRIES):
+            try:
+                feed.change(change, start + tries * _TRY_STEP, self._timeline.window)
+                return
+            except PlanningError as error:
+                refusal = error
+        raise refusal
+
+    def brake(self, feed: FeedMove, start: int, keep_queue: bool) -> None:
+        """Stop on the curve as soon as the limits allow from ``start`` (a hold keeps the feed
+        for a resume); off the curve when the feed refuses (:meth:`stop_off_path`)."""
+        try:
+            self.change(feed, lambda engine, local: engine.hold(local), start)
+        except PlanningError:
+            self.stop_off_path(feed, start, keep_queue)
+            return
+        feed.stopping = not keep_queue
+        self.held = feed if keep_queue else None
+        self._timeline.replace([feed], feed.changed_at)
+
+    def resume(self, feed: FeedMove, start: int) -> None:
+        """On from a hold at the current speed factor; PlanningError when refused."""
+        factor = self._speed_factor()
+
+        def resume(engine: PathFeed, local: int) -> None:
+            engine.set_override(factor, local)
+            engine.resume(local)
+        self.change(feed, resume, start)
+        self._timeline.replace([feed], feed.changed_at, restart=True)
+        self.held = None
+
+    def set_speed(self, feed: FeedMove, start: int, factor: float) -> None:
+        """A new speed factor (> 0) from ``start``; PlanningError when refused."""
+        self.change(feed, lambda engine, local: engine.set_override(factor, local), start)
+        self._timeline.replace([feed], feed.changed_at)
+
+    def stop_off_path(self, feed: FeedMove, start: int, keep_queue: bool) -> None:
+        """A jerk-limited 3-DoF stop from the feed's state at ``start`` (it may leave the curve;
+        guard-checked); a hold keeps the vertices not yet passed for a resume by the chord
+        pieces (back to where the braking began, then on through them)."""
+        targets, caps = feed.remaining(start)
+        move = self._builder.free_move(start, self._timeline.state_at(start), None,
+                                       self._speed_factor())
+        self._timeline.replace([move], start, restart=True)
+        self._queue.drop()
+        self.held = None
+        if keep_queue:
+            self._queue.set_queue(targets, caps)

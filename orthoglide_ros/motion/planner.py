@@ -24,6 +24,7 @@ The parts, each owning its own state (Klipper's toolhead.py Move / MoveQueue / T
 :class:`~orthoglide_ros.motion.pathqueue.PathQueue` (the path not yet timed),
 :class:`~orthoglide_ros.motion.pathtimer.PathTimer` (pieces onto the timeline),
 :class:`~orthoglide_ros.motion.replan.Replanner` (changes from a moving state),
+:class:`~orthoglide_ros.motion.feedmove.FeedRunner` (dense contours on the path engine),
 :class:`~orthoglide_ros.motion.builder.MoveBuilder` and
 :class:`~orthoglide_ros.motion.verify.Verifier` (single verified moves). :class:`Planner` holds
 the commands and the speed factors.
@@ -35,18 +36,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable, Iterable
+from typing import Iterable
 
 import numpy as np
 
-from orthoglide_ros.core.chunk import AT_REST, TrajectoryChunk
-from orthoglide_ros.core.errors import KinematicsError, PlanningError
+from orthoglide_ros.core.chunk import TrajectoryChunk
+from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import TrajectorySettings
 from orthoglide_ros.motion.builder import MIN_SPEED_FACTOR, MoveBuilder
-from orthoglide_ros.motion.feedmove import FeedMove, check_curve, suits_engine
-from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
+from orthoglide_ros.motion.feedmove import FeedRunner
 from orthoglide_ros.motion.pathqueue import CUT_PER_CALL, PathQueue
 from orthoglide_ros.motion.pathtimer import PathTimer
 from orthoglide_ros.motion.replan import Replanner
@@ -54,11 +54,6 @@ from orthoglide_ros.motion.timeline import Timeline
 from orthoglide_ros.motion.verify import Verifier
 from orthoglide_ros.safety.rules import GuardLimits
 
-
-_FEED_HISTORY = 2.0    # s: how far back of what the path engine produced a re-plan may reach,
-                       # beyond the re-plan window (it produces ahead of what is sent)
-_FEED_TRIES = 8        # a change the path engine refuses is tried this many times,
-_FEED_TRY_STEP = 10    # samples later each time
 
 
 @dataclass(frozen=True)
@@ -124,10 +119,8 @@ class Planner:
         self._rapid_override = settings.rapid_override
         self._rapid = False             # the motion is a rapid: the rapid override scales it
         self._speed_scale = 1.0
-        self._held_feed: FeedMove | None = None    # the path engine's motion, held
-        # A feed that failed ahead and is stopping on its curve: once at rest, the chord pieces
-        # take on the vertices not yet passed.
-        self._after_feed: FeedMove | None = None
+        self._feeds = FeedRunner(self._timeline, self._queue, builder, self._replanner,
+                                 self._timer, self._verifier, lambda: self.speed_factor)
 
     # --- configuration ------------------------------------------------------------------------
     @property
@@ -172,7 +165,7 @@ class Planner:
     def state(self) -> str:
         if self._holding:
             return 'holding'
-        return 'moving' if self._timeline.moves or self._after_feed is not None else 'idle'
+        return 'moving' if self._timeline.moves or self._feeds.after is not None else 'idle'
 
     @property
     def next_index(self) -> int:
@@ -204,7 +197,7 @@ class Planner:
     def rest_position(self) -> FloatArray | None:
         """Where the stream produced so far rests (m): idle, or held or done at rest; else None
         (also while a hand-over from the path engine is pending: the motion is not over)."""
-        return None if self._after_feed is not None else self._timeline.rest_position()
+        return None if self._feeds.after is not None else self._timeline.rest_position()
 
     @property
     def target(self) -> FloatArray | None:
@@ -281,13 +274,17 @@ class Planner:
         kept_tolerance = self._queue.tolerance
         self._queue.tolerance = self._settings.junction_tolerance if tolerance is None else tolerance
         try:
-            feed = self._path_feed(start, np.vstack([origin, targets]), caps)
+            feed = None
+            if self._settings.path_engine and not self._settings.exact_stop:
+                feed = self._feeds.start(start, np.vstack([origin, targets]), caps,
+                                         self._settings.replan_window,
+                                         self._settings.jerk_tolerance)
             if feed is None:
                 self._replanner.replan(start, list(targets), caps)
             else:
                 self._queue.drop()
                 self._timeline.replace([feed], feed.changed_at, restart=True)
-            self._held_feed = self._after_feed = None
+            self._feeds.drop()
         except PlanningError:
             self._rapid, self._queue.tolerance = kept, kept_tolerance
             raise
@@ -315,7 +312,7 @@ class Planner:
             self._brake(self._timeline.start_index(at), keep_queue=False)
         self._queue.drop()
         self._holding = self._hold_by_user = False
-        self._held_feed = self._after_feed = None
+        self._feeds.drop()
 
     def set_feed_override(self, value: float, at: int) -> None:
         """The dynamic feed override in [0, 2]: re-plans a feed motion smoothly."""
@@ -340,15 +337,16 @@ class Planner:
         Returns None when there is nothing to send (idle, or held at rest).
         """
         timeline = self._timeline
-        if self._after_feed is not None and not self._holding and (timeline.ended
-                                                                  or not timeline.moves):
-            self._hand_over()
+        if self._feeds.after is not None and not self._holding and (timeline.ended
+                                                                   or not timeline.moves):
+            self._feeds.hand_over()
         if not timeline.moves or timeline.ended:
             return None
         self._queue.cut_budget = CUT_PER_CALL
-        feed = self._feed_move()
+        feed = self._feeds.current(self._holding)
         if feed is not None:
-            self._prepare_feed(feed, timeline.next_index + count - 1)
+            if not self._feeds.prepare(feed, timeline.next_index + count - 1):
+                self._holding = self._hold_by_user = False
         elif not self._holding:
             self._timer.extend(timeline.next_index + count - 1)
         return timeline.sample(count, chain_ends=self._holding or not self._queue.pending)
@@ -367,7 +365,7 @@ class Planner:
         self._timeline.clear()
         self._queue.drop()
         self._holding = self._hold_by_user = False
-        self._held_feed = self._after_feed = None
+        self._feeds.drop()
 
     def _enter_hold(self, at: int) -> None:
         if not self._holding:
@@ -376,145 +374,27 @@ class Planner:
 
     def _leave_hold(self, at: int) -> None:
         start = self._timeline.start_index(at)
-        feed = self._feed_move()
+        feed = self._feeds.current(self._holding)
         self._holding = False
-        if self._after_feed is not None:
+        if self._feeds.after is not None:
             return          # on to rest, then the chord pieces take over (sample())
         try:
             if feed is not None:
-                factor = self.speed_factor
-
-                def resume(engine: PathFeed, local: int) -> None:
-                    engine.set_override(factor, local)
-                    engine.resume(local)
-                self._change_feed(feed, resume, start)
-                self._timeline.replace([feed], feed.changed_at, restart=True)
-                self._held_feed = None
+                self._feeds.resume(feed, start)
             else:
                 self._replanner.replan_remaining(start, patient=True)
         except PlanningError:
             self._holding = True    # refused: still held, the braking as planned
             raise
 
-    # --- the path engine ----------------------------------------------------------------------
-    def _path_feed(self, start: int, points: FloatArray, caps: list[float]) -> FeedMove | None:
-        """The path engine's motion through ``points`` (from the rest state at ``start``), or
-        None when the chord-piece engine takes it: moving at ``start``, exact stop, a path
-        that is not a dense contour (:func:`~orthoglide_ros.motion.feedmove.suits_engine`), or a
-        smoothed curve the guard refuses."""
-        state = self._timeline.state_at(start)
-        if (not self._settings.path_engine or self._settings.exact_stop or len(points) < 3
-                or np.linalg.norm(state.v) > AT_REST or np.linalg.norm(state.a) > AT_REST):
-            return None
-        settings = PathSettings(tolerance=self._queue.tolerance,
-                                sample_period=self._timeline.dt,
-                                feed_override=self.speed_factor,
-                                jerk_tolerance=self._settings.jerk_tolerance)
-        try:
-            feed = PathFeed(self._verifier.machine, points, settings,
-                            np.asarray(caps, dtype=np.float64),
-                            history=self._settings.replan_window + _FEED_HISTORY)
-            if not suits_engine(feed.path):
-                return None
-            # The chord pieces keep to the polyline, checked piece by piece, where the fit or
-            # its curve is refused (a path of repeated points, a curve the guard refuses).
-            check_curve(self._verifier, feed.path)
-            move = FeedMove(feed, start)
-            move.prepare(start + self._timeline.window, self._timeline.window)
-        except (PlanningError, KinematicsError):
-            return None
-        return move
-
-    def _feed_move(self) -> FeedMove | None:
-        """The path engine's motion: what the timeline holds, or the held one (at rest, the
-        timeline is over but the rest of the path waits for a resume)."""
-        moves = self._timeline.moves
-        if len(moves) == 1 and isinstance(moves[0], FeedMove):
-            return moves[0]
-        return self._held_feed if self._holding else None
-
-    def _prepare_feed(self, feed: FeedMove, until: int) -> None:
-        """Produce the feed up to ``until``. When a window ahead fails (the feed cannot plan it
-        within the limits), the feed stops on its curve from the first sample not yet sent and
-        the chord pieces take on the rest of the path from there (:meth:`_hand_over`); when
-        even that stop is refused, a jerk-limited 3-DoF stop drops the path and :attr:`fault`
-        says why."""
-        try:
-            feed.prepare(until, self._timeline.window)
-        except PlanningError as error:
-            start = self._timeline.next_index
-            try:
-                self._change_feed(feed, lambda engine, local: engine.hold(local), start)
-                feed.prepare(until, self._timeline.window)
-            except PlanningError:
-                # From the first sample not sent, when the feed produced it (else its last).
-                last = max(min(feed.start + feed.feed.produced - 1, start), feed.start)
-                self._stop_off_path(feed, last, keep_queue=False)
-                self._holding = self._hold_by_user = False
-                self._after_feed = None
-                self._timer.fault = f'path engine: {error}; stopped'
-                return
-            feed.stopping = True
-            self._held_feed = None
-            self._after_feed = feed
-            self._timeline.replace([feed], feed.changed_at)
-
-    def _hand_over(self) -> None:
-        """A failed feed has come to rest on its curve: the chord pieces go on from there
-        through the vertices not yet passed (a fault when they refuse)."""
-        feed, self._after_feed = self._after_feed, None
-        targets, caps = feed.remaining(feed.end)
-        start = self._timeline.start_index(self._timeline.next_index)
-        try:
-            self._replanner.replan(start, targets, caps)
-        except PlanningError as error:
-            self._timer.fault = f'path engine handed over, then: {error}'
-
-    def _change_feed(self, feed: FeedMove, change: Callable[[PathFeed, int], None],
-                     start: int) -> None:
-        """A hold, resume or new speed of the feed from ``start`` (not before the last change),
-        or from a little later when the feed refuses it there (a braking that begins later); PlanningError when it refuses
-        every one, the feed as it was."""
-        refusal = PlanningError('nothing to change')
-        # Never before the last change (as a re-plan of the chord pieces never reaches back
-        # before the move it started): the feed's state before it is another plan's.
-        start = max(start, feed.changed_at)
-        for tries in range(_FEED_TRIES):
-            try:
-                feed.change(change, start + tries * _FEED_TRY_STEP, self._timeline.window)
-                return
-            except PlanningError as error:
-                refusal = error
-        raise refusal
-
-    def _stop_off_path(self, feed: FeedMove, start: int, keep_queue: bool) -> None:
-        """A jerk-limited 3-DoF stop from the feed's state at ``start`` (it may leave the curve;
-        guard-checked); a hold keeps the vertices not yet passed for a resume by the chord
-        pieces (back to where the braking began, then on through them)."""
-        targets, caps = feed.remaining(start)
-        move = self._builder.free_move(start, self._timeline.state_at(start), None,
-                                       self.speed_factor)
-        self._timeline.replace([move], start, restart=True)
-        self._queue.drop()
-        self._held_feed = None
-        if keep_queue:
-            self._queue.set_queue(targets, caps)
-
     def _brake(self, start: int, keep_queue: bool) -> None:
         """Stop on the path as soon as the limits allow from ``start`` (a hold keeps the rest of
         the path for a resume, a stop drops it)."""
-        feed = self._feed_move()
+        feed = self._feeds.current(self._holding)
         if feed is None:
             self._replanner.brake(start, keep_queue=keep_queue)
-            return
-        try:
-            self._change_feed(feed, lambda engine, local: engine.hold(local), start)
-        except PlanningError:
-            self._stop_off_path(feed, start, keep_queue)
-            return
-        feed.stopping = not keep_queue
-        self._held_feed = feed if keep_queue else None
-        self._timeline.replace([feed], feed.changed_at)
+        else:
+            self._feeds.brake(feed, start, keep_queue)
 
     def _set_factors(self, feed_override: float, rapid_override: float, speed_scale: float,
                      at: int) -> None:
@@ -533,13 +413,11 @@ class Planner:
                     self._leave_hold(at)
             elif self._timeline.moves and abs(after - before) > 1e-3 * before:
                 start = self._timeline.start_index(at)
-                feed = self._feed_move()
+                feed = self._feeds.current(self._holding)
                 if feed is None:
                     self._replanner.replan_remaining(start)
                 else:
-                    self._change_feed(feed, lambda engine, local: engine.set_override(
-                        after, local), start)
-                    self._timeline.replace([feed], feed.changed_at)
+                    self._feeds.set_speed(feed, start, after)
         except PlanningError:
             # Refused: the motion goes on as planned, at the factors it was planned with.
             self._feed_override, self._rapid_override, self._speed_scale = kept
