@@ -9,7 +9,8 @@ what the difference catches between samples, as the planner tests), the largest 
 the polyline (limit: the tolerance), the speed against the caps of its nearest chord and the
 chords either side, rest at the last point, no fault (a path abandoned), and whether the
 path engine took it. A refusal (PlanningError) is counted, never a violation.
-``ORTHOGLIDE_RANDOM_CURVES`` sets the count (default 1000), spread over the cores.
+``ORTHOGLIDE_RANDOM_CURVES`` sets the count (default 1000), spread over the cores, and
+``ORTHOGLIDE_RANDOM_FIRST`` the first seed (default 20000000): a long campaign can run in parts.
 """
 from __future__ import annotations
 
@@ -79,11 +80,12 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
 
 def main() -> str:
     count = int(os.environ.get('ORTHOGLIDE_RANDOM_CURVES', '1000'))
+    first = int(os.environ.get('ORTHOGLIDE_RANDOM_FIRST', str(SEED)))
     began = time.monotonic()
     results = []
     with multiprocessing.Pool(os.cpu_count()) as pool:
         # One line per curve as it finishes, so that a campaign cut short still says what ran.
-        for result in pool.imap_unordered(one_curve, range(SEED, SEED + count), chunksize=4):
+        for result in pool.imap_unordered(one_curve, range(first, first + count), chunksize=4):
             results.append(result)
             print(*result, flush=True)
     wall = time.monotonic() - began
@@ -99,7 +101,7 @@ def main() -> str:
     print(result)
     return '\n\n'.join([
         '## Random-curve campaign (`bench/bench_random_paths.py`)', machine_line(),
-        f'Seeds {SEED} to {SEED + count - 1} through `Planner.follow`, every sample checked '
+        f'Seeds {first} to {first + count - 1} through `Planner.follow`, every sample checked '
         '(actuator v and a within the limits, jerk within the tolerance + 5 %, within the path '
         'tolerance of 0.01 or 0.1 mm, every other curve with random per-segment speed caps).',
         result] + ([f'Violations and refusals (first 10): {listed}.'] if listed else []))

@@ -80,8 +80,10 @@ def _start_viewer(executable: str, arguments: list[str], log: Path, ready: re.Pa
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     while (match := ready.search(process.output())) is None:
         if not process.alive() or time.monotonic() > deadline:
+            why = (f'exit {process.returncode}' if not process.alive()
+                   else f'not ready after {STARTUP_TIMEOUT_S:g} s')
             process.stop(5.0)
-            raise SuiteError(f'the {what} did not start: {process.output().strip()[-300:]}')
+            raise SuiteError(f'the {what} did not start ({why}): {process.output().strip()[-300:]}')
         time.sleep(0.1)
     return process, match.group(1)
 

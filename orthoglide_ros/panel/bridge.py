@@ -87,10 +87,9 @@ class PanelBridge(RosSession):
         self._work_offset: np.ndarray | None = None
         self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
         self._mdi = self.node.create_publisher(String, 'mdi', INPUT_QOS)
-        # Raw: 500 Hz decoded in Python would cost this process a large part of a core; the
-        # newest are decoded when the page is refreshed.
-        self.node.create_subscription(JointState, 'joint_states', lambda data: self._joint_states.append(data),
-                                      STATE_QOS, raw=True)
+        # Raw and polled: 500 Hz decoded in Python, or one executor wake-up each, would cost
+        # this process a large part of a core; the newest are decoded when the page is refreshed.
+        self.poll(JointState, 'joint_states', STATE_QOS, self._joint_states.extend, raw=True)
         self.node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
         self._setpoint = self.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
         self._jog = self.node.create_publisher(TwistStamped, 'jog', INPUT_QOS)

@@ -32,10 +32,15 @@ from std_srvs.srv import SetBool, Trigger
 
 from orthoglide_ros.core.errors import SuiteError
 from orthoglide_ros.nodes import SUITE
-from orthoglide_ros.nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS
+from orthoglide_ros.nodes.common import INPUT_QOS, STATE_QOS, STATUS_QOS, PolledSubscription
 from orthoglide_ros.tools.process import ChildProcess
 
 T = TypeVar('T')
+
+# s between two drains of a session's polled subscriptions: every message they hold is taken
+# at once, instead of one executor wake-up per message (at 500 Hz a lagging client's newest
+# message is a full queue old, and the wake-ups cost it a third of a core).
+POLL_PERIOD_S = 0.01
 
 SHUTDOWN_ORDER = ('trajectory', 'kinematics', 'guard', 'driver', 'recorder')
 # The subscriptions a node has once it is ready (docs/interfaces.md; the recorder subscribes to
@@ -114,8 +119,11 @@ class Inbox:
         self._keep = keep
 
     def append(self, message: Any) -> None:
+        self.extend([message])
+
+    def extend(self, messages: Sequence[Any]) -> None:
         with self._condition:
-            self._messages.append(message)
+            self._messages.extend(messages)
             if self._keep is not None and len(self._messages) > 2 * self._keep:
                 del self._messages[:-self._keep]
             self._condition.notify_all()
@@ -178,6 +186,8 @@ class RosSession:
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._clients: dict[tuple[type, str], Client] = {}
+        self._polled: list[tuple[PolledSubscription, Callable[[list[Any]], None]]] = []
+        self._poll_timer = None
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -190,10 +200,28 @@ class RosSession:
                     raise
 
     def subscribe(self, msg_type: type, topic: str, qos: QoSProfile | int = 100,
-                  raw: bool = False, keep: int | None = None) -> Inbox:
+                  raw: bool = False, keep: int | None = None, polled: bool = False) -> Inbox:
+        """The messages of ``topic`` in an Inbox; ``polled`` for a high-rate topic (:meth:`poll`)."""
         inbox = Inbox(keep)
-        self.node.create_subscription(msg_type, topic, inbox.append, qos, raw=raw)
+        if polled:
+            self.poll(msg_type, topic, qos, inbox.extend, raw)
+        else:
+            self.node.create_subscription(msg_type, topic, inbox.append, qos, raw=raw)
         return inbox
+
+    def poll(self, msg_type: type, topic: str, qos: QoSProfile | int,
+             deliver: Callable[[list[Any]], None], raw: bool = False) -> None:
+        """Subscribe to ``topic``, drained every :data:`POLL_PERIOD_S` by the session's timer:
+        ``deliver(messages)`` with all it holds, oldest first (the QoS depth must hold a poll
+        period's worth and a stall)."""
+        self._polled.append((PolledSubscription(self.node, msg_type, topic, qos, raw=raw), deliver))
+        if self._poll_timer is None:
+            self._poll_timer = self.node.create_timer(POLL_PERIOD_S, self._drain)
+
+    def _drain(self) -> None:
+        for subscription, deliver in self._polled:
+            if taken := subscription.poll():
+                deliver(taken)
 
     def client(self, srv_type: type, name: str) -> Client:
         """The session's client of service ``name``, created on first use.
@@ -231,6 +259,10 @@ class RosSession:
         self.node.destroy_node()
 
 
+# The trajectory node's job services (Trigger) a caller of :meth:`SuiteClient.program_call` uses.
+PROGRAM_SERVICES = ('program/start', 'program/abort', 'hold', 'resume')
+
+
 class SuiteClient(RosSession):
     """The caller's view of a running suite: waits for it, enables it and runs paths."""
 
@@ -238,7 +270,7 @@ class SuiteClient(RosSession):
         super().__init__('orthoglide_cli', domain_id, namespace)
         self.status = {name: self.subscribe(DiagnosticStatus, f'{name}_status', STATUS_QOS, keep=100)
                        for name in ('trajectory', 'driver', 'guard', 'kinematics')}
-        self.tool = self.subscribe(PointStamped, 'tool_state', STATE_QOS, keep=100)
+        self.tool = self.subscribe(PointStamped, 'tool_state', STATE_QOS, keep=100, polled=True)
         # A deep history: the statuses of a running program come 5 a second, and a busy client
         # must not lose one (STATUS_QOS keeps only the newest).
         self.program_status = self.subscribe(DiagnosticStatus, 'program_status', QoSProfile(
@@ -247,6 +279,9 @@ class SuiteClient(RosSession):
         self._path = self.node.create_publisher(PathMsg, 'path', INPUT_QOS)
         self._program = self.node.create_publisher(KeyValue, 'program', INPUT_QOS)
         self._run_from = self.node.create_publisher(UInt32, 'program_run_from', INPUT_QOS)
+        # Matched before they are needed: an abort or a hold must not wait for discovery.
+        for service in PROGRAM_SERVICES:
+            self.client(Trigger, f'trajectory/{service}')
 
     def wait_for_nodes(self, names: Sequence[str], timeout: float,
                        alive: Callable[[], list[str]] = lambda: []) -> None:

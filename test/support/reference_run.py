@@ -47,7 +47,8 @@ def start_pipeline(launcher, ros_client, output: Path) -> object:
 def watch_joint_states(ros_client) -> Inbox:
     """joint_states as raw CDR (decoded on demand): decoding 500 messages a second in the test
     process loads the 2-core machine enough to delay the pipeline's command stream."""
-    return ros_client.subscribe(JointState, 'joint_states', STATE_QOS, raw=True, keep=100)
+    return ros_client.subscribe(JointState, 'joint_states', STATE_QOS, raw=True, keep=100,
+                                polled=True)
 
 
 def _at_rest_at(joint_states: Inbox, target: tuple[float, float, float], leg_length: float) -> bool:

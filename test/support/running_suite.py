@@ -72,9 +72,9 @@ class RunningSuite:
             # Raw: decoding 500 messages a second in Python would load the 2-core machine enough
             # to delay the suite's own command stream (docs/performance.md); decoded on demand.
             self.joint_states = self.client.subscribe(JointState, 'joint_states', STATE_QOS,
-                                                      raw=True, keep=30000)
+                                                      raw=True, keep=30000, polled=True)
             self.joint_command = self.client.subscribe(JointTrajectory, 'joint_command', COMMAND_QOS,
-                                                       keep=20000)
+                                                       keep=20000, polled=True)
             self._setpoint = self.client.node.create_publisher(PointStamped, 'setpoint', INPUT_QOS)
             self.client.wait_for_nodes(self.suite.names(), STARTUP_TIMEOUT, self.suite.dead)
             self._enable_and_home()

@@ -12,6 +12,7 @@ from typing import Iterator
 
 import numpy as np
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from websockets.sync.client import connect
 
 from support.panel import browser_context, free_port, start_panel
@@ -143,7 +144,7 @@ def test_a_page_losing_focus_stops_its_jog(running: RunningSuite, page) -> None:
 
 
 def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
-        running: RunningSuite, page, tmp_path: Path) -> None:
+        running: RunningSuite, page, panel: str, tmp_path: Path) -> None:
     bad = tmp_path / 'outside.ngc'
     bad.write_text('G21 G90\nG1 X1 F600\nG1 X500 F600\n')
     page.set_input_files('#program-file', str(bad))
@@ -155,12 +156,12 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     page.set_input_files('#program-file', str(good))
     page.wait_for_selector('#program-check:has-text("square.ngc: runnable")')
     # The preview comes with the program's lines, not with the check's status: it may follow.
-    import time
-    for _ in range(12):
-        print('DEBUG', page.evaluate('document.getElementById("view3d").dataset.previewPoints'), page.evaluate('document.getElementById("program-lines").children.length'), page.inner_text('#program-check'), page.inner_text('#connection'), page.inner_text('#control-state'), flush=True)
-        time.sleep(1)
-    page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5',
-                           polling=100)
+    try:
+        page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5',
+                               polling=100)
+    except PlaywrightTimeout:
+        raise AssertionError(f'no preview on the page ({page_program(page)}); the panel has '
+                             f'{panel_program(panel)}') from None
     start = running.tool()
     page.click('button[data-cmd="program_run"]')
     page.wait_for_selector('#program-time:has-text("running")')
@@ -177,6 +178,21 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     running.wait_at_rest()
     alarm = page.wait_for_selector('#events li.alarm:has-text("program: aborted")')
     assert alarm is not None
+
+
+def page_program(page) -> str:
+    """What the page shows of the loaded program (for a failure's message)."""
+    return page.evaluate('`${document.getElementById("view3d").dataset.previewPoints} preview '
+                         'points, ${document.getElementById("program-lines").children.length} lines`')
+
+
+def panel_program(panel: str) -> str:
+    """What the panel sends a new page of the loaded program (for a failure's message)."""
+    with connect(panel.replace('http://', 'ws://').rstrip('/') + '/ws') as socket:
+        while (message := json.loads(socket.recv(timeout=10)))['type'] != 'program':
+            if message['type'] == 'state':
+                return 'no program'
+    return f'{message["name"]}: {len(message["preview"])} preview points, version {message["version"]}'
 
 
 def test_a_jog_is_refused_while_a_program_waits_at_m0(running: RunningSuite, page,

@@ -143,7 +143,8 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
     for sample, runs chained without a gap; what is left is the servo settling."""
     no_job(running)
     text = PROGRAM.replace('M0\n', '').replace('G4 P0.5\n', '')
-    record = running.client.subscribe(JointState, 'joint_states', RECORD_QOS, raw=True, keep=20000)
+    record = running.client.subscribe(JointState, 'joint_states', RECORD_QOS, raw=True, keep=20000,
+                                      polled=True)
     wait_until(lambda: len(record.messages) > 50, TIMEOUT, 'the timed run\'s joint_states record')
     start = forward_kinematics(running.wait_at_rest(), L)
     loaded = running.client.load_program('timed.ngc', text, TIMEOUT)
@@ -216,4 +217,5 @@ def test_the_bag_checks_clean_against_the_programs(running: RunningSuite) -> Non
         assert checks[name]['passed'] is not False, checks[name]
     assert checks['program system.ngc (job 1): dwell']['passed'] is True
     assert checks['program system.ngc (job 1): M0/M1']['passed'] is True
-    assert checked.returncode == 0, checked.stdout[-4000:] + checked.stderr
+    failed = [check for check in report['checks'] if check['passed'] is False]
+    assert checked.returncode == 0, json.dumps(failed, indent=1)[-4000:] + checked.stderr
