@@ -386,8 +386,8 @@ def programmed_polyline(paths: list[tuple[int, FloatArray]], start_ns: int, star
                         end: FloatArray) -> FloatArray:
     """The polyline a rest-to-rest motion was programmed to follow.
 
-    ``paths``: the Paths received, (log time ns, points). A motion that ends at a vertex of the
-    last Path received before it began follows that path up to that vertex: from the vertex it
+    ``paths``: the Paths recorded, (time sent ns, points). A motion that ends at a vertex of the
+    last Path sent before it began follows that path up to that vertex: from the vertex it
     starts at when it starts at one (a stop inside the path: an exact stop, or a corner the
     path engine stops at), else from where it started. Any other motion (a setpoint) is the
     straight line from start to end.

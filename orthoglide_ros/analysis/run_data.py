@@ -114,7 +114,7 @@ class RunData:
     measured: Measured | None = None
     setpoint_log_times: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     setpoints: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-    paths: list[tuple[int, FloatArray]] = field(default_factory=list)
+    paths: list[tuple[int, FloatArray]] = field(default_factory=list)    # (time sent ns, points)
     speed_scale: tuple[np.ndarray, np.ndarray] = field(
         default_factory=lambda: (np.zeros(0, np.int64), np.zeros(0)))
     statuses: list[tuple[int, str, StatusMsg]] = field(default_factory=list)
@@ -251,7 +251,9 @@ def load_run(reader: BagReader, overrides: Mapping[str, Any] | None = None,
                 setpoint_times.append(log_time)
                 setpoint_rows.append(message.point)
             elif name == 'path':
-                run.paths.append((log_time, message.points))
+                # When it was sent (the DDS source time): the recorder may hear a path after
+                # the trajectory node has started on it (seen: 13 ms later, on a loaded machine).
+                run.paths.append((min(log_time, publish_time or log_time), message.points))
             elif name == 'speed_scale':
                 scale_times.append(log_time)
                 scale_values.append(message.data)

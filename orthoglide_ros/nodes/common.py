@@ -8,6 +8,7 @@ from __future__ import annotations
 import enum
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -288,6 +289,19 @@ class StatusReporter:
         return status
 
 
+_SHUTDOWN_GRACE_S = 0.5
+
+
+def _shut_down(context: Any) -> bool:
+    """Is ``context`` shut down, or about to be within :data:`_SHUTDOWN_GRACE_S`?"""
+    deadline = time.monotonic() + _SHUTDOWN_GRACE_S
+    while context.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """main() of every node executable: init, spin until Ctrl-C/SIGTERM, clean shutdown.
 
@@ -309,7 +323,9 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except (RCLError, RuntimeError):
         # Ctrl-C/SIGTERM can shut the context down while the executor builds its wait set
         # (RCLError) or takes a message (RuntimeError from the pybind layer): a clean shutdown.
-        if node is None or node.context.ok():
+        # The error can come a moment before the context reads as shut down (seen once: a
+        # take interrupted by Ctrl-C), hence the grace.
+        if node is None or not _shut_down(node.context):
             raise
     finally:
         if node is not None:

@@ -37,7 +37,7 @@ AT_REST = 2e-6
 # the loaded 2-core machine, which moves the first motion and the end by as much).
 RECORD_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         depth=10000)
-RECORD_GAP = 0.01      # s: the longest gap between two joint_states of the record accepted
+RECORD_GAP = 0.01      # s: the longest gap accepted next to the first and the last motion
 
 PROGRAM = """%
 (system test: arcs, modal lines, a dwell, M0)
@@ -171,8 +171,10 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
                                       f'{times[-1] - times[0]:.3f} s)' if len(times) else 'no record')
     first, last = moved[0], away[-1]
     assert first > 0 and last < len(times) - 1, 'the record does not span the run'
-    gap = float(np.max(np.diff(times[first - 1:last + 2])))
-    assert gap < RECORD_GAP, f'joint_states lost during the run (a gap of {gap:.3f} s)'
+    # The measured time is only as sharp as the record around the first and the last motion
+    # (a stall of this process may lose joint_states mid-run, which does not move either end).
+    gaps = (times[first] - times[first - 1], times[last + 1] - times[last])
+    assert max(gaps) < RECORD_GAP, f'joint_states lost at the start or end of the run {gaps}'
     measured = times[last] - times[first]
     assert measured == pytest.approx(estimate, rel=0.05), (measured, estimate)
 

@@ -14,10 +14,13 @@ import pytest
 
 from orthoglide_ros.bag import BagReader, BagWriter
 from orthoglide_ros.bag.definitions import full_definition
+from orthoglide_ros.bag.metadata import METADATA_NAME, run_metadata
+from orthoglide_ros.bag.qos import QosProfile
 from orthoglide_ros.analysis.checker import CheckReport, check_run, programmed_polyline
 from orthoglide_ros.cli import main
 from orthoglide_ros.cli.bag import ProgressBar
 from orthoglide_ros.analysis.run_data import load_run
+from orthoglide_ros.core.settings import load_parameters
 from support.synthetic import RunSpec, serialize, STORE, with_changes, write_run
 
 ORTHOGLIDE = Path(sys.executable).parent / 'orthoglide'
@@ -198,3 +201,27 @@ def test_a_motion_stopping_inside_a_path_is_checked_against_that_path() -> None:
     assert np.array_equal(programmed_polyline(paths, 300, square[1], off), np.stack([square[1], off]))
     assert np.array_equal(programmed_polyline(paths, 50, origin, square[1]),
                           np.stack([origin, square[1]]))      # the path came after it began
+
+
+def test_a_path_counts_from_when_it_was_sent(tmp_path: Path) -> None:
+    """The recorder may hear a Path after the trajectory node has started on it: the path's
+    time is its DDS source time (the bag's publish time) when that is earlier, else the log
+    time (a publish time of 0: none recorded)."""
+    types = STORE.types
+    header = types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id='orthoglide_base')
+    pose = types['geometry_msgs/msg/PoseStamped'](header=header, pose=types['geometry_msgs/msg/Pose'](
+        position=types['geometry_msgs/msg/Point'](x=0.01, y=0.0, z=0.0),
+        orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)))
+    data = serialize(types['nav_msgs/msg/Path'](header=header, poses=[pose]), 'nav_msgs/msg/Path')
+    path = tmp_path / 'paths.mcap'
+    with BagWriter(path, chunk_interval=3600.0) as writer:
+        writer.add_metadata(METADATA_NAME, run_metadata(dict(load_parameters()), '/recorder'))
+        channel = writer.add_channel('/path', 'nav_msgs/msg/Path', full_definition('nav_msgs/msg/Path'),
+                                     [QosProfile(depth=10)]).id
+        writer.write(channel, 2_000_000_000, data, 1_987_000_000)    # heard 13 ms late
+        writer.write(channel, 3_000_000_000, data, 0)
+    with BagReader(path) as reader:
+        run = load_run(reader)
+    assert [time for time, _ in run.paths] == [1_987_000_000, 3_000_000_000]
+    assert np.allclose(run.paths[0][1], [[0.01, 0.0, 0.0]])
