@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2.storage_mcap import McapReader
 from sensor_msgs.msg import JointState
@@ -81,6 +82,11 @@ def record_some(launcher, ros_client, output: Path, states: int = 1000, chunks: 
         delay = start + (index + 1) / 1000.0 - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+    # Delivered before the test goes on: a datagram the recorder's socket dropped (a loaded
+    # machine) is sent again on this process's next heartbeat, up to 3 s later; what the
+    # recorder loses after that is its own doing.
+    for publisher in (status, states_pub, chunks_pub):
+        assert publisher.wait_for_all_acked(Duration(seconds=30)), f'{publisher.topic_name} not acked'
     return recorder
 
 
