@@ -33,13 +33,4 @@
       </builtin>
     </rtps>
   </participant>
-  <!-- Reliable writers announce what they sent every 100 ms instead of every 3 s: a sample the
-       reader's socket dropped (UDP receive-buffer overflows are common on a loaded machine) is
-       repaired from the next heartbeat, and the last chunk of a stream has no later sample
-       that would reveal the gap. Seen: the recorder missing a motion's last joint_command. -->
-  <data_writer profile_name="orthoglide_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
 </profiles>

@@ -5,8 +5,7 @@ hand, by a launch file or by Suite gets the same set-up. Two profiles ship in co
 
 - ``fastdds.xml``: a 3 s participant lease (Fast DDS's default is 20 s), so that a node killed
   with SIGKILL leaves its peers' graph 3 s after the crash (the driver refuses commands while a
-  dead guard's joint_command publisher is still counted), UDP only, and a 100 ms heartbeat of
-  the reliable writers (default 3 s), so that a dropped datagram is repaired at once.
+  dead guard's joint_command publisher is still counted), and UDP only.
 - ``fastdds_localhost.xml``, for ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: rmw_fastrtps's own
   LOCALHOST set-up appends Fast DDS's shared-memory transport to whatever the profile says, and
   Fast DDS 2.14 loses a participant restarted after SIGKILL on it: the new process re-creates

@@ -53,6 +53,9 @@ POLL_PERIOD = 0.05
 GHOST_SETTLE_S = 2.0     # s after a killed node left this client's graph
 
 
+REPAIR_WAIT_S = 3.5     # s before the suite stops: Fast DDS's 3 s heartbeat period and a margin
+
+
 class RunningSuite:
     """The suite up, enabled and homed; ``close()`` stops it and returns every exit code."""
 
@@ -262,6 +265,11 @@ class RunningSuite:
             self.client.close()
             self.client = None
         if self.exit_codes is None:
+            # A reliable writer resends a datagram the recorder's socket dropped (a loaded
+            # machine) on its next heartbeat, every 3 s (Fast DDS's default); the last chunk of a
+            # motion has no later sample to reveal the gap. Stopping the writers sooner loses it
+            # from the bag (seen: a motion's last joint_command, then a following-error check).
+            time.sleep(REPAIR_WAIT_S)
             self.exit_codes = self.suite.stop()
             for process in self.suite.processes.values():
                 process.kill()
