@@ -154,8 +154,8 @@ def test_the_run_takes_the_estimated_cycle_time(running: RunningSuite) -> None:
     call(running, 'program/start')
     wait_program(running, 'done', state='done')
     running.wait_at_rest()
-    # This process takes the record's messages one executor wake-up each, next to the suite's
-    # subscriptions: it can fall seconds behind the shallow joint_states the rest is judged on.
+    # The record and the joint_states the rest is judged on are drained by separate polls:
+    # the record may not yet hold the sample the rest was seen on.
     caught_up = stamp_s(running.measured(1)[-1].header.stamp)
     wait_until(lambda: newest_stamp(record.messages) >= caught_up, TIMEOUT,
                'the timed run\'s record to catch up with the rest')
