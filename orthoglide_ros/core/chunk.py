@@ -68,7 +68,7 @@ AT_REST = 1e-9
 
 def at_rest(velocity: FloatArray, acceleration: FloatArray) -> bool:
     """True when every component of ``velocity`` and ``acceleration`` is zero within AT_REST."""
-    return bool(np.all(np.abs(velocity) <= AT_REST) and np.all(np.abs(acceleration) <= AT_REST))
+    return bool(abs(velocity).max() <= AT_REST and abs(acceleration).max() <= AT_REST)
 
 
 def chunk_rows(chunk: TrajectoryChunk) -> FloatArray:
@@ -110,6 +110,8 @@ class ChunkBuffer:
 
     def drop_before(self, time_ns: int) -> None:
         """Forget the samples before ``time_ns`` (executed, or no longer executable)."""
+        if not self._pieces:
+            return
         times, rows = self._joined()
         start = int(np.searchsorted(times, time_ns, side='left'))
         if start:

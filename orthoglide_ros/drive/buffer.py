@@ -5,6 +5,7 @@ and they run on at the velocity reached."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -24,9 +25,17 @@ class Reference:
     def rest(cls, position: FloatArray) -> 'Reference':
         return cls(np.array(position, dtype=np.float64), np.zeros(3), np.zeros(3))
 
-    @property
+    @cached_property
     def at_rest(self) -> bool:
         return at_rest(self.velocity, self.acceleration)
+
+    @cached_property
+    def held(self) -> 'Reference':
+        """This position at rest: one object for every step that holds it (the drive then
+        knows an unchanged reference by identity)."""
+        if not (self.velocity.any() or self.acceleration.any()):
+            return self
+        return Reference.rest(self.position)
 
     def shifted(self, offset: FloatArray) -> 'Reference':
         return Reference(self.position + offset, self.velocity, self.acceleration)
@@ -96,6 +105,8 @@ class CommandBuffer:
         reached (a step of the acceleration would jolt the servo, and the watchdog's stop
         that follows starts from there). Consumed samples are dropped.
         """
+        if not self._samples:
+            return self._past_the_end(time_ns)
         times, rows = self._samples.times_ns, self._samples.rows
         index = int(np.searchsorted(times, time_ns, side='left'))
         if index > 0:
@@ -112,8 +123,12 @@ class CommandBuffer:
             self._samples.drop_before(time_ns + 1 if right_ns == time_ns else time_ns)
             return reference, True
         self._samples.drop_before(time_ns)
+        return self._past_the_end(time_ns)
+
+    def _past_the_end(self, time_ns: int) -> tuple[Reference, bool]:
+        """Past the last sample: its hold, or the run-on at the velocity reached (False)."""
         if self.last.at_rest:
-            return Reference.rest(self.last.position), True
+            return self.last.held, True
         elapsed = (time_ns - self.last_time_ns) * 1e-9
         last = self.last
         sign = np.sign(last.acceleration)

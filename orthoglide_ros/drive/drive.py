@@ -294,7 +294,7 @@ class Drive:
                 self._finish_stop()
             return reference
         if state is DriveState.ENABLED:
-            return Reference.rest(self._reference.position)
+            return self._reference.held
         return Reference.rest(self._measured())     # unpowered: track, so enabling is smooth
 
     def _operation_reference(self, time_ns: int) -> Reference:
@@ -307,7 +307,7 @@ class Drive:
                     'command stream lost mid-motion: last sample '
                     f'{(time_ns - self._buffer.last_time_ns) * 1e-9:.3f} s ago was not at rest',
                     previous_ns, previous, time_ns)
-        if self.homed:
+        if self.homed and candidate is not previous:    # the same held rest cannot move outward
             violation = self._soft_limit_violation(previous, candidate)
             if violation is not None:
                 axis, bound = violation
@@ -361,21 +361,20 @@ class Drive:
         if self.state is DriveState.QUICK_STOP and self._after_stop is DriveState.FAULT:
             return                                  # already reacting to a fault
         c = self.config
-        position = self.axes.position
-        beyond = ((position > c.hard_max) & (self.axes.velocity > 0.0)) | (
-            (position < c.hard_min) & (self.axes.velocity < 0.0))
-        if beyond.any():
-            axis = int(np.argmax(beyond))
-            self._fault(f'hard limit switch of {JOINT_NAMES[axis]} reached', time_ns)
-            return
+        for axis, (x, v, low, high) in enumerate(zip(
+                self.axes.position.tolist(), self.axes.velocity.tolist(), c.hard_min.tolist(),
+                c.hard_max.tolist())):
+            if (x > high and v > 0.0) or (x < low and v < 0.0):
+                self._fault(f'hard limit switch of {JOINT_NAMES[axis]} reached', time_ns)
+                return
         limit = c.following_error_limit(reference.velocity)
-        excess = np.abs(self._following_error) > limit
-        if excess.any():
-            axis = int(np.argmax(excess))
-            self._fault(f'following error of {JOINT_NAMES[axis]} '
-                        f'{abs(self._following_error[axis]) * 1e3:.3f} mm exceeds '
-                        f'{limit[axis] * 1e3:.3f} mm', time_ns)
-            return
+        for axis, (error, allowed) in enumerate(zip(self._following_error.tolist(), limit.tolist())):
+            if abs(error) > allowed:
+                self._fault(f'following error of {JOINT_NAMES[axis]} {abs(error) * 1e3:.3f} mm '
+                            f'exceeds {allowed * 1e3:.3f} mm', time_ns)
+                return
+        if not (sample.saturated.any() or self._saturated_for.any()):
+            return       # the usual case, without the arithmetic
         period = c.servo_period_ns * 1e-9
         self._saturated_for = np.where(sample.saturated, self._saturated_for + period, 0.0)
         if (self._saturated_for > c.force_saturation_timeout).any():

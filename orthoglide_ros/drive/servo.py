@@ -113,9 +113,14 @@ def reflected_mass(actuators: FloatArray, parameters: AxisParameters) -> FloatAr
     return parameters.slider_mass + parameters.platform_mass * np.einsum('ki,ki->i', J, J)
 
 
+def _sign(value: float) -> int:
+    """-1, 0 or 1 like numpy's sign, for a Python float."""
+    return (value > 0.0) - (value < 0.0)
+
+
 def quantise(values: FloatArray, resolution: float) -> FloatArray:
     """Round to the nearest encoder count (m)."""
-    return np.round(values / resolution) * resolution
+    return np.rint(values / resolution) * resolution
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,7 @@ class ServoAxes:
         self._integral = np.zeros(3)       # velocity-loop integral, m/s^2
         self._mass = parameters.nominal_mass
         self._steps_to_mass_update = 0
+        self._mass_position: FloatArray | None = None    # the pose self._mass is for
         self.faults = InjectedFaults()
         self.set_faults(faults or InjectedFaults())
         self._previous_reading = self.read_encoder()
@@ -151,6 +157,7 @@ class ServoAxes:
     def set_faults(self, faults: InjectedFaults) -> None:
         """Switch injected faults; the delay line restarts filled with the current reading."""
         self.faults = faults
+        self._dropout = bool(faults.encoder_dropout.any())
         self._delay_line: deque[FloatArray] = deque(maxlen=faults.feedback_delay_steps + 1)
         self._last_reading = quantise(self.position + self.encoder_offset,
                                       self.parameters.encoder_resolution)
@@ -166,8 +173,9 @@ class ServoAxes:
         raw = self.position + self.encoder_offset
         if p.measurement_noise > 0.0:
             raw = raw + self._rng.normal(0.0, p.measurement_noise, 3)
-        reading = np.where(self.faults.encoder_dropout, self._last_reading,
-                           quantise(raw, p.encoder_resolution))
+        reading = quantise(raw, p.encoder_resolution)
+        if self._dropout:
+            reading = np.where(self.faults.encoder_dropout, self._last_reading, reading)
         self._last_reading = reading
         self._delay_line.append(reading)
         return self._delay_line[0]
@@ -189,7 +197,8 @@ class ServoAxes:
         """One servo period: read the encoder, compute the force for the reference, move.
 
         The reference (m, m/s, m/s^2) is the one for this step's sample time; an unpowered drive
-        applies no force (the axes coast to rest on friction).
+        applies no force (the axes coast to rest on friction). Per axis in Python floats: on
+        three-element arrays each numpy call costs more than the arithmetic (docs/driver.md).
         """
         p = self.parameters
         dt = p.servo_period
@@ -198,44 +207,66 @@ class ServoAxes:
         measured_velocity = (reading - self._previous_reading) / dt
         self._previous_reading = reading
         if powered:
-            velocity_error = (p.velocity_feedforward * velocity
-                              + p.position_gain * (position - reading) - measured_velocity)
-            demand = self._mass * (p.acceleration_feedforward * acceleration
-                                           + p.velocity_gain * velocity_error + self._integral)
-            limit = p.force_limit * self.faults.force_scale
-            saturated = np.abs(demand) > limit
-            force = np.clip(demand, -limit, limit)
-            self._integral = np.where(saturated, self._integral,
-                                      self._integral + p.velocity_integral_gain * velocity_error * dt)
+            force, saturated, integral = self._control(position.tolist(), velocity.tolist(),
+                                                       acceleration.tolist(), reading.tolist(),
+                                                       measured_velocity.tolist())
+            self._integral = np.array(integral)
         else:
-            saturated = np.zeros(3, dtype=bool)
-            force = np.zeros(3)
+            force, saturated = [0.0, 0.0, 0.0], [False, False, False]
             self._integral = np.zeros(3)
         self._integrate(force)
-        return ServoSample(reading, measured_velocity, force, saturated)
+        return ServoSample(reading, measured_velocity, np.array(force), np.array(saturated))
 
-    def _integrate(self, force: FloatArray) -> None:
+    def _control(self, position: list[float], velocity: list[float], acceleration: list[float],
+                 reading: list[float], measured_velocity: list[float]
+                 ) -> tuple[list[float], list[bool], list[float]]:
+        """The cascade's force per axis (N), whether it saturated, and the new integral."""
+        p = self.parameters
+        dt, k_p, k_v, k_i = p.servo_period, p.position_gain, p.velocity_gain, p.velocity_integral_gain
+        k_vff, k_aff, scale = p.velocity_feedforward, p.acceleration_feedforward, self.faults.force_scale
+        force, saturated, integral = [], [], []
+        for axis, (mass, limit, held) in enumerate(zip(self._mass.tolist(), p.force_limit.tolist(),
+                                                       self._integral.tolist())):
+            velocity_error = (k_vff * velocity[axis] + k_p * (position[axis] - reading[axis])
+                              - measured_velocity[axis])
+            demand = mass * (k_aff * acceleration[axis] + k_v * velocity_error + held)
+            limit *= scale
+            over = abs(demand) > limit
+            force.append(min(max(demand, -limit), limit))
+            saturated.append(over)
+            integral.append(held if over else held + k_i * velocity_error * dt)
+        return force, saturated, integral
+
+    def _integrate(self, force: list[float]) -> None:
         """Semi-implicit Euler over one period with Karnopp stiction (docs/driver.md)."""
         p = self.parameters
         dt = p.servo_period
-        m, b, coulomb = self._mass, p.viscous_friction, p.coulomb_friction
-        moving = self.velocity != 0.0
-        direction = np.where(moving, np.sign(self.velocity), np.sign(force))
-        new_velocity = (m * self.velocity + dt * (force - coulomb * direction)) / (m + b * dt)
-        # Friction stops a moving axis rather than reversing it; a resting one breaks away only
-        # when the force exceeds the Coulomb friction.
-        stops = np.where(moving, np.sign(new_velocity) != np.sign(self.velocity),
-                         np.abs(force) <= coulomb)
-        new_velocity = np.where(stops | self.faults.stuck, 0.0, new_velocity)
-        self.velocity = new_velocity
-        self.position = self.position + dt * new_velocity
+        velocities, positions = [], []
+        for m, b, coulomb, stuck, v, x, f in zip(
+                self._mass.tolist(), p.viscous_friction.tolist(), p.coulomb_friction.tolist(),
+                self.faults.stuck.tolist(), self.velocity.tolist(), self.position.tolist(), force):
+            moving = v != 0.0
+            direction = _sign(v) if moving else _sign(f)
+            new_v = (m * v + dt * (f - coulomb * direction)) / (m + b * dt)
+            # Friction stops a moving axis rather than reversing it; a resting one breaks away
+            # only when the force exceeds the Coulomb friction.
+            stops = _sign(new_v) != _sign(v) if moving else abs(f) <= coulomb
+            if stops or stuck:
+                new_v = 0.0
+            velocities.append(new_v)
+            positions.append(x + dt * new_v)
+        self.velocity = np.array(velocities)
+        self.position = np.array(positions)
 
     def _update_mass(self) -> None:
         if self._steps_to_mass_update > 0:
             self._steps_to_mass_update -= 1
             return
         self._steps_to_mass_update = MASS_UPDATE_STEPS - 1
+        if self._mass_position is not None and np.array_equal(self.position, self._mass_position):
+            return     # at rest: the same pose, the same mass
         try:
             self._mass = reflected_mass(self.position, self.parameters)
         except KinematicsError:
             pass   # outside the assembly mode (only past the hard limits): keep the last mass
+        self._mass_position = self.position
