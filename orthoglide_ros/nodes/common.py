@@ -6,8 +6,10 @@ descriptors, DiagnosticStatus messages and exit codes.
 from __future__ import annotations
 
 import enum
+import inspect
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -56,14 +58,51 @@ DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST, depth=10)
 
 class SuiteNode(Node):
-    """A Node whose publishers and subscriptions have no default QoS-event handlers.
+    """A Node for this suite: lean on executor wake-ups, with loops of its own.
 
-    rclpy adds an incompatible-QoS / incompatible-type handler to every publisher and
-    subscription; each is a waitable that the single-threaded executor puts into its wait set on
-    every wake-up. Our nodes wake up to 600 times a second and the wait set is rebuilt in Python
-    each time, so those handlers cost CPU on a 2-core machine (docs/performance.md). Peers still
-    log QoS mismatches on their side; a handler passed explicitly is kept.
+    - No default QoS-event handlers: rclpy adds an incompatible-QoS / incompatible-type handler
+      to every publisher and subscription; each is a waitable that the single-threaded executor
+      puts into its wait set on every wake-up, and the wait set is rebuilt in Python each time,
+      so those handlers cost CPU on a 2-core machine (docs/performance.md). Peers still log QoS
+      mismatches on their side; a handler passed explicitly is kept.
+    - Fast periodic work runs in a :class:`NodeLoop` (:meth:`create_loop`), a thread of its
+      own, not in an executor timer: one executor wake-up costs ~0.2 ms of CPU here, a
+      sleeping thread's about a tenth of that.
+    - Every callback the executor runs (subscriptions, services, timers, guard conditions,
+      and so the parameter callbacks) and every loop iteration hold :attr:`lock`, so a node's
+      state is only ever touched by one of them at a time.
     """
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        self.lock = threading.RLock()
+        self._loops: list[NodeLoop] = []
+        super().__init__(node_name, **kwargs)
+
+    def create_loop(self, period: float, work: Callable[[], None], name: str) -> 'NodeLoop':
+        """Run ``work`` every ``period`` s (under :attr:`lock`) from now until the node is
+        destroyed; create it last in the node's constructor."""
+        loop = NodeLoop(self, period, work, name)
+        self._loops.append(loop)
+        return loop
+
+    def stop_loops(self) -> None:
+        """End every loop (each call in progress first); the node's destruction does it too."""
+        for loop in self._loops:
+            loop.stop()
+
+    def destroy_node(self) -> None:
+        self.stop_loops()
+        super().destroy_node()
+
+    def _locked(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        lock = self.lock
+
+        def locked(*args: Any) -> Any:
+            with lock:
+                return callback(*args)
+        # rclpy tells a subscription callback that takes a MessageInfo by its signature.
+        locked.__signature__ = inspect.signature(callback)  # type: ignore[attr-defined]
+        return locked
 
     def use_realtime_priority(self, priority: int) -> bool:
         """SCHED_FIFO at ``priority`` for this process (0: keep normal scheduling); a warning
@@ -84,9 +123,88 @@ class SuiteNode(Node):
         kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
         return super().create_publisher(*args, **kwargs)
 
-    def create_subscription(self, *args: Any, **kwargs: Any) -> Any:
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any],
+                            *args: Any, **kwargs: Any) -> Any:
         kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
-        return super().create_subscription(*args, **kwargs)
+        return super().create_subscription(msg_type, topic, self._locked(callback), *args, **kwargs)
+
+    def create_service(self, srv_type: Any, srv_name: str, callback: Callable[..., Any],
+                       **kwargs: Any) -> Any:
+        return super().create_service(srv_type, srv_name, self._locked(callback), **kwargs)
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[..., Any], *args: Any,
+                     **kwargs: Any) -> Any:
+        return super().create_timer(timer_period_sec, self._locked(callback), *args, **kwargs)
+
+    def create_guard_condition(self, callback: Callable[..., Any], *args: Any,
+                               **kwargs: Any) -> Any:
+        return super().create_guard_condition(self._locked(callback), *args, **kwargs)
+
+
+class NodeLoop:
+    """``work()`` every ``period`` s in a thread of its own, holding the node's lock.
+
+    The thread sleeps to absolute deadlines on the monotonic clock; after a stall it goes on
+    from now rather than making the missed calls up (the work acts on clocks and stamps, not on
+    call counts). It starts at once and inherits the process's scheduling (SCHED_FIFO when the
+    node asked for it before). It ends when the node is destroyed or its context shuts down.
+    An exception from ``work`` is raised again in the executor's thread (through a guard
+    condition), so it ends ``rclpy.spin`` like an exception from a callback would.
+    """
+
+    def __init__(self, node: SuiteNode, period: float, work: Callable[[], None],
+                 name: str) -> None:
+        self._node = node
+        self._work = work
+        self._stopping = threading.Event()
+        self._error: BaseException | None = None
+        self._failed = Node.create_guard_condition(node, self._raise)
+        self.period = period
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def period(self) -> float:
+        """s between calls; a change applies from the next call."""
+        return self._period
+
+    @period.setter
+    def period(self, period: float) -> None:
+        if not period > 0.0:
+            raise ConfigError(f'a loop period must be positive, not {period!r}')
+        self._period = period
+
+    def stop(self) -> None:
+        """End the loop and wait for the call in progress."""
+        self._stopping.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        context = self._node.context
+        deadline = time.monotonic()
+        while not self._stopping.is_set():
+            deadline += self._period
+            delay = deadline - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)      # cheaper than an Event's timed wait; stop() waits for it
+            else:
+                deadline = time.monotonic()
+            try:
+                with self._node.lock:
+                    if self._stopping.is_set() or not context.ok():
+                        return
+                    self._work()
+            except Exception as error:        # noqa: BLE001 - handed to the executor's thread
+                if _shut_down(context):
+                    return     # Ctrl-C while the work published: a clean shutdown
+                self._error = error
+                self._failed.trigger()
+                return
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
 
 
 class _ServedWhenArmed(CallbackGroup):

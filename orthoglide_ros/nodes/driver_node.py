@@ -1,9 +1,10 @@
 """driver_node (node ``driver``): three simulated linear servo axes behind a CiA 402-like drive.
 
 ROS wiring only; the model and the drive are :mod:`orthoglide_ros.drive.servo` and
-:mod:`orthoglide_ros.drive.drive` (docs/driver.md). A timer at the publish rate wakes the node; each
-wake-up simulates every servo step up to the ROS clock's now and publishes the joint states
-due in that span, stamped with their simulated sample times.
+:mod:`orthoglide_ros.drive.drive` (docs/driver.md). A loop of its own (a thread, not an executor
+timer: docs/architecture.md) wakes at the publish rate; each wake-up simulates every servo step
+up to the ROS clock's now and publishes the joint states due in that span, stamped with their
+simulated sample times.
 """
 from __future__ import annotations
 
@@ -46,7 +47,6 @@ class DriverNode(SuiteNode):
         self.create_service(Trigger, '~/quick_stop', self._trigger(self._drive.quick_stop))
         self.create_service(Trigger, '~/reset', self._trigger(self._drive.reset))
         wake_period = config.servo_period_ns * config.publish_every * 1e-9
-        self.create_timer(wake_period, self._advance)
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
         self.get_logger().info(
             f'servo {config.servo_period_ns * 1e-6:g} ms, joint_states every {wake_period * 1e3:g} ms; '
@@ -55,6 +55,7 @@ class DriverNode(SuiteNode):
             f'switches at {config.home_switch[0] * 1e3:.2f} mm, home rho = {config.home_position[0] * 1e3:.2f} mm'
             + ('' if config.require_homing else '; homing not required'))
         self._publish_status()
+        self.create_loop(wake_period, self._advance, 'servo')
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

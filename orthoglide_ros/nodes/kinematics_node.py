@@ -25,7 +25,7 @@ from orthoglide_ros.nodes.common import (
     link_counts, run,
 )
 from orthoglide_ros.nodes.messages import (
-    cartesian_chunk_from_msg, joint_chunk_to_msg, joint_state_from_msg, ns_to_time,
+    JointStateDecoder, cartesian_chunk_from_msg, joint_chunk_to_msg, ns_to_time,
 )
 
 _STATUS_PERIOD_S = 1.0    # s between repeats of the status (counters and links current)
@@ -49,9 +49,13 @@ class KinematicsNode(SuiteNode):
         self._markers = self.create_publisher(MarkerArray, 'machine_markers', STATE_QOS)
         self._references = self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
                                                     self._on_reference, COMMAND_QOS)
-        # Drained from a timer: one executor wake-up per message at 500 Hz cost a tenth of a core.
-        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS)
-        self._poll_timer = self.create_timer(settings.kinematics.poll_period, self._poll_joint_states)
+        # Drained from a loop, raw: one executor wake-up per message at 500 Hz cost a tenth of a
+        # core, and at rest only the stamps change (JointStateDecoder).
+        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS,
+                                                raw=True)
+        self._decoder = JointStateDecoder()
+        self._tool: tuple[Any, Any, np.ndarray, np.ndarray] | None = None   # FK of the last state
+        self._drawn: tuple[Any, MarkerArray] | None = None                 # markers of the last
         self.create_timer(_STATUS_PERIOD_S, self._repeat_status)
         self._marker_timer = self.create_timer(1.0 / settings.kinematics.marker_rate,
                                                self._publish_markers)
@@ -62,13 +66,12 @@ class KinematicsNode(SuiteNode):
         self._refused = 0
         self._last_refusal = ''
         self._report(Level.OK, 'ok', 'waiting for cartesian_reference')
+        self._poll_loop = self.create_loop(settings.kinematics.poll_period,
+                                           self._poll_joint_states, 'joint_states')
 
     def _on_settings(self, old: Settings, new: Settings) -> None:
         self._decimation = new.kinematics.tool_state_decimation
-        if new.kinematics.poll_period != old.kinematics.poll_period:
-            self._poll_timer.cancel()
-            self._poll_timer = self.create_timer(new.kinematics.poll_period,
-                                                 self._poll_joint_states)
+        self._poll_loop.period = new.kinematics.poll_period
         if new.kinematics.marker_rate != old.kinematics.marker_rate:
             self._marker_timer.cancel()
             self._marker_timer = self.create_timer(1.0 / new.kinematics.marker_rate,
@@ -92,17 +95,16 @@ class KinematicsNode(SuiteNode):
             self._report(Level.OK, 'ok', 'mapping cartesian_reference')
 
     def _poll_joint_states(self) -> None:
-        for msg in self._joint_states.poll():
-            self._on_joint_state(msg)
+        for data in self._joint_states.poll():
+            self._on_joint_state(data)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, data: bytes) -> None:
         self._joint_states_seen += 1
         if (self._joint_states_seen - 1) % self._decimation:
             return
         try:
-            stamp_ns, actuators, velocities = joint_state_from_msg(msg)
-            position, velocity = tool_state(actuators, np.zeros(3) if velocities is None
-                                            else velocities, self._machine.leg_length)
+            stamp_ns, actuators, velocities = self._decoder.decode(data)
+            position, velocity = self._tool_point(actuators, velocities)
         except (MessageError, KinematicsError) as error:
             if self._state != 'refused' or self._reason != f'joint_states: {error}':
                 self.get_logger().warning(f'joint_states refused: {error}')
@@ -110,7 +112,7 @@ class KinematicsNode(SuiteNode):
             return
         self._measured = (stamp_ns, actuators)
         point = PointStamped()
-        point.header.stamp = msg.header.stamp
+        point.header.stamp = ns_to_time(stamp_ns)
         point.header.frame_id = self._machine.frame_id
         point.point.x, point.point.y, point.point.z = position.tolist()
         self._tool_state.publish(point)
@@ -120,21 +122,35 @@ class KinematicsNode(SuiteNode):
             twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = velocity.tolist()
             self._tool_twist.publish(twist)
 
+    def _tool_point(self, actuators: np.ndarray, velocities: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """tool_state() of a joint state, again only when the decoder's arrays are new."""
+        if self._tool is None or self._tool[0] is not actuators or self._tool[1] is not velocities:
+            position, velocity = tool_state(actuators, np.zeros(3) if velocities is None
+                                            else velocities, self._machine.leg_length)
+            self._tool = (actuators, velocities, position, velocity)
+        return self._tool[2], self._tool[3]
+
     def _publish_markers(self) -> None:
         if self._measured is None:
             return
         stamp_ns, actuators = self._measured
-        try:
-            geometry = machine_geometry(self._machine, actuators)
-        except KinematicsError:
-            return   # already refused (and reported) when the joint state arrived
-        self._markers.publish(self._marker_array(geometry, stamp_ns))
+        if self._drawn is None or self._drawn[0] is not actuators:
+            try:
+                geometry = machine_geometry(self._machine, actuators)
+            except KinematicsError:
+                return   # already refused (and reported) when the joint state arrived
+            self._drawn = (actuators, self._marker_array(geometry))
+        markers = self._drawn[1]
+        for item in markers.markers:
+            item.header.stamp = ns_to_time(stamp_ns)
+        self._markers.publish(markers)
 
-    def _marker_array(self, geometry: MachineGeometry, stamp_ns: int) -> MarkerArray:
+    def _marker_array(self, geometry: MachineGeometry) -> MarkerArray:
+        """The drawing of ``geometry`` (stamped when published)."""
         def marker(ident: int, ns: str, kind: int, scale: float, color: ColorRGBA,
                    points: np.ndarray) -> Marker:
             item = Marker(ns=ns, id=ident, type=kind, action=Marker.ADD, color=color)
-            item.header.stamp = ns_to_time(stamp_ns)
             item.header.frame_id = self._machine.frame_id
             item.pose.orientation.w = 1.0
             item.scale.x = item.scale.y = item.scale.z = scale

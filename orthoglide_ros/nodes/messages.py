@@ -5,10 +5,12 @@ on its status topic and keeps running.
 """
 from __future__ import annotations
 
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
@@ -16,6 +18,7 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import MessageError
 from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
+
 
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
 
@@ -130,3 +133,34 @@ def joint_state_from_msg(msg: JointState) -> tuple[int, np.ndarray, np.ndarray |
         if values is not None and not np.all(np.isfinite(values)):
             raise MessageError(f'{field} contains NaN or Inf')
     return time_to_ns(msg.header.stamp), positions, velocities
+
+
+class JointStateDecoder:
+    """:func:`joint_state_from_msg` for serialized joint_states (a raw subscription), checking
+    and converting only what changed.
+
+    At rest the driver sends the same reading 500 times a second with new stamps and efforts
+    (the servo's force hunts around the stiction): a message with the previous one's names,
+    positions and velocities has its values and its verdict, so it is only deserialized. The
+    decoder then returns the very same arrays, which tells a caller that nothing it uses
+    changed (treat them as read-only). A malformed message raises MessageError each time.
+    """
+
+    def __init__(self) -> None:
+        self._key: tuple[Any, ...] | None = None
+        self._values: tuple[np.ndarray, np.ndarray | None] | str = ''
+
+    def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray | None]:
+        """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None."""
+        msg = deserialize_message(data, JointState)
+        key = (msg.name, msg.position, msg.velocity)     # NaN never equals: checked each time
+        if key != self._key:
+            try:
+                _, positions, velocities = joint_state_from_msg(msg)
+                self._values = (positions, velocities)
+            except MessageError as error:
+                self._values = str(error)
+            self._key = key
+        if isinstance(self._values, str):
+            raise MessageError(self._values)
+        return time_to_ns(msg.header.stamp), *self._values

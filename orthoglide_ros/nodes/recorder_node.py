@@ -5,8 +5,8 @@ Shell only: topic discovery, raw subscriptions and the ~/split service. The bag 
 messages is :mod:`orthoglide_ros.bag.metadata`. Messages are recorded as the raw CDR bytes DDS
 delivered (``raw=True``), with the DDS receive time as log time and the source time as
 publish time, so nothing is deserialized on the hot path. The subscriptions are drained from a
-timer (``recorder.poll_period``), every queued message at once, not one executor wake-up per
-message; the log times are still each message's receive time.
+loop (``recorder.poll_period``, a thread: nodes/common.NodeLoop), every queued message at once,
+not one executor wake-up per message; the log times are still each message's receive time.
 """
 from __future__ import annotations
 
@@ -51,12 +51,12 @@ class RecorderNode(SuiteNode):
         self._skipped: set[str] = set()
         self._writer = self._open_writer()
         self.create_timer(self._settings.discovery_period, self._discover)
-        self.create_timer(self._settings.poll_period, self._poll)
         self.create_service(Trigger, '~/split', self._split)
         # Each part-program job the trajectory node starts: a metadata record (bag/metadata.py).
         self.create_subscription(DiagnosticStatus, 'program_job', self._on_job, STATUS_QOS)
         self.get_logger().info(f'recording {", ".join(sorted(self._wanted))} to {self._writer.path}')
         self._discover()
+        self.create_loop(self._settings.poll_period, self._poll, 'poll')
 
     def _open_writer(self) -> BagWriter:
         recorder = self._settings
@@ -129,6 +129,7 @@ class RecorderNode(SuiteNode):
                 time.sleep(0.02)
 
     def destroy_node(self) -> None:
+        self.stop_loops()
         try:
             self._drain()
         finally:

@@ -40,7 +40,7 @@ from orthoglide_ros.nodes.common import (
     link_counts,
     declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import cartesian_chunk_to_msg, joint_state_from_msg, time_to_ns
+from orthoglide_ros.nodes.messages import JointStateDecoder, cartesian_chunk_to_msg, time_to_ns
 from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
@@ -76,6 +76,7 @@ class TrajectoryNode(SuiteNode):
                                 planner_settings)
         self._period_ns = planner_settings.period_ns
         self._measured: FloatArray | None = None
+        self._measured_rho: FloatArray | None = None    # the joint state it was computed from
         self._refusal = ''          # reason of the last refusal
         self._refused_now = False   # the next status says state=refused
         # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
@@ -103,8 +104,11 @@ class TrajectoryNode(SuiteNode):
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         # joint_states come at 500 Hz but only the newest matters here (the start state, the
         # re-sync): polled each tick and before every command, not one executor wake-up each
-        # (~0.25 ms of a core per wake-up: a tenth of a core).
-        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS)
+        # (~0.25 ms of a core per wake-up: a tenth of a core), raw: at rest only the stamps
+        # change (JointStateDecoder).
+        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS,
+                                                raw=True)
+        self._decoder = JointStateDecoder()
         self._program = ProgramInterface(
             self, self._planner, self._machine, self._settings,
             clock=lambda: (self._now_ns() // self._period_ns, self._command_index()),
@@ -114,12 +118,12 @@ class TrajectoryNode(SuiteNode):
         self.create_service(Trigger, '~/resume', self._service(self._resume, 'resumed'))
         self.create_service(Trigger, '~/stop', self._service(self._stop, 'stopping',
                                                              stops_jog=True))
-        self.create_timer(max(0.001, 0.5 * trajectory.chunk_duration), self._tick)
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
             f'sampling every {planner_settings.sample_period * 1e3:g} ms, '
             f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for joint_states')
         self._report(force=True)
+        self.create_loop(max(0.001, 0.5 * trajectory.chunk_duration), self._tick, 'tick')
 
     # --- time ---------------------------------------------------------------------------------
     def _clock_ns(self) -> int:
@@ -307,9 +311,9 @@ class TrajectoryNode(SuiteNode):
         """The newest valid joint_states since the last call (older ones are superseded); each
         malformed one is refused by itself, also when good ones follow it."""
         newest = None
-        for msg in self._joint_states.take():
+        for data in self._joint_states.take():
             try:
-                _, rho, _ = joint_state_from_msg(msg)
+                _, rho, _ = self._decoder.decode(data)
             except MessageError as error:
                 self._refuse_joint_states(error)
                 continue
@@ -323,11 +327,14 @@ class TrajectoryNode(SuiteNode):
             self._refuse(reason)
 
     def _on_measured(self, rho: FloatArray) -> None:
+        if rho is self._measured_rho and self._planner.ready:
+            return       # the same reading as before (JointStateDecoder): the same tool point
         try:
             self._measured = forward_kinematics(rho, self._machine.leg_length)
         except KinematicsError as error:
             self._refuse_joint_states(error)
             return
+        self._measured_rho = rho
         if not self._planner.ready:
             self._planner.reset(self._measured)
             self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
