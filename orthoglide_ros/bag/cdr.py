@@ -1,15 +1,18 @@
-"""Decoding of the CDR messages the checker reads (little-endian XCDR1, as Fast DDS sends them).
+"""CDR (little-endian XCDR1, as Fast DDS sends it): decoding of the messages the checker reads,
+and encoding of the chunk streams the nodes publish.
 
 A message is a 4-byte encapsulation header (``00 01``: CDR little endian) and the fields in
 order; a primitive is aligned to its size counted from the end of the header; a string is a
-u32 length (with the terminating NUL) and its bytes; a sequence a u32 count and its elements.
-Only the types of the suite that the checker needs are decoded (``DECODERS``), each into a
-small named tuple; anything malformed raises :class:`DecodeError`.
+u32 length (with the terminating NUL) and its bytes; a sequence a u32 count and its elements
+(an empty one has no alignment of its own). Only the types of the suite that the checker needs
+are decoded (``DECODERS``), each into a small named tuple; anything malformed raises
+:class:`DecodeError`. The trajectory encoders write every point at once with numpy: built as
+rclpy message objects, a point cost a Python node ~0.1-0.3 ms (docs/performance.md).
 """
 from __future__ import annotations
 
 import struct
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -422,3 +425,100 @@ def decoder(type_name: str) -> Callable[[bytes], Any]:
             raise DecodeError(f'{type_name}: malformed message ({error})') from None
 
     return checked
+
+
+# --- encoding: the chunk streams, every point at once ------------------------------------------
+_ENCAPSULATION = b'\x00\x01\x00\x00'
+_INT32 = struct.Struct('<i')
+
+
+def _put_u32(buffer: bytearray, value: int) -> None:
+    buffer.extend(bytes(_align(len(buffer), 4) - len(buffer)))
+    buffer.extend(_UINT32.pack(value))
+
+
+def _put_string(buffer: bytearray, text: str) -> None:
+    data = text.encode()
+    _put_u32(buffer, len(data) + 1)
+    buffer.extend(data + b'\x00')
+
+
+def _prefix(stamp_ns: int, frame_id: str, names: Sequence[str], count: int) -> bytearray:
+    """Header, joint names and the point count of a trajectory message."""
+    buffer = bytearray(_ENCAPSULATION)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    buffer.extend(_TIME.pack(sec, nanosec))
+    _put_string(buffer, frame_id)
+    _put_u32(buffer, len(names))
+    for name in names:
+        _put_string(buffer, name)
+    _put_u32(buffer, count)
+    return buffer
+
+
+def _record(start: int, kinds: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Offsets from ``start`` of the 4-byte integers ('I') and the float64s ('d') of one record
+    laid out from the absolute position ``start``, and its length."""
+    integers, doubles, position = [], [], start
+    for kind in kinds:
+        size = 4 if kind == 'I' else 8
+        position = _align(position, size)
+        (integers if kind == 'I' else doubles).append(position - start)
+        position += size
+    return np.array(integers, np.int64), np.array(doubles, np.int64), position - start
+
+
+def _encode_points(prefix: bytearray, kinds: str, integers: np.ndarray, doubles: np.ndarray
+                   ) -> bytes:
+    """``prefix`` and one record per row of ``integers`` (N, i) and ``doubles`` (N, d).
+
+    A record starts 4-aligned, so its padding depends only on whether it starts 8-aligned:
+    the layout of each of the two cases is computed once."""
+    layouts = {phase: _record(_ORIGIN + phase, kinds) for phase in (0, 4)}
+    starts = np.empty(integers.shape[0], np.int64)
+    position = len(prefix)
+    for index in range(starts.shape[0]):
+        starts[index] = position
+        position += layouts[(position - _ORIGIN) % 8][2]
+    eight = (starts - _ORIGIN) % 8 == 0
+    integer_at = starts[:, None] + np.where(eight[:, None], layouts[0][0], layouts[4][0])
+    double_at = starts[:, None] + np.where(eight[:, None], layouts[0][1], layouts[4][1])
+    raw = np.zeros(position, np.uint8)
+    raw[:len(prefix)] = np.frombuffer(bytes(prefix), np.uint8)
+    raw[(integer_at[..., None] + np.arange(4)).ravel()] = (
+        np.ascontiguousarray(integers, '<i8').astype('<u4').view(np.uint8).ravel())
+    raw[(double_at[..., None] + np.arange(8)).ravel()] = (
+        np.ascontiguousarray(doubles, '<f8').view(np.uint8).ravel())
+    return raw.tobytes()
+
+
+def _durations(times_s: np.ndarray) -> np.ndarray:
+    """builtin_interfaces/Duration (sec, nanosec) of times >= 0 s, shape (N, 2)."""
+    total = np.round(np.asarray(times_s, np.float64) * 1e9).astype(np.int64)
+    return np.stack([total // 1_000_000_000, total % 1_000_000_000], axis=1)
+
+
+def encode_joint_trajectory(stamp_ns: int, names: Sequence[str], times_s: np.ndarray,
+                            rows: np.ndarray) -> bytes:
+    """trajectory_msgs/JointTrajectory: per point positions, velocities and accelerations
+    (``rows`` (N, 3 n) for n ``names``), no effort; empty frame_id."""
+    joints = len(names)
+    count = rows.shape[0]
+    kinds = ('I' + 'd' * joints) * 3 + 'I' + 'II'
+    integers = np.column_stack([np.full((count, 3), joints), np.zeros(count, np.int64),
+                                _durations(times_s)])
+    return _encode_points(_prefix(stamp_ns, '', names, count), kinds, integers, rows)
+
+
+def encode_multi_dof_trajectory(stamp_ns: int, frame_id: str, joint: str, times_s: np.ndarray,
+                                positions: np.ndarray, velocities: np.ndarray,
+                                accelerations: np.ndarray) -> bytes:
+    """trajectory_msgs/MultiDOFJointTrajectory of one joint: per point one transform (the
+    position, identity rotation), one velocity and one acceleration (linear parts; angular 0)."""
+    count = positions.shape[0]
+    kinds = 'I' + 'd' * 7 + ('I' + 'd' * 6) * 2 + 'II'
+    zeros = np.zeros((count, 3))
+    rotation = np.column_stack([zeros, np.ones(count)])
+    doubles = np.column_stack([positions, rotation, velocities, zeros, accelerations, zeros])
+    integers = np.column_stack([np.ones((count, 3), np.int64), _durations(times_s)])
+    return _encode_points(_prefix(stamp_ns, frame_id, [joint], count), kinds, integers, doubles)

@@ -20,7 +20,7 @@ from orthoglide_ros.safety.monitor import Decision, GuardMonitor, GuardState, Mo
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, Level, StatusReporter, SuiteNode, declare_machine, link_counts, run,
 )
-from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_msg
+from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_cdr
 
 _LEVELS = {GuardState.OK: Level.OK, GuardState.SLOWING: Level.WARN, GuardState.HALTED: Level.ERROR}
 
@@ -113,7 +113,7 @@ class GuardNode(SuiteNode):
         if decision.forward is not None and forward_msg is not None:
             self._command.publish(forward_msg)
         if decision.stop is not None:
-            self._command.publish(joint_chunk_to_msg(decision.stop))
+            self._command.publish(joint_chunk_to_cdr(decision.stop))
         if decision.speed_scale is not None:
             self._speed_scale.publish(Float64(data=decision.speed_scale))
         if decision.status_changed:

@@ -25,7 +25,7 @@ from orthoglide_ros.nodes.common import (
     link_counts, run,
 )
 from orthoglide_ros.nodes.messages import (
-    JointStateDecoder, cartesian_chunk_from_msg, joint_chunk_to_msg, ns_to_time,
+    JointStateDecoder, cartesian_chunk_from_msg, joint_chunk_to_cdr, ns_to_time,
 )
 
 _STATUS_PERIOD_S = 1.0    # s between repeats of the status (counters and links current)
@@ -89,7 +89,7 @@ class KinematicsNode(SuiteNode):
             self._report(Level.ERROR, 'refused', str(error),
                          sample='' if sample is None else sample)
             return
-        self._joint_reference.publish(joint_chunk_to_msg(chunk))
+        self._joint_reference.publish(joint_chunk_to_cdr(chunk))
         self._mapped += 1
         if self._mapped == 1 or self._state != 'ok':
             self._report(Level.OK, 'ok', 'mapping cartesian_reference')

@@ -40,7 +40,7 @@ from orthoglide_ros.nodes.common import (
     link_counts,
     declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import JointStateDecoder, cartesian_chunk_to_msg, time_to_ns
+from orthoglide_ros.nodes.messages import JointStateDecoder, cartesian_chunk_to_cdr, time_to_ns
 from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
@@ -535,7 +535,7 @@ class TrajectoryNode(SuiteNode):
                 self._delay_late_start(chunk)
             if self._delay_ns:
                 chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
-            self._reference.publish(cartesian_chunk_to_msg(chunk, self._machine.frame_id))
+            self._reference.publish(cartesian_chunk_to_cdr(chunk, self._machine.frame_id))
             self._latency.sent(self._clock_ns())
         jog = self._jog
         if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
