@@ -31,16 +31,23 @@ PROGRAM_METADATA = 'orthoglide_program'
 RECOVERY_NAME = 'orthoglide_recovery'
 
 
-def bag_path(output: str, directory: str, prefix: str, now: datetime) -> Path:
-    """``output`` if given, else ``<directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap``, never an existing file."""
-    if output:
+def bag_path(output: str, directory: str, prefix: str, now: datetime, part: int = 0) -> Path:
+    """Where a recording (``part`` 0) or its ``part``-th split goes.
+
+    ``output`` if given (as is for part 0, so that an existing file is refused rather than
+    renamed; ``<stem>_<part>.mcap`` beside it for a split), else
+    ``<directory>/<prefix>_<YYYYmmdd_HHMMSS>.mcap``; a split or a generated name is never an
+    existing file (``_1``, ``_2``, ... appended)."""
+    if output and not part:
         return Path(output)
-    stem = f'{prefix}_{now.strftime("%Y%m%d_%H%M%S")}'
-    candidate = Path(directory) / f'{stem}.mcap'
-    serial = 1
+    if output:
+        folder, stem, serial = Path(output).parent, Path(output).stem, part
+    else:
+        folder, stem, serial = Path(directory), f'{prefix}_{now.strftime("%Y%m%d_%H%M%S")}', 0
+    candidate = folder / (f'{stem}_{serial}.mcap' if serial else f'{stem}.mcap')
     while candidate.exists():
-        candidate = Path(directory) / f'{stem}_{serial}.mcap'
         serial += 1
+        candidate = folder / f'{stem}_{serial}.mcap'
     return candidate
 
 

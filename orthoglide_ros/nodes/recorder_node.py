@@ -49,6 +49,7 @@ class RecorderNode(SuiteNode):
         self._recording: dict[str, tuple[PolledSubscription, Any]] = {}
         self._channels: list[tuple[str, str, str, list[QosProfile], str]] = []
         self._skipped: set[str] = set()
+        self._parts = 0                 # bags opened by ~/split
         self._writer = self._open_writer()
         self.create_timer(self._settings.discovery_period, self._discover)
         self.create_service(Trigger, '~/split', self._split)
@@ -60,7 +61,8 @@ class RecorderNode(SuiteNode):
 
     def _open_writer(self) -> BagWriter:
         recorder = self._settings
-        path = bag_path(recorder.output, recorder.directory, recorder.prefix, datetime.now())
+        path = bag_path(recorder.output, recorder.directory, recorder.prefix, datetime.now(),
+                        self._parts)
         writer = BagWriter(path, chunk_size=recorder.chunk_size,
                            chunk_interval=recorder.chunk_interval,
                            compression_level=recorder.compression_level,
@@ -108,6 +110,7 @@ class RecorderNode(SuiteNode):
         """Close the current bag and continue in a new one (same topics)."""
         old = self._writer
         try:
+            self._parts += 1
             self._writer = self._open_writer()
             old.close()
         except BagError as error:

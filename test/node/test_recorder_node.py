@@ -162,3 +162,26 @@ def test_invalid_parameter_exits_2(launcher, tmp_path: Path) -> None:
     wait_until(lambda: not recorder.alive(), 60.0, 'the recorder to exit')
     assert recorder.process.returncode == 2
     assert 'recorder.chunk_size' in recorder.output() and 'Traceback' not in recorder.output()
+
+
+def test_split_of_a_named_output_continues_beside_it(launcher, ros_client, tmp_path: Path) -> None:
+    output = tmp_path / 'job.mcap'
+    (tmp_path / 'job_1.mcap').write_bytes(b'')          # a part of an earlier run: skipped
+    recorder = start_recorder(launcher, output)
+    publisher = ros_client.publisher(JointState, 'joint_states', COMMAND_QOS)
+    ros_client.wait_for_subscribers(publisher, timeout=30.0)
+    parts = []
+    for first in (0, 40):
+        publish_paced(publisher, [joint_state(i) for i in range(first, first + 40)], 500.0)
+        response = ros_client.call(Trigger, '/recorder/split', Trigger.Request())
+        assert response.success, response.message
+        parts.append(Path(response.message))
+    publish_paced(publisher, [joint_state(i) for i in range(80, 100)], 500.0)
+    assert recorder.stop() == 0
+    assert parts == [tmp_path / 'job_2.mcap', tmp_path / 'job_3.mcap']
+    counts = []
+    for bag in (output, *parts):
+        with BagReader(bag) as reader:
+            assert reader.info.has_summary
+            counts.append(reader.info.message_count)
+    assert sum(counts) == 100 and min(counts) > 0

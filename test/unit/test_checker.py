@@ -225,3 +225,19 @@ def test_a_path_counts_from_when_it_was_sent(tmp_path: Path) -> None:
         run = load_run(reader)
     assert [time for time, _ in run.paths] == [1_987_000_000, 3_000_000_000]
     assert np.allclose(run.paths[0][1], [[0.01, 0.0, 0.0]])
+
+
+def test_bag_paths_of_a_recording_and_its_splits(tmp_path: Path) -> None:
+    from datetime import datetime
+    from orthoglide_ros.bag.metadata import bag_path
+    now = datetime(2026, 12, 23, 22, 58, 1)
+    named = tmp_path / 'job.mcap'
+    named.write_bytes(b'')
+    assert bag_path(str(named), '', '', now) == named          # refused later, never renamed
+    assert bag_path(str(named), '', '', now, part=1) == tmp_path / 'job_1.mcap'
+    (tmp_path / 'job_1.mcap').write_bytes(b'')
+    assert bag_path(str(named), '', '', now, part=1) == tmp_path / 'job_2.mcap'
+    first = bag_path('', str(tmp_path), 'run', now)
+    assert first == tmp_path / 'run_20261223_225801.mcap'
+    first.write_bytes(b'')
+    assert bag_path('', str(tmp_path), 'run', now, part=1) == tmp_path / 'run_20261223_225801_1.mcap'
