@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.bench_driver import _cpu_seconds
+from bench.bench_pipeline import _cpu_shares
 from bench.report import machine_line, table
 from orthoglide_ros.core.paths import default_config_path
 from orthoglide_ros.tools.process import ChildProcess
@@ -35,15 +35,6 @@ ROUNDS = 5
 WINDOW_S = 10.0
 SETTLE_S = 3.0           # after homing, before the first window
 GOAL_PERCENT = 40.0      # issue 16: the idle suite, recording, at most this much of one core
-
-
-def _shares(pids: dict[str, int], seconds: float) -> dict[str, float]:
-    """% of one core per process over the next ``seconds``."""
-    before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
-    start = time.monotonic()
-    time.sleep(seconds)
-    wall = time.monotonic() - start
-    return {name: (_cpu_seconds(pid) - before[name]) / wall * 100 for name, pid in pids.items()}
 
 
 def idle_suite(rounds: int, window_s: float) -> list[dict[str, float]]:
@@ -62,7 +53,7 @@ def idle_suite(rounds: int, window_s: float) -> list[dict[str, float]]:
             client.close()
         time.sleep(SETTLE_S)
         pids = {name: process.pid for name, process in suite.processes.items()}
-        windows = [_shares(pids, window_s) for _ in range(rounds)]
+        windows = [_cpu_shares(pids, window_s) for _ in range(rounds)]
         if suite.dead():
             raise RuntimeError(f'node died during the benchmark: {", ".join(suite.dead())}')
         return windows
@@ -79,7 +70,7 @@ def baseline(rounds: int, window_s: float) -> list[float]:
                            lease.environment(), log_dir / 'baseline.log', 'baseline')
     try:
         time.sleep(SETTLE_S)
-        return [_shares({'baseline': process.pid}, window_s)['baseline'] for _ in range(rounds)]
+        return [_cpu_shares({'baseline': process.pid}, window_s)['baseline'] for _ in range(rounds)]
     finally:
         process.stop(10.0)
         lease.release()
