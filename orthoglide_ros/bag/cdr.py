@@ -12,6 +12,7 @@ rclpy message objects, a point cost a Python node ~0.1-0.3 ms (docs/performance.
 from __future__ import annotations
 
 import struct
+from functools import partial
 from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
@@ -219,10 +220,11 @@ class Layout(NamedTuple):
     ignored: np.ndarray = np.zeros(0, np.int64)   # float64 values not decoded (effort)
 
 
-def _double_offsets(data: bytes, position: int, expected: int) -> tuple[list[int], int]:
+def _double_offsets(data: bytes, position: int, expected: int, what: str = 'a sequence'
+                    ) -> tuple[list[int], int]:
     count, position = _count(data, position)
     if count != expected:
-        raise DecodeError(f'a sequence has {count} values, expected {expected}')
+        raise DecodeError(f'{what} has {count} values, expected {expected}')
     if count == 0:
         return [], position
     position = _align(position, 8)
@@ -248,9 +250,9 @@ def trajectory_layout(data: bytes) -> Layout:
     names, position = _strings(data, position)
     count, position = _count(data, position)
     doubles, durations, ignored = [], [], []
-    for _ in range(count):
-        for _field in range(3):
-            offsets, position = _double_offsets(data, position, len(names))
+    for index in range(count):
+        for field in ('positions', 'velocities', 'accelerations'):
+            offsets, position = _double_offsets(data, position, len(names), f'point {index}: {field}')
             doubles += offsets
         effort, position = _count(data, position)
         if effort:
@@ -266,18 +268,19 @@ def trajectory_layout(data: bytes) -> Layout:
                   np.array(ignored, np.int64))
 
 
-def multi_dof_layout(data: bytes) -> Layout:
+def multi_dof_layout(data: bytes, exactly_one: bool = False) -> Layout:
     """MultiDOFJointTrajectory: per point the first transform's translation and the first
-    velocity's and acceleration's linear parts."""
+    velocity's and acceleration's linear parts (``exactly_one``: a point with more is refused
+    too, as the suite's Cartesian chunks have one of each)."""
     _, frame_id, position = _header(data)
     names, position = _strings(data, position)
     count, position = _count(data, position)
     doubles, durations = [], []
-    for _ in range(count):
+    for index in range(count):
         for layout in (_POSE, _TWIST, _TWIST):
             items, position = _count(data, position)
-            if items < 1:
-                raise DecodeError('a Cartesian trajectory point needs a transform, a velocity and an '
+            if items < 1 or (exactly_one and items != 1):
+                raise DecodeError(f'point {index}: expected one transform, velocity and '
                                   'acceleration')
             position = _align(position, 8)
             doubles += [position, position + 8, position + 16]
@@ -320,6 +323,16 @@ def _decode_trajectory(layout_of: Callable[[bytes], Layout],
 
 decode_joint_trajectory = _decode_trajectory(trajectory_layout, lambda layout: 3 * len(layout.names))
 decode_multi_dof_trajectory = _decode_trajectory(multi_dof_layout, lambda layout: 9)
+# The suite's Cartesian chunks: one transform, velocity and acceleration per point, exactly.
+decode_tool_trajectory = _decode_trajectory(partial(multi_dof_layout, exactly_one=True),
+                                            lambda layout: 9)
+
+
+def trajectory_head(data: bytes) -> tuple[str, tuple[str, ...], int]:
+    """frame_id, joint names and point count of a (MultiDOF)JointTrajectory, without its points."""
+    _, frame_id, position = _header(data)
+    names, position = _strings(data, position)
+    return frame_id, names, _count(data, position)[0]
 
 LAYOUTS: dict[str, Callable[[bytes], Layout]] = {
     'sensor_msgs/msg/JointState': joint_state_layout,

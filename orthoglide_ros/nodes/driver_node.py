@@ -23,7 +23,7 @@ from orthoglide_ros.core.settings import Settings, changed_values
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import joint_chunk_from_msg, ns_to_time
+from orthoglide_ros.nodes.messages import joint_chunk_from_cdr, ns_to_time
 
 COMMAND_TOPIC = 'joint_command'
 STATUS_PERIOD_S = 0.1
@@ -41,7 +41,8 @@ class DriverNode(SuiteNode):
         config = self._drive.config
         self._states = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._status = StatusReporter(self, 'driver_status')
-        self.create_subscription(JointTrajectory, COMMAND_TOPIC, self._on_command, COMMAND_QOS)
+        self.create_subscription(JointTrajectory, COMMAND_TOPIC, self._on_command, COMMAND_QOS,
+                                 raw=True)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/home', self._trigger(self._drive.home))
         self.create_service(Trigger, '~/quick_stop', self._trigger(self._drive.quick_stop))
@@ -77,10 +78,10 @@ class DriverNode(SuiteNode):
         msg.header.stamp = ns_to_time(sample.stamp_ns)
         return msg
 
-    def _on_command(self, msg: JointTrajectory) -> None:
+    def _on_command(self, data: bytes) -> None:
         self._advance()
         try:
-            chunk = joint_chunk_from_msg(msg)
+            chunk = joint_chunk_from_cdr(data)
         except OrthoglideError as error:
             self._drive.refuse(f'malformed joint_command: {error}')
         else:

@@ -20,7 +20,7 @@ from orthoglide_ros.safety.monitor import Decision, GuardMonitor, GuardState, Mo
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, Level, StatusReporter, SuiteNode, declare_machine, link_counts, run,
 )
-from orthoglide_ros.nodes.messages import joint_chunk_from_msg, joint_chunk_to_cdr
+from orthoglide_ros.nodes.messages import joint_chunk_from_cdr, joint_chunk_to_cdr
 
 _LEVELS = {GuardState.OK: Level.OK, GuardState.SLOWING: Level.WARN, GuardState.HALTED: Level.ERROR}
 
@@ -47,8 +47,9 @@ class GuardNode(SuiteNode):
         self._command = self.create_publisher(JointTrajectory, 'joint_command', COMMAND_QOS)
         self._speed_scale = self.create_publisher(Float64, 'speed_scale', INPUT_QOS)
         self._status = StatusReporter(self, 'guard_status')
+        # Raw: the chunk is decoded with numpy and forwarded as the bytes that came.
         self._references = self.create_subscription(JointTrajectory, 'joint_reference',
-                                                    self._on_reference, COMMAND_QOS)
+                                                    self._on_reference, COMMAND_QOS, raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._watchdog = self._watchdog_timer(guard.watchdog_timeout)
         self._status_period_ns = round(guard.status_period * 1e9)
@@ -83,15 +84,15 @@ class GuardNode(SuiteNode):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
+    def _on_reference(self, data: bytes) -> None:
         now_ns = self._now_ns()
         try:
-            chunk = joint_chunk_from_msg(msg)
+            chunk = joint_chunk_from_cdr(data)
         except MessageError as error:
             self.get_logger().warning(f'joint_reference refused: {error}')
             self._apply(self._monitor.refuse(str(error), now_ns), forward_msg=None)
             return
-        self._apply(self._monitor.on_chunk(chunk, now_ns), forward_msg=msg)
+        self._apply(self._monitor.on_chunk(chunk, now_ns), forward_msg=data)
 
     def _on_tick(self) -> None:
         decision = self._monitor.on_tick(self._now_ns())
@@ -108,7 +109,7 @@ class GuardNode(SuiteNode):
             self._publish_status()
         return response
 
-    def _apply(self, decision: Decision, forward_msg: JointTrajectory | None) -> None:
+    def _apply(self, decision: Decision, forward_msg: bytes | None) -> None:
         """Publish what the monitor decided: the chunk as received, the stop, the scale."""
         if decision.forward is not None and forward_msg is not None:
             self._command.publish(forward_msg)

@@ -25,7 +25,7 @@ from orthoglide_ros.nodes.common import (
     link_counts, run,
 )
 from orthoglide_ros.nodes.messages import (
-    JointStateDecoder, cartesian_chunk_from_msg, joint_chunk_to_cdr, ns_to_time,
+    JointStateDecoder, cartesian_chunk_from_cdr, joint_chunk_to_cdr, ns_to_time,
 )
 
 _STATUS_PERIOD_S = 1.0    # s between repeats of the status (counters and links current)
@@ -48,7 +48,7 @@ class KinematicsNode(SuiteNode):
         self._tool_twist = self.create_publisher(TwistStamped, 'tool_twist', STATE_QOS)
         self._markers = self.create_publisher(MarkerArray, 'machine_markers', STATE_QOS)
         self._references = self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
-                                                    self._on_reference, COMMAND_QOS)
+                                                    self._on_reference, COMMAND_QOS, raw=True)
         # Drained from a loop, raw: one executor wake-up per message at 500 Hz cost a tenth of a
         # core, and at rest only the stamps change (JointStateDecoder).
         self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS,
@@ -77,9 +77,9 @@ class KinematicsNode(SuiteNode):
             self._marker_timer = self.create_timer(1.0 / new.kinematics.marker_rate,
                                                    self._publish_markers)
 
-    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            chunk = joint_chunk(cartesian_chunk_from_msg(msg, self._machine.frame_id),
+            chunk = joint_chunk(cartesian_chunk_from_cdr(data, self._machine.frame_id),
                                 self._machine.leg_length)
         except (MessageError, KinematicsError) as error:
             self._refused += 1

@@ -5,7 +5,8 @@ on its status topic and keeps running.
 """
 from __future__ import annotations
 
-from typing import Any
+import struct
+from typing import Any, Callable
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -15,9 +16,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
 
-from orthoglide_ros.bag.cdr import encode_joint_trajectory, encode_multi_dof_trajectory
+from orthoglide_ros.bag.cdr import (
+    TrajectoryMsg, decode_joint_trajectory, decode_tool_trajectory, encode_joint_trajectory,
+    encode_multi_dof_trajectory, trajectory_head,
+)
 from orthoglide_ros.core.chunk import TrajectoryChunk, chunk_rows
-from orthoglide_ros.core.errors import MessageError
+from orthoglide_ros.core.errors import DecodeError, MessageError
 from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
 
 
@@ -62,6 +66,37 @@ def joint_chunk_to_cdr(chunk: TrajectoryChunk) -> bytes:
     """:func:`joint_chunk_to_msg`, serialized (to publish): ~10x faster than building it."""
     return encode_joint_trajectory(chunk.stamp_ns, JOINT_NAMES, chunk.time_from_start,
                                    chunk_rows(chunk))
+
+
+def _decoded(decode: Callable[[bytes], TrajectoryMsg], data: bytes
+             ) -> tuple[str, tuple[str, ...], Callable[[], TrajectoryMsg]]:
+    """frame_id and names of serialized chunk ``data`` and its decoding (MessageError if
+    malformed: a point with the wrong counts, a message shorter than its points, no points)."""
+    try:
+        frame_id, names, count = trajectory_head(data)
+    except (DecodeError, struct.error, UnicodeDecodeError) as error:
+        raise MessageError(f'malformed message: {error}') from None
+
+    def points() -> TrajectoryMsg:
+        if not count:
+            raise MessageError('the trajectory has no points')
+        try:
+            return decode(data)
+        except (DecodeError, struct.error, IndexError) as error:
+            raise MessageError(str(error)) from None
+    return frame_id, names, points
+
+
+def joint_chunk_from_cdr(data: bytes) -> TrajectoryChunk:
+    """:func:`joint_chunk_from_msg` of a serialized JointTrajectory (a raw subscription): the
+    same checks in the same order, without rclpy's message objects (docs/architecture.md)."""
+    _, names, points = _decoded(decode_joint_trajectory, data)
+    order = joint_order(names)
+    decoded = points()
+    table = decoded.table
+    return TrajectoryChunk(stamp_ns=decoded.stamp_ns, time_from_start=table[:, 0],
+                           positions=table[:, 1:4][:, order], velocities=table[:, 4:7][:, order],
+                           accelerations=table[:, 7:10][:, order])
 
 
 def joint_chunk_from_msg(msg: JointTrajectory) -> TrajectoryChunk:
@@ -110,6 +145,21 @@ def cartesian_chunk_to_cdr(chunk: TrajectoryChunk, frame_id: str) -> bytes:
     """:func:`cartesian_chunk_to_msg`, serialized (to publish): ~18x faster than building it."""
     return encode_multi_dof_trajectory(chunk.stamp_ns, frame_id, TOOL_JOINT, chunk.time_from_start,
                                        chunk.positions, chunk.velocities, chunk.accelerations)
+
+
+def cartesian_chunk_from_cdr(data: bytes, frame_id: str) -> TrajectoryChunk:
+    """:func:`cartesian_chunk_from_msg` of a serialized MultiDOFJointTrajectory (a raw
+    subscription): the same checks in the same order, without rclpy's message objects."""
+    frame, names, points = _decoded(decode_tool_trajectory, data)
+    if frame != frame_id:
+        raise MessageError(f'frame_id must be {frame_id!r}, got {frame!r}')
+    if list(names) != [TOOL_JOINT]:
+        raise MessageError(f'joint_names must be [{TOOL_JOINT!r}], got {list(names)}')
+    decoded = points()
+    table = decoded.table
+    return TrajectoryChunk(stamp_ns=decoded.stamp_ns, time_from_start=table[:, 0],
+                           positions=table[:, 1:4], velocities=table[:, 4:7],
+                           accelerations=table[:, 7:10])
 
 
 def cartesian_chunk_from_msg(msg: MultiDOFJointTrajectory, frame_id: str) -> TrajectoryChunk:
