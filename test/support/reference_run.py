@@ -9,6 +9,7 @@ target (joint_states velocities zero, FK at the target).
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,23 @@ def _at_rest_at(joint_states: Inbox, target: tuple[float, float, float], leg_len
     return bool(np.linalg.norm(position - target) < 1e-5 and np.all(np.abs(state.velocity[:3]) < 1e-3))
 
 
+def _wait_settled(joint_states: Inbox, quiet_s: float = 0.5) -> None:
+    """Until the encoder reading has not changed for ``quiet_s``: right after homing the servo
+    still dithers by a count, and the first motion starts from the reading it is given (the
+    trajectory node re-synchronises to it), so two runs compared to 1e-9 m must start settled."""
+    last: dict[str, object] = {'reading': None, 'since': time.monotonic()}
+
+    def settled() -> bool:
+        newest = joint_states.newest()
+        if newest is None:
+            return False
+        reading = tuple(deserialize_message(newest, JointState).position[:3])
+        if reading != last['reading']:
+            last['reading'], last['since'] = reading, time.monotonic()
+        return time.monotonic() - float(last['since']) >= quiet_s
+    wait_until(settled, 60.0, 'the machine to settle after homing', period=0.02)
+
+
 def _wait_at_rest(joint_states: Inbox, target: tuple[float, float, float], what: str) -> None:
     leg_length = load_machine().leg_length
     wait_until(lambda: _at_rest_at(joint_states, target, leg_length), 60.0, what, period=0.05)
@@ -71,6 +89,7 @@ def record_reference_run(launcher, ros_client, output: Path) -> Path:
     machine = load_machine()
     joint_states = watch_joint_states(ros_client)
     recorder = start_pipeline(launcher, ros_client, output)
+    _wait_settled(joint_states)
     setpoints = ros_client.publisher(PointStamped, 'setpoint', 10)
     ros_client.wait_for_subscribers(setpoints, 2)          # trajectory node and recorder
     for target in TARGETS:
@@ -95,6 +114,7 @@ def replay_into_fresh_pipeline(launcher, ros_client, bag_a: Path, output: Path) 
     """
     joint_states = watch_joint_states(ros_client)
     recorder = start_pipeline(launcher, ros_client, output)
+    _wait_settled(joint_states)
     replay = launcher.start('replay_node', ros_args=['-p', f'replay.bag:={bag_a}',
                                                      '-p', 'replay.topics:=setpoint'])
     wait_until(lambda: not replay.alive(), 120.0, 'the replay of A to finish')
