@@ -156,8 +156,10 @@ def test_a_program_is_checked_previewed_run_held_resumed_and_aborted(
     page.set_input_files('#program-file', str(good))
     page.wait_for_selector('#program-check:has-text("square.ngc: runnable")')
     # The preview comes with the program's lines, not with the check's status: it may follow.
+    # Four points at least: the start and the square's corners, less a move of no length (the
+    # jogs before may leave the tool at X10, where the first move is none).
     try:
-        page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 5',
+        page.wait_for_function('Number(document.getElementById("view3d").dataset.previewPoints) >= 4',
                                polling=100)
     except PlaywrightTimeout:
         raise AssertionError(f'no preview on the page ({page_program(page)}); the panel has '
