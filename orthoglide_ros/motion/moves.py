@@ -26,6 +26,7 @@ from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.lookahead import PathPiece
+from orthoglide_ros.motion.profile_grid import profile_states
 from orthoglide_ros.motion.types import CartesianLimits
 
 
@@ -266,23 +267,18 @@ class Move:
         return self._evaluate(np.arange(self.start, self.end + 1))
 
     def _evaluate(self, indices: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """The Ruckig state and jerk at sample ``indices`` (before start: at 0), each (N, dof)."""
-        count = len(indices)
-        dof = self.basis.shape[1]
-        x, xd, xdd, xddd = (np.zeros((count, dof)) for _ in range(4))
+        """The Ruckig state and jerk at sample ``indices`` (before start: at 0), each (N, dof).
+
+        All at once (:func:`profile_states`); the jerk is the forward difference of the
+        piecewise-linear acceleration over _JERK_STEP."""
         taus = np.maximum((indices - self.start) * self.sample_period + self.lead, 0.0)
-        end = self.end
-        final, _, _ = self.trajectory.at_time(self.duration)
-        for row, (index, tau) in enumerate(zip(indices, taus)):
-            if index < self.start:
-                continue
-            if index >= end:     # after the move: exactly its final state, not moving
-                x[row] = final
-                continue
-            position, velocity, acceleration = self.trajectory.at_time(tau)
-            ahead = self.trajectory.at_time(tau + _JERK_STEP)[2]
-            x[row], xd[row], xdd[row] = position, velocity, acceleration
-            xddd[row] = (np.asarray(ahead) - acceleration) / _JERK_STEP
+        x, xd, xdd = profile_states(self.trajectory, taus)
+        xddd = (profile_states(self.trajectory, taus + _JERK_STEP)[2] - xdd) / _JERK_STEP
+        waiting = indices < self.start
+        ended = indices >= self.end       # after the move: exactly its final state, not moving
+        for values in (x, xd, xdd, xddd):
+            values[waiting | ended] = 0.0
+        x[ended & ~waiting] = self.trajectory.at_time(self.duration)[0]
         return x, xd, xdd, xddd
 
     def _mapped(self, x: FloatArray, xd: FloatArray, xdd: FloatArray, xddd: FloatArray) -> States:
