@@ -242,6 +242,7 @@ class PolledSubscription:
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile,
                  on_arrival: Callable[[], None] | None = None, raw: bool = False) -> None:
         self._group = _ServedWhenArmed()
+        self._node = node
         self._on_arrival = on_arrival
         self._arrived: list[Any] = []     # the message the executor took for the wake-up
         self._subscription = node.create_subscription(msg_type, topic, self._wake, qos,
@@ -275,9 +276,17 @@ class PolledSubscription:
         return taken
 
     def poll(self) -> list[Any]:
-        """:meth:`take`, from the node's timer: the next message wakes the node again."""
+        """:meth:`take`, from the node's timer or loop: the next message wakes the node again.
+
+        Re-arming wakes the executor: it waits on a wait set built without the subscription
+        (disarmed), and would otherwise only see it at its next wake-up for something else.
+        """
         taken = self.take()
-        self._group.armed = self._on_arrival is not None
+        if self._on_arrival is not None and not self._group.armed:
+            self._group.armed = True
+            executor = self._node.executor
+            if executor is not None:
+                executor.wake()
         return taken
 
 
