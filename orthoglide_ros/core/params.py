@@ -184,9 +184,9 @@ TRAJECTORY: tuple[ParameterSpec, ...] = (
                   're-initialises the reference before the next move', 'm', minimum=0.0,
                   maximum=0.1),
     ParameterSpec('trajectory.start_lead', Kind.DOUBLE, 'A motion from rest (nothing of the '
-                  'stream still buffered downstream) starts this long after its first chunk is '
-                  'published, instead of replan_delay after the command: the time the first, '
-                  'short chunk needs to cross kinematics, guard and driver under SCHED_FIFO '
+                  'stream still buffered downstream) starts at least this long after its first '
+                  'chunk is published (more when the measured round trips through the chain '
+                  'call for it), instead of replan_delay after the command '
                   '(replan_delay is used when the node runs without real-time priority)', 's',
                   minimum=0.001, maximum=1.0),
     ParameterSpec('trajectory.jog_timeout', Kind.DOUBLE, 'Deadman of the jog input: no jog '

@@ -2,37 +2,44 @@
 
 The trajectory node publishes a chunk; kinematics maps it, the guard forwards it and answers
 with a speed_scale message for every forwarded chunk. The time from a chunk's publication to
-the speed_scale that follows it is a round trip through the same three Python hops (plus the
-node's own wake-up) that a chunk takes to the driver. A motion from rest starts a few
+the speed_scale's reception by DDS (its ``received_timestamp``: not the node's own wait for the
+CPU or its lock) is a round trip through as many Python hops as a chunk takes to the driver. A motion from rest starts a few
 milliseconds ahead when that is fast (under SCHED_FIFO, ~1-2 ms a hop) and further ahead when
 the machine is loaded and the chain slows down, so that its first chunk is never stale.
-Before any round trip is measured (the first motion after the node started)
-nothing is known about the chain: the lead is the ceiling.
+Only chunks no longer than a motion's first chunk count: a re-plan's chunk of a few hundred
+samples takes longer at every hop, but a motion from rest waits only for its short first chunk
+(the longer ones behind it have that chunk's duration to follow). Until MIN_ROUND_TRIPS are
+measured (the first motions after the node started, when new DDS connections are still slow)
+too little is known about the chain: the lead is the ceiling.
 """
 from __future__ import annotations
 
 from collections import deque
 
 ROUND_TRIPS = 200        # the last round trips the worst is taken over
+MIN_ROUND_TRIPS = 20     # fewer known: the ceiling
 MARGIN = 1.5             # the lead is this times the worst round trip ...
 SLACK_NS = 2_000_000     # ... plus this, ns
 
 
 class ChainLatency:
-    """Round trips chunk -> speed_scale (ns), paired in order; the lead they call for."""
+    """Round trips chunk -> speed_scale (ns) of short chunks, paired in order; the lead they
+    call for."""
 
     def __init__(self) -> None:
-        self._sent: deque[int] = deque()
+        self._sent: deque[tuple[int, bool]] = deque()
         self._trips: deque[int] = deque(maxlen=ROUND_TRIPS)
 
-    def sent(self, now_ns: int) -> None:
-        """A chunk was published at ``now_ns``."""
-        self._sent.append(now_ns)
+    def sent(self, now_ns: int, short: bool) -> None:
+        """A chunk was published at ``now_ns``; ``short``: no longer than a motion's first."""
+        self._sent.append((now_ns, short))
 
     def answered(self, now_ns: int) -> None:
         """A speed_scale arrived at ``now_ns``: the answer to the oldest unanswered chunk."""
         if self._sent:
-            self._trips.append(now_ns - self._sent.popleft())
+            sent_ns, short = self._sent.popleft()
+            if short:
+                self._trips.append(now_ns - sent_ns)
 
     def forget_unanswered(self) -> None:
         """The guard halted or was reset, or the stream ended: pairs start afresh."""
@@ -44,6 +51,7 @@ class ChainLatency:
 
     def lead_ns(self, floor_ns: int, ceiling_ns: int) -> int:
         """MARGIN x the worst round trip + SLACK_NS, within [floor_ns, ceiling_ns]; the ceiling
-        while no round trip is known."""
-        wanted = int(MARGIN * self.worst_ns) + SLACK_NS if self._trips else ceiling_ns
+        while fewer than MIN_ROUND_TRIPS are known."""
+        known = len(self._trips) >= MIN_ROUND_TRIPS
+        wanted = int(MARGIN * self.worst_ns) + SLACK_NS if known else ceiling_ns
         return min(max(wanted, floor_ns), ceiling_ns)

@@ -13,8 +13,8 @@ its exact time on the grid n * sample_period.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import replace
-
 from typing import Callable
 
 import numpy as np
@@ -267,8 +267,10 @@ class TrajectoryNode(SuiteNode):
             self._planner.follow(points, at)
         self._command('path', msg.header, follow)
 
-    def _on_speed_scale(self, msg: Float64) -> None:
-        self._latency.answered(self._clock_ns())
+    def _on_speed_scale(self, msg: Float64, info: dict[str, int]) -> None:
+        # DDS's reception time: the chain's latency, not this node's own wait for the CPU or
+        # the lock (it is often still publishing the chunks behind the one answered).
+        self._latency.answered(info['received_timestamp'])
         value = float(msg.data)
         if value == 0.0:
             action = self._on_guard_halt
@@ -536,7 +538,7 @@ class TrajectoryNode(SuiteNode):
             if self._delay_ns:
                 chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
             self._reference.publish(cartesian_chunk_to_cdr(chunk, self._machine.frame_id))
-            self._latency.sent(self._clock_ns())
+            self._latency.sent(time.time_ns(), short=len(chunk) <= samples)   # DDS's clock
         jog = self._jog
         if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
             self._planner.reset(jog.position)    # the jog is over once its last sample is due
@@ -583,6 +585,7 @@ class TrajectoryNode(SuiteNode):
             'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
             'speed_factor': planner.speed_factor,
             'resyncs': self._resyncs,
+            'start_lead': self._start_lead(),
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
             'links': link_counts(self, [self._reference], [self._joint_states.subscription]),
