@@ -115,11 +115,12 @@ def _feed_limit(name: str, what: str, unit: str) -> ParameterSpec:
 
 # --- the machine description: read by every node and tool -------------------------------------
 def _realtime_priority(node: str) -> ParameterSpec:
-    return ParameterSpec(f'{node}.realtime_priority', Kind.INTEGER, 'SCHED_FIFO priority of every '
-                         'thread of the node process (0: normal scheduling). The motion chain '
+    return ParameterSpec(f'{node}.realtime_priority', Kind.INTEGER, 'SCHED_FIFO priority of the '
+                         'node\'s Python threads, its DDS threads one above (0: normal '
+                         'scheduling). The motion chain '
                          'runs above user tools and the recorder, as a CNC servo thread does; '
                          'without the privilege (root, CAP_SYS_NICE or an rtprio limit) the node '
-                         'warns and runs normally', minimum=0, maximum=99, read_only=True)
+                         'warns and runs normally', minimum=0, maximum=98, read_only=True)
 
 
 MACHINE: tuple[ParameterSpec, ...] = (

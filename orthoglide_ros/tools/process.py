@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import IO, Mapping, Sequence
 
@@ -99,15 +100,24 @@ def lower_priority(increment: int) -> None:
 
 
 def set_realtime_priority(priority: int) -> None:
-    """Run every thread of this process under SCHED_FIFO at ``priority`` (1-99; Linux).
+    """Run every thread of this process under SCHED_FIFO (Linux): the calling thread (and the
+    threads it starts later) at ``priority`` (1-98), the threads that exist already (rclpy's
+    DDS threads, started with the context and the node) one above it.
+
+    The DDS threads only receive, queue and wake; one above, they take a message as it comes,
+    however long the node's own Python thread computes, so the reception stamps the trajectory
+    node times the chain by (motion/lead.py) are not the node's own busy time. Two threads of
+    equal SCHED_FIFO priority on one core would wait for each other.
 
     Raises PermissionError without the privilege (root, CAP_SYS_NICE or an rtprio limit).
     The kernel's real-time throttling (95 % of each second by default) still leaves the CPU to
     the rest of the machine should a node ever spin.
     """
-    parameters = os.sched_param(priority)
+    caller = threading.get_native_id()
     for thread in os.listdir('/proc/self/task'):
+        tid = int(thread)
         try:
-            os.sched_setscheduler(int(thread), os.SCHED_FIFO, parameters)
+            os.sched_setscheduler(tid, os.SCHED_FIFO,
+                                  os.sched_param(priority if tid == caller else priority + 1))
         except ProcessLookupError:
             pass    # a thread that has just ended

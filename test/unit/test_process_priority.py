@@ -1,5 +1,7 @@
 """process.set_realtime_priority / lower_priority act on every thread of the process.
 
+set_realtime_priority puts the threads that exist before the call (DDS's) one above the caller.
+
 Each case runs in a child interpreter with a few extra threads started first (as rclpy's DDS
 threads are before a node applies its priority), so the test's own process is untouched.
 """
@@ -26,7 +28,7 @@ try:
 except PermissionError as exc:
     error = str(exc)
 tids = [int(t) for t in os.listdir('/proc/self/task')]
-print(json.dumps({{'error': error,
+print(json.dumps({{'error': error, 'caller': tids.index(threading.get_native_id()),
                   'policies': [os.sched_getscheduler(t) for t in tids],
                   'priorities': [os.sched_getparam(t).sched_priority for t in tids],
                   'nice': [os.getpriority(os.PRIO_PROCESS, t) for t in tids]}}))
@@ -52,7 +54,9 @@ def test_realtime_priority_reaches_every_thread_or_is_refused() -> None:
         return
     assert len(seen['policies']) >= 4
     assert set(seen['policies']) == {os.SCHED_FIFO}
-    assert set(seen['priorities']) == {7}
+    priorities = seen['priorities']
+    assert priorities.pop(seen['caller']) == 7
+    assert set(priorities) == {8}
 
 
 def test_lower_priority_adds_to_every_thread() -> None:
