@@ -16,6 +16,9 @@ machine moves nearly all the time. Per setpoint (publish time t0, system clock =
   sample whose speed exceeds
   MOVING_SPEED (its stamp: the simulated actuator's first motion; its arrival).
 
+Arrival is DDS's reception stamp in this process (``received_timestamp``, see
+:meth:`Probe.attach`), the time a message reached this client.
+
 Per chunk, over every chunk of the window: kinematics hop (joint_reference arrival - the
 cartesian_reference arrival of the same stamp), guard hop (joint_command - joint_reference),
 the driver's margin (chunk stamp - joint_command arrival; negative = late) and the driver's
@@ -66,6 +69,7 @@ from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.core.paths import default_config_path
+from orthoglide_ros.motion.lead import MIN_ROUND_TRIPS
 from orthoglide_ros.tools.process import ChildProcess, set_realtime_priority
 from orthoglide_ros.core.errors import SuiteError
 from orthoglide_ros.tools.suite import SHUTDOWN_ORDER, Suite, SuiteClient, status_value
@@ -75,7 +79,7 @@ from support.ros import DomainLease, wait_until  # noqa: E402
 
 WINDOW_S = 300.0             # per condition (unloaded, loaded): the numbers in docs/performance.md
 QUICK_WINDOW_S = 20.0        # --quick
-WARM_UP_SETPOINTS = 3
+WARM_UP_SETPOINTS = MIN_ROUND_TRIPS   # the start lead is replan_delay until this many are known
 MOVING_SPEED = 1e-3          # m/s: a joint_states sample faster than this is in motion
 REST_SPEED = 1e-4            # m/s: the machine rests when every axis is slower than this
 SETPOINT_TIMEOUT_S = 10.0    # a setpoint whose motion has not ended by then counts as lost
@@ -108,20 +112,28 @@ class Probe:
     joint_states: list[tuple[int, bytes]] = field(default_factory=list)            # arrival, raw
 
     def attach(self, client: SuiteClient) -> None:
+        """Arrival = the DDS reception stamp in this process (``received_timestamp``): when a
+        message reached the client, not when this process's Python, which takes every stream
+        and is the busiest Python process here, got round to it (10-20 ms later at a motion's
+        start)."""
         node = client.node
-        node.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
-                                 lambda m: self.cartesian.append((time.time_ns(), _stamp_ns(m.header))),
-                                 COMMAND_QOS)
-        node.create_subscription(JointTrajectory, 'joint_reference',
-                                 lambda m: self.joint_reference.append((time.time_ns(), _stamp_ns(m.header))),
-                                 COMMAND_QOS)
+        node.create_subscription(
+            MultiDOFJointTrajectory, 'cartesian_reference',
+            lambda m, info: self.cartesian.append((info['received_timestamp'], _stamp_ns(m.header))),
+            COMMAND_QOS)
+        node.create_subscription(
+            JointTrajectory, 'joint_reference',
+            lambda m, info: self.joint_reference.append((info['received_timestamp'],
+                                                         _stamp_ns(m.header))),
+            COMMAND_QOS)
         node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
-        node.create_subscription(JointState, 'joint_states',
-                                 lambda raw: self.joint_states.append((time.time_ns(), raw)),
-                                 STATE_QOS, raw=True)
+        node.create_subscription(
+            JointState, 'joint_states',
+            lambda raw, info: self.joint_states.append((info['received_timestamp'], raw)),
+            STATE_QOS, raw=True)
 
-    def _on_command(self, msg: JointTrajectory) -> None:
-        arrival, stamp = time.time_ns(), _stamp_ns(msg.header)
+    def _on_command(self, msg: JointTrajectory, info: dict[str, int]) -> None:
+        arrival, stamp = info['received_timestamp'], _stamp_ns(msg.header)
         moving = next((stamp + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
                        for p in msg.points if max(map(abs, p.velocities), default=0.0) > MOVING_SPEED),
                       None)
@@ -515,8 +527,11 @@ def main(window_s: float = WINDOW_S, jogs: int = JOGS, idle_s: float = IDLE_S) -
         'rest within the time-out is counted as lost; the benchmark then resets a halted guard '
         '(or resets and re-homes a driver out of operation), counts that, and carries on.',
         'The setpoint rows measure from the setpoint\'s publication; a motion from rest starts '
-        f'trajectory.start_lead ({START_LEAD_MS:g} ms) after its first chunk is published. The '
-        'reaction is "first moving joint_states sample (received)", by this client. Jog rows: '
+        f'at least trajectory.start_lead ({START_LEAD_MS:g} ms) after its first chunk is '
+        'published, more when the chain\'s measured round trips call for it; before the window, '
+        f'{WARM_UP_SETPOINTS} setpoints let it measure them (until then the lead is '
+        'replan_delay). The reaction is "first moving joint_states sample (received)": its '
+        'reception by DDS in this client (received_timestamp). Jog rows: '
         f'{jogs} jogs from rest per condition ({JOG_RATE:g} Hz TwistStamped for {JOG_S:g} s, then '
         'zero), from the first jog message. Hops are matched by chunk stamp over every chunk of '
         'the window; the driver margin is how long before it is due a joint_command chunk '

@@ -2,8 +2,13 @@
 
 The trajectory node publishes a chunk; kinematics maps it, the guard forwards it and answers
 with a speed_scale message for every forwarded chunk. The time from a chunk's publication to
-the speed_scale's reception by DDS (its ``received_timestamp``: not the node's own wait for the
-CPU or its lock) is a round trip through as many Python hops as a chunk takes to the driver. A motion from rest starts a few
+the answer's publication (its DDS ``source_timestamp``, stamped by the guard right after it
+forwarded the chunk) is the chunk's way to the driver but for the last hop, which the driver,
+highest of the chain, takes within a fraction of a millisecond (SLACK_NS covers it). Timing
+the answer's arrival instead would add the trajectory node's own work: at a start it is still
+sampling and publishing the chunks behind the first one, and the reply waits for that and for
+the hops' work on them (measured: 10-15 ms instead of 4-8 ms). Both stamps are on the system
+clock; on two hosts their clocks must agree, as every stamp of the chain assumes. A motion from rest starts a few
 milliseconds ahead when that is fast (under SCHED_FIFO, ~1-2 ms a hop) and further ahead when
 the machine is loaded and the chain slows down, so that its first chunk is never stale.
 Only chunks no longer than a motion's first chunk count: a re-plan's chunk of a few hundred

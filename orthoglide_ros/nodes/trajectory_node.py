@@ -268,9 +268,9 @@ class TrajectoryNode(SuiteNode):
         self._command('path', msg.header, follow)
 
     def _on_speed_scale(self, msg: Float64, info: dict[str, int]) -> None:
-        # DDS's reception time: the chain's latency, not this node's own wait for the CPU or
-        # the lock (it is often still publishing the chunks behind the one answered).
-        self._latency.answered(info['received_timestamp'])
+        # The guard's publication stamp of its answer (motion/lead.py), not when this node,
+        # often still publishing the chunks behind the one answered, got round to it.
+        self._latency.answered(info['source_timestamp'])
         value = float(msg.data)
         if value == 0.0:
             action = self._on_guard_halt
