@@ -44,6 +44,9 @@ from orthoglide_ros.nodes.messages import JointStateDecoder, cartesian_chunk_to_
 from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
+# s between the tick's work while nothing runs or waits: every command acts (and publishes) when
+# it arrives; at rest the tick only drains joint_states, ~6 % of a core at 100 Hz.
+_IDLE_TICK_PERIOD = 0.05
 _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging': Level.OK,
            'refused': Level.WARN, 'fault': Level.ERROR}
 
@@ -123,6 +126,7 @@ class TrajectoryNode(SuiteNode):
             f'sampling every {planner_settings.sample_period * 1e3:g} ms, '
             f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for joint_states')
         self._report(force=True)
+        self._idle_tick_ns = 0       # clock of the last tick's work while idle
         self.create_loop(max(0.001, 0.5 * trajectory.chunk_duration), self._tick, 'tick')
 
     # --- time ---------------------------------------------------------------------------------
@@ -494,6 +498,14 @@ class TrajectoryNode(SuiteNode):
 
     # --- output -------------------------------------------------------------------------------
     def _tick(self) -> None:
+        """Every chunk_duration / 2 while anything runs or waits (a motion, a jog, a job, a
+        setpoint due later), every _IDLE_TICK_PERIOD otherwise."""
+        if not (self._planner.state != 'idle' or self._jog is not None or self._program.active
+                or self._pending_setpoint is not None):
+            now = self._clock_ns()
+            if now - self._idle_tick_ns < _IDLE_TICK_PERIOD * 1e9:
+                return
+            self._idle_tick_ns = now
         self._take_joint_states()
         self._plan_pending_setpoint(poll=True)
         self._take_jogs(poll=True)
