@@ -19,8 +19,9 @@ machine moves nearly all the time. Per setpoint (publish time t0, system clock =
 Arrival is DDS's reception stamp in this process (``received_timestamp``, see
 :meth:`Probe.attach`), the time a message reached this client.
 
-Per chunk, over every chunk of the window: kinematics hop (joint_reference arrival - the
-cartesian_reference arrival of the same stamp), guard hop (joint_command - joint_reference),
+Per chunk, over every chunk of the window: kinematics hop (joint_reference publication - the
+cartesian_reference publication of the same stamp, by their DDS source stamps), guard hop
+(joint_command - joint_reference, the same way),
 the driver's margin (chunk stamp - joint_command arrival; negative = late) and the driver's
 publication (joint_states arrival - stamp). Driver counters late_samples and missing_steps are
 the difference of driver_status between the window's ends; CPU per process from
@@ -106,25 +107,28 @@ class Probe:
     every one in Python took 36 % of a core and delayed this process's own arrival times.
     """
 
-    cartesian: list[tuple[int, int]] = field(default_factory=list)
-    joint_reference: list[tuple[int, int]] = field(default_factory=list)
-    joint_command: list[tuple[int, int, int | None]] = field(default_factory=list)  # first moving sample
+    # (arrival, stamp, publication by its node); joint_command also the first moving sample
+    cartesian: list[tuple[int, int, int]] = field(default_factory=list)
+    joint_reference: list[tuple[int, int, int]] = field(default_factory=list)
+    joint_command: list[tuple[int, int, int | None, int]] = field(default_factory=list)
     joint_states: list[tuple[int, bytes]] = field(default_factory=list)            # arrival, raw
 
     def attach(self, client: SuiteClient) -> None:
         """Arrival = the DDS reception stamp in this process (``received_timestamp``): when a
         message reached the client, not when this process's Python, which takes every stream
         and is the busiest Python process here, got round to it (10-20 ms later at a motion's
-        start)."""
+        start). Publication = the DDS source stamp, set by the publishing node: hops are timed
+        from one node's publication to the next one's, whatever this client's delays."""
         node = client.node
         node.create_subscription(
             MultiDOFJointTrajectory, 'cartesian_reference',
-            lambda m, info: self.cartesian.append((info['received_timestamp'], _stamp_ns(m.header))),
+            lambda m, info: self.cartesian.append(
+                (info['received_timestamp'], _stamp_ns(m.header), info['source_timestamp'])),
             COMMAND_QOS)
         node.create_subscription(
             JointTrajectory, 'joint_reference',
-            lambda m, info: self.joint_reference.append((info['received_timestamp'],
-                                                         _stamp_ns(m.header))),
+            lambda m, info: self.joint_reference.append(
+                (info['received_timestamp'], _stamp_ns(m.header), info['source_timestamp'])),
             COMMAND_QOS)
         node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
         node.create_subscription(
@@ -137,7 +141,7 @@ class Probe:
         moving = next((stamp + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
                        for p in msg.points if max(map(abs, p.velocities), default=0.0) > MOVING_SPEED),
                       None)
-        self.joint_command.append((arrival, stamp, moving))
+        self.joint_command.append((arrival, stamp, moving, info['source_timestamp']))
 
     def tool(self) -> np.ndarray:
         """FK of the newest joint_states (m)."""
@@ -208,6 +212,14 @@ def _arrivals_by_stamp(samples: list[tuple]) -> dict[int, int]:
     first: dict[int, int] = {}
     for arrival, stamp, *_ in samples:
         first.setdefault(stamp, arrival)
+    return first
+
+
+def _publications_by_stamp(samples: list[tuple]) -> dict[int, int]:
+    """First publication per chunk stamp (the last field of each sample)."""
+    first: dict[int, int] = {}
+    for sample in samples:
+        first.setdefault(sample[1], sample[-1])
     return first
 
 
@@ -303,7 +315,7 @@ def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> Non
     when the next setpoint is sent)."""
     ms = 1e-6
     joint = _arrivals_by_stamp(probe.joint_reference)
-    commands = {stamp: (arrival, moving) for arrival, stamp, moving in reversed(probe.joint_command)}
+    commands = {stamp: (arrival, moving) for arrival, stamp, moving, _ in reversed(probe.joint_command)}
     for t0 in sent_ns:
         cartesian = _first_after(probe.cartesian, t0)
         motion = None if cartesian is None else probe.first_motion(cartesian[1])
@@ -311,7 +323,7 @@ def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> Non
             window.lost_setpoints += 1
             continue
         stamp = cartesian[1]
-        moving = next((m for arrival, s, m in probe.joint_command if s >= stamp and m is not None), None)
+        moving = next((m for _, s, m, _ in probe.joint_command if s >= stamp and m is not None), None)
         window.add('setpoint -> its first cartesian_reference chunk received', [(cartesian[0] - t0) * ms])
         window.add('setpoint -> that chunk as joint_reference received', [(joint[stamp] - t0) * ms])
         window.add('setpoint -> that chunk as joint_command received', [(commands[stamp][0] - t0) * ms])
@@ -324,13 +336,14 @@ def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> Non
 def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
     """Per chunk of the window: each hop by stamp, the driver's margin and joint_states delay."""
     ms = 1e-6
-    cartesian = _arrivals_by_stamp([c for c in probe.cartesian if c[0] > since_ns])
-    joint = _arrivals_by_stamp([c for c in probe.joint_reference if c[0] > since_ns])
+    cartesian = _publications_by_stamp([c for c in probe.cartesian if c[0] > since_ns])
+    joint = _publications_by_stamp([c for c in probe.joint_reference if c[0] > since_ns])
+    published = _publications_by_stamp([c for c in probe.joint_command if c[0] > since_ns])
     command = _arrivals_by_stamp([c for c in probe.joint_command if c[0] > since_ns])
-    window.add('kinematics hop: joint_reference - cartesian_reference (same stamp)',
+    window.add('kinematics hop: joint_reference - cartesian_reference published (same stamp)',
                [(joint[s] - a) * ms for s, a in cartesian.items() if s in joint])
-    window.add('guard hop: joint_command - joint_reference (same stamp)',
-               [(command[s] - a) * ms for s, a in joint.items() if s in command])
+    window.add('guard hop: joint_command - joint_reference published (same stamp)',
+               [(published[s] - a) * ms for s, a in joint.items() if s in published])
     window.add('driver margin: joint_command stamp - its arrival', [(s - a) * ms for s, a in command.items()])
     window.add('driver publication: joint_states arrival - stamp (every 50th)',
                [(arrival - _stamp_ns(deserialize_message(raw, JointState).header)) * ms
@@ -534,8 +547,9 @@ def main(window_s: float = WINDOW_S, jogs: int = JOGS, idle_s: float = IDLE_S) -
         'reception by DDS in this client (received_timestamp). Jog rows: '
         f'{jogs} jogs from rest per condition ({JOG_RATE:g} Hz TwistStamped for {JOG_S:g} s, then '
         'zero), from the first jog message. Hops are matched by chunk stamp over every chunk of '
-        'the window; the driver margin is how long before it is due a joint_command chunk '
-        'arrives (below 0 = late). The client ran under SCHED_FIFO '
+        'the window and timed from publication to publication (DDS source stamps); the driver '
+        'margin is how long before it is due a joint_command chunk arrives here (below 0 = '
+        'late). The client ran under SCHED_FIFO '
         f'{CLIENT_PRIORITY} (below the chain), see the module docstring.',
         latency,
         'Driver counters are the change of driver_status over the window (late_samples: '
