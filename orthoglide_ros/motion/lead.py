@@ -8,8 +8,8 @@ highest of the chain, takes within a fraction of a millisecond (SLACK_NS covers 
 the answer's arrival instead would add the trajectory node's own work: at a start it is still
 sampling and publishing the chunks behind the first one, and the reply waits for that and for
 the hops' work on them (measured: 10-15 ms instead of 4-8 ms). Both stamps are on the system
-clock; on two hosts their clocks must agree, as every stamp of the chain assumes. A motion from rest starts a few
-milliseconds ahead when that is fast (under SCHED_FIFO, ~1-2 ms a hop) and further ahead when
+clock; on two hosts their clocks must agree, as every stamp of the chain assumes. A motion from
+rest starts a few milliseconds ahead when that is fast (under SCHED_FIFO, ~1-2 ms a hop) and further ahead when
 the machine is loaded and the chain slows down, so that its first chunk is never stale.
 Only chunks no longer than a motion's first chunk count: a re-plan's chunk of a few hundred
 samples takes longer at every hop, but a motion from rest waits only for its short first chunk
@@ -39,12 +39,13 @@ class ChainLatency:
         """A chunk was published at ``now_ns``; ``short``: no longer than a motion's first."""
         self._sent.append((now_ns, short))
 
-    def answered(self, now_ns: int) -> None:
-        """A speed_scale arrived at ``now_ns``: the answer to the oldest unanswered chunk."""
+    def answered(self, published_ns: int) -> None:
+        """A speed_scale published at ``published_ns``: the answer to the oldest unanswered
+        chunk."""
         if self._sent:
             sent_ns, short = self._sent.popleft()
             if short:
-                self._trips.append(now_ns - sent_ns)
+                self._trips.append(published_ns - sent_ns)
 
     def forget_unanswered(self) -> None:
         """The guard halted or was reset, or the stream ended: pairs start afresh."""

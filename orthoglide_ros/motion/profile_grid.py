@@ -4,9 +4,9 @@
 way costs ~6 us a sample, and a motion from rest waits for its whole move to be sampled and
 verified before its first chunk goes out. The trajectory is a few polynomial phases per degree
 of freedom (Ruckig's ``Profile``: an optional two-phase brake pre-trajectory, then seven
-constant-jerk phases ``t`` starting from the states ``p, v, a`` with jerk ``j``, then the final
-state (the eighth ``p, v, a``) held with constant acceleration), so every time is integrated from the
-start of its phase in one vectorised step, as Ruckig's ``at_time`` does for one time.
+constant-jerk phases ``t`` starting from the states ``p, v, a`` with jerk ``j``, then the
+final state (the eighth ``p, v, a``) held with constant acceleration), so every time is
+integrated from the start of its phase in one vectorised step, as ``at_time`` does for one.
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def _dof_states(profile: object, times: FloatArray) -> tuple[FloatArray, FloatAr
     acceleration = np.empty_like(times)
     braking = times < brake.duration
     if np.any(braking):
-        t0, t1 = brake.t
+        t0 = brake.t[0]
         second = times[braking] >= t0
         dt = np.where(second, times[braking] - t0, times[braking])
         pick = second.astype(np.intp)

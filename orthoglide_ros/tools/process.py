@@ -105,9 +105,8 @@ def set_realtime_priority(priority: int) -> None:
     DDS threads, started with the context and the node) one above it.
 
     The DDS threads only receive, queue and wake; one above, they take a message as it comes,
-    however long the node's own Python thread computes, so the reception stamps the trajectory
-    node times the chain by (motion/lead.py) are not the node's own busy time. Two threads of
-    equal SCHED_FIFO priority on one core would wait for each other.
+    however long the node's own Python thread computes (two threads of equal SCHED_FIFO
+    priority on one core wait for each other).
 
     Raises PermissionError without the privilege (root, CAP_SYS_NICE or an rtprio limit).
     The kernel's real-time throttling (95 % of each second by default) still leaves the CPU to
