@@ -17,7 +17,9 @@ K_(i+1) + 2 du h_k for every k, and x_i (1 + 2 du c_k) + 2 du h_k >= 0), the for
 u_ddot between grid points, x_(i+1) = x_i + 2 du y). The passes run over a bounded look-ahead
 window of ``window`` grid points that ends in a stop; its first ``commit`` points are kept and the
 window slides (a longer window only enlarges the controllable sets, so the kept state stays
-controllable).
+controllable). A window is checked for a filter window T beyond its kept points and the next one
+starts with that plan there (upper bounds on its forward pass): the samples that average raw
+accelerations from both sides of the junction are then the ones already checked.
 
 Jerk. The time-optimal profile has bang-bang u_ddot. It is made jerk-limited by a moving average
 of u(t) over T = 2 a / j (the largest actuator a / j ratio): u_f(t) = (1/T) int_(t-T)^t u, so
@@ -48,7 +50,7 @@ from orthoglide_ros.motion.reachability import (
 
 _ATTEMPTS = 16                    # re-plans of one window before giving up
 _MOST_SAMPLES = 10_000_000       # samples of one window: beyond, the feed has stalled
-_CHECK_AHEAD = 60              # grid points checked beyond the kept ones
+_CHECK_AHEAD = 60              # grid points checked beyond the kept ones, at least
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,9 @@ class PathFeed:
         self._holding = False           # a hold's stop is in place (at self._last)
         self._raw_from = -math.inf      # s: the raw profile is kept from then on
         self._first = 0                 # local index of the first sample kept in the buffer
+        # The last window's x beyond the grid point it kept, for a filter window T (the next
+        # window's upper bounds there, :func:`passes`); None after a re-plan.
+        self._carried: FloatArray | None = None
         # p, v, a, j (N, 3) and w (N,) of the samples kept
         self._buffer = tuple(np.zeros((0, 3)) for _ in range(4)) + (np.zeros(0),)
         self.finished = False   # every sample up to the end (at rest) has been produced
@@ -234,6 +239,7 @@ class PathFeed:
             self._lo, self._x0 = passed, float(self._passed_x[passed])
             self._now = float(self._leave[passed])
             self._leave, self._passed_x = self._leave[:passed], self._passed_x[:passed]
+        self._carried = None
         first_changed = min(self._n, math.ceil(self._now / self._dt - 1e-9))
         if first_changed < self._first:
             raise PlanningError('a re-plan reached back before the samples kept')
@@ -307,7 +313,7 @@ class PathFeed:
             if self._now >= self._within_since + window:
                 self._checked_override = self._override
         for _ in range(_ATTEMPTS):
-            x = passes(env, lo, hi, self._x0)
+            x = passes(env, lo, hi, self._x0, self._carried)
             t0, u0, v0, a0, end, starts = pieces(u[lo:keep + 1], x[:keep - lo + 1],
                                                   waits(self._stop, lo, keep, last), self._now,
                                                   window)
@@ -317,9 +323,10 @@ class PathFeed:
             if upto - n > _MOST_SAMPLES:
                 raise PlanningError(f'the feed came to a standstill {u[lo]:.4f} m along the path')
             times = np.arange(n, upto + 1) * dt
-            # Checked a little beyond what is kept (with the rest of this window's plan), so that
-            # a sample whose average reaches into the kept part can still change it.
-            ahead = min(keep + _CHECK_AHEAD, hi)
+            # Checked beyond what is kept (with the rest of this window's plan) for at least a
+            # filter window T, so that a sample whose average reaches into the kept part can
+            # still change it; the next window starts with that plan for T (``carried``).
+            ahead, carry = self._ahead(x, lo, keep, hi, last)
             if ahead > keep:
                 more = pieces(u[lo:ahead + 1], x[:ahead - lo + 1],
                                waits(self._stop, lo, ahead, last), self._now, window)[:5]
@@ -350,10 +357,25 @@ class PathFeed:
         self._leave = np.concatenate([self._leave, starts])
         self._passed_x = np.concatenate([self._passed_x, x[:keep - lo]])
         self._lo, self._x0, self._now = keep, float(x[keep - lo]), end
+        self._carried = x[keep - lo + 1:carry - lo + 1] if carry > keep else None
         if keep == last:
             self._arrival = end
         self._emit(*(s[:len(times)] for s in samples))
         self.finished = keep == last
+
+    def _ahead(self, x: FloatArray, lo: int, keep: int, hi: int, last: int) -> tuple[int, int]:
+        """The last grid points to check and to carry beyond ``keep``: the next window
+        carries x up to the first point the raw profile leaves a filter window T (plus a
+        sample) after it leaves ``keep`` (never the window's own end stop), so the samples
+        whose average reaches back before ``keep`` are the ones checked here; the check
+        reaches a point further (and at least ``_CHECK_AHEAD`` points)."""
+        if keep >= hi:
+            return keep, keep
+        leave = pieces(self._u[lo:hi + 1], x, waits(self._stop, lo, hi, last), self._now,
+                       self._window)[5]
+        after = leave[keep - lo:] - leave[keep - lo]
+        carry = min(keep + int(np.searchsorted(after, self._window + self._dt)), hi - 1)
+        return min(max(keep + _CHECK_AHEAD, carry + 1), hi), carry
 
     def _samples(self, raw: RawProfile, times: FloatArray
                  ) -> tuple[tuple[FloatArray, ...], tuple[np.ndarray, FloatArray] | None]:

@@ -254,21 +254,30 @@ def controllable(env: Envelope, lo: int, hi: int, capped: bool = True
     return reach, c, h
 
 
-def passes(env: Envelope, lo: int, hi: int, x0: float) -> FloatArray:
-    """Backward (stop at ``hi``) then forward (from x0 at ``lo``) pass: x at points lo..hi."""
+def passes(env: Envelope, lo: int, hi: int, x0: float, carried: FloatArray | None = None
+           ) -> FloatArray:
+    """Backward (stop at ``hi``) then forward (from x0 at ``lo``) pass: x at points lo..hi.
+
+    ``carried``: upper bounds on x at points lo + 1, lo + 2, ... (the previous window's plan
+    beyond what it kept, :class:`orthoglide_ros.motion.pathfeed.PathFeed`); the forward pass
+    never goes above them, nor brakes beyond the bands to stay below them."""
     reach, c, h = controllable(env, lo, hi)
     du2 = env.du2[lo:hi].tolist()
     count = hi - lo + 1
     out = [0.0] * count
     out[0] = x = x0
     stop = env.stop[lo:hi + 1].tolist()
+    bound = reach[1:]
+    if carried is not None:
+        for i, cap in enumerate(carried[:count - 1].tolist()):
+            bound[i] = min(bound[i], cap)
     for i in range(count - 1):
         d = du2[i]
         fastest = x + d * min(ck * x + hk for ck, hk in zip(c[i], h[i]))
         slowest = x + d * max(ck * x - hk for ck, hk in zip(c[i], h[i]))
         # The largest x that stays controllable, never braking beyond the bands (after a
         # tightening the kept state may lie above the new controllable set).
-        x = max(min(fastest, reach[i + 1]), slowest) if slowest <= fastest else reach[i + 1]
+        x = max(min(fastest, bound[i]), slowest) if slowest <= fastest else bound[i]
         x = 0.0 if stop[i + 1] else max(x, _TINY)
         out[i + 1] = x
     return np.array(out)

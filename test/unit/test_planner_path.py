@@ -99,6 +99,24 @@ def test_random_curves_keep_limits_tolerance_and_continuity(seed: int) -> None:
     check(random_curve(np.random.default_rng(100 + seed)))
 
 
+@pytest.mark.parametrize("seed", [20006959, 20007350, 20008027])
+def test_a_window_starts_with_the_plan_its_predecessor_checked(seed: int) -> None:
+    """Campaign curves (bench_random_paths' draw: the curve, the tolerance, per-chord caps for
+    odd seeds) whose feed, on a grid of a few um, once stopped: a sample just after a window's
+    kept part averages a raw acceleration kept before it, and the new window's own plan there
+    (a later stop, so a different one) took it past the jerk limit whatever the tightening.
+    The window now starts with the plan checked for a filter window beyond the kept part."""
+    rng = np.random.default_rng(seed)
+    points = random_curve(rng)
+    settings = PathSettings(tolerance=float(rng.choice([1e-5, 1e-4])))
+    caps = rng.uniform(0.02, 1.0, len(points) - 1) if seed % 2 else None
+    parts = list(plan_path(MACHINE, points, settings, caps))
+    p, v, a, j = (np.concatenate([getattr(x, name) for x in parts]) for name in 'pvaj')
+    assert_samples(p, v, a, j, points, settings)
+    assert np.allclose(p[-1], points[-1], atol=1e-9)
+    assert np.allclose(v[-1], 0.0, atol=1e-12) and np.allclose(a[-1], 0.0, atol=1e-12)
+
+
 def test_sharp_corners_are_exact_stops() -> None:
     square = np.array([[0, 0, 0], [0.03, 0, 0], [0.03, 0.03, 0], [0, 0.03, 0.01]], dtype=float)
     dense = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(square[:-1], square[1:])]
