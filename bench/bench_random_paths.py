@@ -35,8 +35,9 @@ SEED = 20_000_000
 
 
 def one_curve(seed: int) -> tuple[int, str, bool, float]:
-    """Run curve ``seed``: (seed, 'ok' / 'refused: ...' / 'VIOLATION: ...', on the engine,
-    motion s)."""
+    """Run curve ``seed``: (seed, 'ok' / 'refused: ...' / 'VIOLATION: ...' / 'handed over: ...'
+    (within every check, but the path engine stopped on the curve and the chord pieces
+    finished it), on the engine, motion s)."""
     machine = load_machine()
     loaded = load_settings()
     settings = PlannerSettings.from_settings(loaded.trajectory)
@@ -64,6 +65,7 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
         problems.append('not at rest at the last point')
     if fault is not None:
         problems.append(f'fault: {fault}')
+    handovers, reason = planner.engine_handovers
     if speeds is not None:
         # Each sample within the feed limit and the largest cap of its nearest chord and the
         # chords either side (near a vertex a sample may lie closest to the next chord).
@@ -74,7 +76,8 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
         fast = np.linalg.norm(v, axis=1) / allowed
         if np.max(fast) > 1.0 + 1e-6:
             problems.append(f'speed at {np.max(fast):.4f} of its cap')
-    verdict = 'VIOLATION: ' + '; '.join(problems) if problems else 'ok'
+    verdict = ('VIOLATION: ' + '; '.join(problems) if problems
+               else f'handed over: {reason}' if handovers else 'ok')
     return seed, verdict, engine, (len(p) - 1) * settings.sample_period
 
 
@@ -91,20 +94,22 @@ def main() -> str:
     wall = time.monotonic() - began
     violations = [r for r in results if r[1].startswith('VIOLATION')]
     refusals = [r for r in results if r[1].startswith('refused')]
+    handed = [r for r in results if r[1].startswith('handed over')]
     on_engine = sum(1 for r in results if r[2])
-    rows = [[count, on_engine, len(violations), len(refusals),
+    rows = [[count, on_engine, len(violations), len(refusals), len(handed),
              float(sum(r[3] for r in results)), wall]]
     result = table(['curves', 'on the path engine', 'violations', 'refusals',
-                    'motion s (all)', 'wall s'], rows)
+                    'engine hand-overs', 'motion s (all)', 'wall s'], rows)
     listed = '; '.join(f'{seed} ({"engine" if engine else "chords"}): {verdict}'
-                       for seed, verdict, engine, _ in (violations + refusals)[:10])
+                       for seed, verdict, engine, _ in (violations + refusals + handed)[:10])
     print(result)
     return '\n\n'.join([
         '## Random-curve campaign (`bench/bench_random_paths.py`)', machine_line(),
         f'Seeds {first} to {first + count - 1} through `Planner.follow`, every sample checked '
         '(actuator v and a within the limits, jerk within the tolerance + 5 %, within the path '
         'tolerance of 0.01 or 0.1 mm, every other curve with random per-segment speed caps).',
-        result] + ([f'Violations and refusals (first 10): {listed}.'] if listed else []))
+        result] + ([f'Violations, refusals and hand-overs (first 10): {listed}.']
+                   if listed else []))
 
 
 if __name__ == '__main__':

@@ -168,6 +168,10 @@ class FeedRunner:
         self._speed_factor = speed_factor
         self.held: FeedMove | None = None
         self.after: FeedMove | None = None
+        # Feeds that failed a window ahead and stopped on their curve for the chord pieces to
+        # finish (a dwell mid-contour a user should hear of), and the latest reason.
+        self.handovers = 0
+        self.handover_reason = ''
 
     def drop(self) -> None:
         self.held = self.after = None
@@ -231,6 +235,8 @@ class FeedRunner:
             feed.stopping = True
             self.held = None
             self.after = feed
+            self.handovers += 1
+            self.handover_reason = str(error)
             self._timeline.replace([feed], feed.changed_at)
             return True
 

@@ -182,6 +182,13 @@ class Planner:
         """Why a queued path was abandoned (cleared by a new path)."""
         return self._timer.fault
 
+    @property
+    def engine_handovers(self) -> tuple[int, str]:
+        """How many paths the path engine has handed to the chord pieces since the planner was
+        made (a window it could not plan within the limits: the feed stopped on its curve and
+        the chord pieces went on from there), and the latest reason."""
+        return self._feeds.handovers, self._feeds.handover_reason
+
     def abandon(self) -> None:
         """Drop the motion and the rest of its path at once, without a stop of its own.
 

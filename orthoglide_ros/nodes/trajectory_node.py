@@ -90,6 +90,7 @@ class TrajectoryNode(SuiteNode):
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
+        self._handovers = 0         # the planner's engine hand-overs already logged
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
         self._latency = ChainLatency()           # chunk -> speed_scale round trips
@@ -555,6 +556,11 @@ class TrajectoryNode(SuiteNode):
         if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
             self._planner.reset(jog.position)    # the jog is over once its last sample is due
             self._jog = None
+        handovers, reason = self._planner.engine_handovers
+        if handovers != self._handovers:
+            self._handovers = handovers
+            self.get_logger().warning(f'path engine: {reason}; stopping on the curve, the '
+                                      'chord pieces go on from there')
         self._report()
 
     def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
@@ -597,6 +603,7 @@ class TrajectoryNode(SuiteNode):
             'remaining_time': planner.remaining_time(self._now_ns() // self._period_ns),
             'speed_factor': planner.speed_factor,
             'resyncs': self._resyncs,
+            'engine_handovers': self._handovers,
             'start_lead': self._start_lead(),
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,

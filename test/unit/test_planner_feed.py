@@ -162,7 +162,8 @@ def test_a_window_the_feed_cannot_plan_stops_on_the_curve_and_the_chord_pieces_f
         monkeypatch) -> None:
     """A window ahead that the feed cannot plan (seen on 1 random curve in a few hundred;
     forced here once): the feed stops on its curve from the first sample not sent, then the
-    chord pieces take the rest of the path from there, to its end, without a fault."""
+    chord pieces take the rest of the path from there, to its end, without a fault; the
+    planner counts the hand-over."""
     plan = planner()
     turn = dense_circle()
     vertices = np.vstack([turn, turn[1:], turn[1:]])
@@ -182,6 +183,7 @@ def test_a_window_the_feed_cannot_plan_stops_on_the_curve_and_the_chord_pieces_f
     assert failures
     _, p, v, a = drain(plan, stream).arrays()
     assert plan.fault is None, plan.fault
+    assert plan.engine_handovers == (1, 'forced by the test')
     check_stream(p, v, a, np.zeros(3), vertices)
     assert_at_rest(p, v, a, vertices[-1])
     assert plan.state == 'idle'
