@@ -252,7 +252,7 @@ class Planner:
         the settings' junction_tolerance).
         """
         if self._timeline.position is None:
-            raise PlanningError('no measured state yet (waiting for joint_states)')
+            raise PlanningError('no measured state yet (waiting for the measured tool point)')
         targets = np.asarray(list(points), dtype=np.float64)
         if targets.size == 0:
             raise PlanningError('the path is empty')

@@ -99,13 +99,17 @@ class KinematicsNode(SuiteNode):
             self._on_joint_state(data)
 
     def _on_joint_state(self, data: bytes) -> None:
+        """Check every joint_states message (a malformed one is refused, whichever it is); map
+        every ``tool_state_decimation``-th to tool_state and tool_twist."""
         self._joint_states_seen += 1
-        if (self._joint_states_seen - 1) % self._decimation:
-            return
         try:
             stamp_ns, actuators, velocities = self._decoder.decode(data)
+            if (self._joint_states_seen - 1) % self._decimation:
+                return
             position, velocity = self._tool_point(actuators, velocities)
         except (MessageError, KinematicsError) as error:
+            self._refused += 1
+            self._last_refusal = f'joint_states: {error}'
             if self._state != 'refused' or self._reason != f'joint_states: {error}':
                 self.get_logger().warning(f'joint_states refused: {error}')
                 self._report(Level.ERROR, 'refused', f'joint_states: {error}')

@@ -20,16 +20,15 @@ from typing import Callable
 import numpy as np
 from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Path
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core import params
 from orthoglide_ros.core.chunk import TrajectoryChunk
-from orthoglide_ros.core.errors import JobError, KinematicsError, MessageError, PlanningError
+from orthoglide_ros.core.errors import JobError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
-from orthoglide_ros.core.kinematics import FloatArray, forward_kinematics
+from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.jog import Jog, jog_limits
@@ -40,12 +39,12 @@ from orthoglide_ros.nodes.common import (
     link_counts,
     declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import JointStateDecoder, cartesian_chunk_to_cdr, time_to_ns
+from orthoglide_ros.nodes.messages import cartesian_chunk_to_cdr, time_to_ns
 from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
 # s between the tick's work while nothing runs or waits: every command acts (and publishes) when
-# it arrives; at rest the tick only drains joint_states, ~6 % of a core at 100 Hz.
+# it arrives; at rest the tick only drains tool_state.
 _IDLE_TICK_PERIOD = 0.05
 _LEVELS = {'idle': Level.OK, 'moving': Level.OK, 'holding': Level.OK, 'jogging': Level.OK,
            'refused': Level.WARN, 'fault': Level.ERROR}
@@ -78,8 +77,7 @@ class TrajectoryNode(SuiteNode):
                                 GuardLimits.from_settings(self._machine, self._settings.guard),
                                 planner_settings)
         self._period_ns = planner_settings.period_ns
-        self._measured: FloatArray | None = None
-        self._measured_rho: FloatArray | None = None    # the joint state it was computed from
+        self._measured: FloatArray | None = None        # m, the latest tool_state
         self._refusal = ''          # reason of the last refusal
         self._refused_now = False   # the next status says state=refused
         # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
@@ -106,13 +104,11 @@ class TrajectoryNode(SuiteNode):
                                         on_arrival=self._take_jogs)
         self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
-        # joint_states come at 500 Hz but only the newest matters here (the start state, the
-        # re-sync): polled each tick and before every command, not one executor wake-up each
-        # (~0.25 ms of a core per wake-up: a tenth of a core), raw: at rest only the stamps
-        # change (JointStateDecoder).
-        self._joint_states = PolledSubscription(self, JointState, 'joint_states', STATE_QOS,
-                                                raw=True)
-        self._decoder = JointStateDecoder()
+        # The measured tool point (the start state, the re-sync): kinematics' tool_state (FK of
+        # joint_states, 100 Hz), not the driver's 500 Hz joint_states: one reader fewer for the
+        # driver to send each of them to (~2 % of a core each, docs/performance.md). Only the
+        # newest matters: polled each tick and before every command.
+        self._tool_states = PolledSubscription(self, PointStamped, 'tool_state', STATE_QOS)
         self._program = ProgramInterface(
             self, self._planner, self._machine, self._settings,
             clock=lambda: (self._now_ns() // self._period_ns, self._command_index()),
@@ -125,7 +121,7 @@ class TrajectoryNode(SuiteNode):
         self.create_timer(_STATUS_PERIOD, lambda: self._report(force=True))
         self.get_logger().info(
             f'sampling every {planner_settings.sample_period * 1e3:g} ms, '
-            f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for joint_states')
+            f'{trajectory.lead_time * 1e3:g} ms ahead; waiting for tool_state')
         self._report(force=True)
         self._idle_tick_ns = 0       # clock of the last tick's work while idle
         self.create_loop(max(0.001, 0.5 * trajectory.chunk_duration), self._tick, 'tick')
@@ -241,7 +237,7 @@ class TrajectoryNode(SuiteNode):
             if self._guard_halted:
                 raise PlanningError('the guard has halted (reset it first)')
             if self._planner.position is None:
-                raise PlanningError('no measured state yet (waiting for joint_states)')
+                raise PlanningError('no measured state yet (waiting for tool_state)')
             if self._planner.speed_factor <= 0.0:
                 raise PlanningError('the speed factor (feed override x speed scale) is 0')
             self._delay_ns = 0
@@ -304,7 +300,7 @@ class TrajectoryNode(SuiteNode):
             if self._planner.state != 'idle':
                 self._planner.abandon()
                 self.get_logger().warning('guard halt (speed_scale 0): motion dropped; '
-                                          're-synchronising from joint_states after its reset')
+                                          're-synchronising from tool_state after its reset')
 
     def _on_guard_reset(self, value: float) -> None:
         """The first positive speed_scale after 0: the guard was reset, which it allows only
@@ -314,37 +310,28 @@ class TrajectoryNode(SuiteNode):
         self._resync_if_settled(settled=True)
         self._planner.set_speed_scale(value, self._command_index())
 
-    def _take_joint_states(self) -> None:
-        """The newest valid joint_states since the last call (older ones are superseded); each
-        malformed one is refused by itself, also when good ones follow it."""
+    def _take_tool_state(self) -> None:
+        """The newest valid tool_state since the last call (older ones are superseded); each
+        malformed one (frame, NaN) is refused by itself, also when good ones follow it."""
         newest = None
-        for data in self._joint_states.take():
-            try:
-                _, rho, _ = self._decoder.decode(data)
-            except MessageError as error:
-                self._refuse_joint_states(error)
+        for msg in self._tool_states.take():
+            point = np.array([msg.point.x, msg.point.y, msg.point.z])
+            if msg.header.frame_id != self._machine.frame_id:
+                error = (f'frame_id must be {self._machine.frame_id!r}, '
+                         f'got {msg.header.frame_id!r}')
+            elif not np.all(np.isfinite(point)):
+                error = 'the point is NaN or Inf'
+            else:
+                newest = point
                 continue
-            newest = rho
-        if newest is not None:
-            self._on_measured(newest)
-
-    def _refuse_joint_states(self, error: Exception) -> None:
-        reason = f'joint_states: {error}'
-        if reason != self._refusal:
-            self._refuse(reason)
-
-    def _on_measured(self, rho: FloatArray) -> None:
-        if rho is self._measured_rho and self._planner.ready:
-            return       # the same reading as before (JointStateDecoder): the same tool point
-        try:
-            self._measured = forward_kinematics(rho, self._machine.leg_length)
-        except KinematicsError as error:
-            self._refuse_joint_states(error)
+            if f'tool_state: {error}' != self._refusal:
+                self._refuse(f'tool_state: {error}')
+        if newest is None:
             return
-        self._measured_rho = rho
+        self._measured = newest
         if not self._planner.ready:
-            self._planner.reset(self._measured)
-            self.get_logger().info(f'initialised from joint_states at {_point_text(self._measured)} m')
+            self._planner.reset(newest)
+            self.get_logger().info(f'initialised from tool_state at {_point_text(newest)} m')
             self._report()
 
     def _on_settings(self, old: Settings, new: Settings) -> None:
@@ -379,7 +366,7 @@ class TrajectoryNode(SuiteNode):
                 response.message = 'stopping the jog' if stops_jog else 'jogging'
                 return response
             self._plan_pending_setpoint(when_due=False)
-            self._take_joint_states()
+            self._take_tool_state()
             self._resync_if_settled()
             try:
                 action(self._command_index())
@@ -450,7 +437,7 @@ class TrajectoryNode(SuiteNode):
         self._check_start = True
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
-        self._take_joint_states()
+        self._take_tool_state()
         self._resync_if_settled()
         try:
             action()
@@ -507,7 +494,7 @@ class TrajectoryNode(SuiteNode):
             if now - self._idle_tick_ns < _IDLE_TICK_PERIOD * 1e9:
                 return
             self._idle_tick_ns = now
-        self._take_joint_states()
+        self._take_tool_state()
         self._plan_pending_setpoint(poll=True)
         self._take_jogs(poll=True)
         self._jog_deadman()
@@ -594,7 +581,7 @@ class TrajectoryNode(SuiteNode):
         self._refused_now = False
         reason = planner.fault if state == 'fault' else self._refusal
         message = {'refused': reason, 'fault': reason,
-                   'idle': 'waiting for joint_states' if not planner.ready else 'at rest',
+                   'idle': 'waiting for tool_state' if not planner.ready else 'at rest',
                    'moving': 'moving', 'holding': 'holding', 'jogging': 'jogging'}[state]
         self._status.publish(_LEVELS[state], message, {
             'state': state,
@@ -607,7 +594,7 @@ class TrajectoryNode(SuiteNode):
             'start_lead': self._start_lead(),
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
-            'links': link_counts(self, [self._reference], [self._joint_states.subscription]),
+            'links': link_counts(self, [self._reference], [self._tool_states.subscription]),
         })
 
 

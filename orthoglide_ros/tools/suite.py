@@ -49,7 +49,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     'driver': ('joint_command',),
     'guard': ('joint_reference',),
     'kinematics': ('cartesian_reference', 'joint_states'),
-    'trajectory': ('setpoint', 'path', 'speed_scale', 'joint_states'),
+    'trajectory': ('setpoint', 'path', 'speed_scale', 'tool_state'),
 }
 
 

@@ -139,3 +139,32 @@ def test_joint_states_give_tool_state_twist_and_markers(launcher, ros_client) ->
     assert np.allclose(legs[:, 1], point, atol=1e-9)
     assert np.allclose(np.linalg.norm(legs[:, 1] - legs[:, 0], axis=1), L)
     assert len(by_ns['workspace'].points) == 24
+
+
+def test_every_malformed_joint_state_is_refused(launcher, ros_client) -> None:
+    """kinematics is the chain's only reader of joint_states that checks them (the trajectory
+    node takes tool_state): each malformed message is refused, not only the ones its
+    decimation maps (every 5th), and good ones around them still map."""
+    launcher.start('kinematics_node')
+    client = ros_client
+    tool_state = client.subscribe(PointStamped, 'tool_state', STATE_QOS)
+    status = client.subscribe(DiagnosticStatus, 'kinematics_status', STATUS_QOS)
+    publisher = client.publisher(JointState, 'joint_states', STATE_QOS)
+    client.wait_for_subscribers(publisher)
+    names = ['actuator_x', 'actuator_y', 'actuator_z']
+    good = JointState(name=names, position=[L] * 3)
+    prime(lambda: publisher.publish(good), tool_state)
+    status.wait_for(lambda ms: any('refused' in status_values(m) for m in ms), 20.0, 'a status')
+    before = int(status_values(status.messages[-1])['refused'])
+    bad = [JointState(name=['a', 'b', 'c'], position=[L] * 3),
+           JointState(name=names, position=[L] * 2),
+           JointState(name=names, position=[L, float('nan'), L]),
+           JointState(name=names, position=[L] * 3, velocity=[0.0])]
+    for msg in bad:              # 8 messages: a decimation of 5 maps at most 2 of them
+        publisher.publish(msg)
+        publisher.publish(good)
+    refused = status.wait_for(
+        lambda ms: next((m for m in ms if int(status_values(m).get('refused', -1)) >= before + 4),
+                        None), 20.0, 'four refusals counted')
+    assert int(status_values(refused)['refused']) == before + 4
+    assert status_values(refused)['last_refusal'].startswith('joint_states: ')

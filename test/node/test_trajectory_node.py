@@ -1,7 +1,7 @@
 """trajectory_node as a real process over DDS: setpoints and paths in, cartesian_reference out.
 
-There is no driver here: the test itself publishes joint_states (the isotropic point, rho = L)
-and reads the reference stream the way a receiver does (docs/interfaces.md).
+There is no driver or kinematics node here: the test itself publishes tool_state (the measured
+tool point) and reads the reference stream the way a receiver does (docs/interfaces.md).
 """
 from __future__ import annotations
 
@@ -17,13 +17,11 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from orthoglide_ros.core.kinematics import inverse_kinematics
-from orthoglide_ros.core.machine import JOINT_NAMES, load_machine
+from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS, STATUS_QOS
 from orthoglide_ros.nodes.messages import cartesian_chunk_from_msg
@@ -57,7 +55,7 @@ class Rig:
 
     client: RosClient
     process: Any
-    joints: Any
+    tool: Any
     setpoint: Any
     path: Any
     speed_scale: Any
@@ -66,9 +64,12 @@ class Rig:
     services: dict[str, Any] = field(default_factory=dict)
     matched: int = 0
 
-    def publish_joints(self, position: np.ndarray) -> None:
-        rho = inverse_kinematics(position, MACHINE.leg_length)
-        self.joints.publish(JointState(name=list(JOINT_NAMES), position=rho.tolist()))
+    def publish_tool(self, position: Any, frame: str = FRAME) -> None:
+        """The measured tool point, as kinematics publishes it (tool_state, m)."""
+        msg = PointStamped()
+        msg.header.frame_id = frame
+        msg.point.x, msg.point.y, msg.point.z = (float(x) for x in position)
+        self.tool.publish(msg)
 
     def send_setpoint(self, point: Any, frame: str = FRAME, stamp_ns: int = 0) -> None:
         msg = PointStamped()
@@ -99,14 +100,14 @@ class Rig:
         return self.status.wait_for(match, TIMEOUT, what)
 
     def wait_measured(self, point: np.ndarray) -> None:
-        """Wait until the node reports having taken joint_states at ``point`` (FK, m)."""
+        """Wait until the node reports having taken tool_state at ``point`` (m)."""
         def taken(messages: list[DiagnosticStatus]) -> bool:
             for message in messages:
                 text = status_values(message).get('measured', '')
                 if text and np.allclose([float(x) for x in text.split()], point, atol=2e-6):
                     return True
             return False
-        self.status.wait_for(taken, TIMEOUT, f'the node to take joint_states at {point}')
+        self.status.wait_for(taken, TIMEOUT, f'the node to take tool_state at {point}')
 
     def mark(self) -> int:
         """Where the statuses received from now on begin."""
@@ -152,24 +153,24 @@ class Rig:
         return self.client.call(SetParameters, '/trajectory/set_parameters', request, TIMEOUT).results[0]
 
 
-def start_rig(launcher: Launcher, client: RosClient, *ros_args: str, joints: bool = True) -> Rig:
+def start_rig(launcher: Launcher, client: RosClient, *ros_args: str, measured: bool = True) -> Rig:
     process = launcher.start('trajectory_node', ros_args=list(ros_args) or None)
     rig = Rig(client=client, process=process,
-              joints=client.publisher(JointState, 'joint_states', STATE_QOS),
+              tool=client.publisher(PointStamped, 'tool_state', STATE_QOS),
               setpoint=client.publisher(PointStamped, 'setpoint', INPUT_QOS),
               path=client.publisher(Path, 'path', INPUT_QOS),
               speed_scale=client.publisher(Float64, 'speed_scale', INPUT_QOS),
               reference=client.subscribe(MultiDOFJointTrajectory, 'cartesian_reference', COMMAND_QOS),
               status=client.subscribe(DiagnosticStatus, 'trajectory_status', STATUS_HISTORY))
-    for publisher in (rig.joints, rig.setpoint, rig.path, rig.speed_scale):
+    for publisher in (rig.tool, rig.setpoint, rig.path, rig.speed_scale):
         client.wait_for_subscribers(publisher, timeout=TIMEOUT)
     client.wait_for_publishers('cartesian_reference', timeout=TIMEOUT)
     for service in ('hold', 'resume', 'stop'):
         rig.services[service] = client.node.create_client(Trigger, f'/trajectory/{service}')
         wait_until(rig.services[service].service_is_ready, TIMEOUT, f'service {service}')
     rig.wait_status('the node to start', state='idle')
-    if joints:
-        rig.publish_joints(np.zeros(3))
+    if measured:
+        rig.publish_tool(np.zeros(3))
         rig.wait_measured(np.zeros(3))
     return rig
 
@@ -273,7 +274,7 @@ def test_hold_resume_and_stop(launcher: Launcher, ros_client: RosClient) -> None
     stream = rig.wait_at_rest_at(target)
     assert_motion_ok(stream)
     rig.wait_status('idle after the resumed motion', since=rig.matched, state='idle')
-    rig.publish_joints(target)    # where a driver would say the machine is now
+    rig.publish_tool(target)    # where a driver would say the machine is now
     rig.wait_measured(target)
     rig.reference.clear()
     rig.send_setpoint(np.zeros(3))
@@ -291,7 +292,7 @@ def test_hold_resume_and_stop(launcher: Launcher, ros_client: RosClient) -> None
 def test_speed_scale_zero_drops_the_motion_and_the_guard_reset_resynchronises(rig: Rig) -> None:
     """speed_scale 0 is the guard's halt (it stops the machine itself and refuses every chunk
     until reset): the node stops publishing at once. The positive scale after the guard's reset
-    re-initialises the reference from joint_states, and the next move starts there."""
+    re-initialises the reference from tool_state, and the next move starts there."""
     target = np.array([0.09, -0.14, 0.09])
     rig.send_setpoint(target)
     rig.reference.wait_for(lambda ms: sum(len(m.points) for m in ms) >= 200, TIMEOUT,
@@ -301,7 +302,7 @@ def test_speed_scale_zero_drops_the_motion_and_the_guard_reset_resynchronises(ri
     rig.wait_status('idle after the guard halt', since=halt, state='idle')
     rig.reference.clear()
     stopped_at = np.array([0.02, -0.03, 0.02])       # where the guard's stop left the machine
-    rig.publish_joints(stopped_at)
+    rig.publish_tool(stopped_at)
     rig.wait_measured(stopped_at)
     assert rig.reference.messages == [], 'chunks published after the guard halt'
     before = rig.mark()
@@ -325,8 +326,9 @@ REFUSALS = [
     (lambda rig: rig.send_path([[0.01, 0.0, 0.0]], frame='map'), "frame_id must be"),
     (lambda rig: rig.speed_scale.publish(Float64(data=1.5)), 'speed_scale must be in [0, 1]'),
     (lambda rig: rig.speed_scale.publish(Float64(data=float('nan'))), 'speed_scale must be in [0, 1]'),
-    (lambda rig: rig.joints.publish(JointState(name=['a', 'b', 'c'], position=[0.3] * 3)),
-     'joint_states: joint names must be'),
+    (lambda rig: rig.publish_tool([0.01, 0.0, 0.0], frame='world'),
+     "tool_state: frame_id must be 'orthoglide_base'"),
+    (lambda rig: rig.publish_tool([0.01, float('nan'), 0.0]), 'tool_state: the point is NaN'),
 ]
 
 
@@ -338,7 +340,7 @@ def test_invalid_input_is_refused_and_nothing_moves(launcher: Launcher, ros_clie
         # Every status after a refusal carries its reason; the first says state=refused (the
         # node's keep-last-1 writer may replace it if another status follows within a round trip).
         values = rig.wait_status(f'a refusal with {reason!r}', since=since, reason=reason)
-        assert values['reason'].startswith(('setpoint: ', 'path: ', 'speed_scale: ', 'joint_states: '))
+        assert values['reason'].startswith(('setpoint: ', 'path: ', 'speed_scale: ', 'tool_state: '))
     assert not rig.reference.messages, 'a refused input moved the machine'
     assert any(status_values(m)['state'] == 'refused' for m in rig.status.messages)
     # Still alive and still obeying: a valid setpoint moves, from where it was.
@@ -349,18 +351,18 @@ def test_invalid_input_is_refused_and_nothing_moves(launcher: Launcher, ros_clie
     assert rig.process.alive()
 
 
-def test_no_motion_before_joint_states(launcher: Launcher, ros_client: RosClient) -> None:
-    rig = start_rig(launcher, ros_client, joints=False)
+def test_no_motion_before_tool_state(launcher: Launcher, ros_client: RosClient) -> None:
+    rig = start_rig(launcher, ros_client, measured=False)
     rig.send_setpoint([0.01, 0.0, 0.0])
     rig.wait_status('a refusal', state='refused', reason='no measured state yet')
     start = np.array([0.02, 0.0, 0.0])
-    rig.publish_joints(start)
+    rig.publish_tool(start)
     rig.wait_measured(start)
     assert not rig.reference.messages
     target = np.array([0.03, 0.0, 0.0])
     rig.send_setpoint(target)
     stream = rig.wait_at_rest_at(target)
-    assert np.allclose(stream.arrays()[1][0], start, atol=1e-9), 'the start is not the FK'
+    assert np.allclose(stream.arrays()[1][0], start, atol=1e-9), 'the start is not the measured point'
 
 
 def test_resync_from_the_measured_state_when_idle(rig: Rig) -> None:
@@ -371,7 +373,7 @@ def test_resync_from_the_measured_state_when_idle(rig: Rig) -> None:
     rig.wait_status('idle', since=since, state='idle')
     # The machine was stopped elsewhere (by the guard or the driver): the driver says where.
     measured = np.array([0.01, 0.02, 0.0])
-    rig.publish_joints(measured)
+    rig.publish_tool(measured)
     rig.wait_measured(measured)
     # The node re-synchronises only once the last sample has been due for a lead time.
     settled_ns = end_ns + int(TRAJECTORY.lead_time * 1e9)
@@ -427,8 +429,8 @@ def jog_for(rig: Rig, jog: Any, velocity: Any, duration: float) -> None:
 
 
 def jog_rig(launcher: Launcher, client: RosClient, start: np.ndarray = np.zeros(3)) -> tuple[Rig, Any]:
-    rig = start_rig(launcher, client, joints=False)
-    rig.publish_joints(start)
+    rig = start_rig(launcher, client, measured=False)
+    rig.publish_tool(start)
     rig.wait_measured(start)
     jog = client.publisher(TwistStamped, 'jog', INPUT_QOS)
     client.wait_for_subscribers(jog, timeout=TIMEOUT)
@@ -467,7 +469,7 @@ def test_jog_moves_at_the_wanted_velocity_and_the_deadman_stops_it(
     # The jog ended where the reference rests; a setpoint starts from there.
     rig.reference.clear()
     target = p[-1] + np.array([0.0, 0.0, 0.01])
-    rig.publish_joints(p[-1])
+    rig.publish_tool(p[-1])
     rig.wait_measured(p[-1])
     rig.send_setpoint(target)
     assert np.allclose(rig.wait_at_rest_at(target).arrays()[1][0], p[-1], atol=1e-9)
@@ -514,7 +516,7 @@ def test_jog_and_setpoints_exclude_each_other(launcher: Launcher, ros_client: Ro
     rig.wait_status('the jog refused', since=since, reason='jog: busy with a motion')
     rig.wait_at_rest_at(target)
     rig.wait_status('idle', since=rig.matched, state='idle')
-    rig.publish_joints(target)
+    rig.publish_tool(target)
     rig.wait_measured(target)
     since = rig.mark()
     jog.publish(jog_message([0.01, 0.0, 0.0]))

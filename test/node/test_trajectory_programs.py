@@ -1,6 +1,6 @@
 """trajectory_node as a real process: part programs loaded, run, held, stopped, refused.
 
-The node alone (no driver): the test publishes joint_states at the isotropic point and reads
+The node alone (no driver): the test publishes tool_state at the isotropic point and reads
 the reference stream, program_status and program_path over DDS (docs/interfaces.md, "Part
 programs").
 """
@@ -86,9 +86,9 @@ class Programs:
 
 
 def settle(rig: Rig, position: np.ndarray) -> None:
-    """The machine (no driver here) is where the reference rests: joint_states say so, else
+    """The machine (no driver here) is where the reference rests: tool_state says so, else
     the node re-synchronises to the old measured position before the next command."""
-    rig.publish_joints(position)
+    rig.publish_tool(position)
     rig.wait_measured(position)
 
 

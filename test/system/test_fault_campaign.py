@@ -283,9 +283,10 @@ def test_garbage_is_refused_and_nothing_moves(running: RunningSuite, garbage_pub
         wait_until(lambda: refusal_counts(running)[2] > counts[2], TIMEOUT, 'the driver to refuse')
         running.client.node.destroy_publisher(publisher)
     else:
-        wait_until(lambda: 'joint_states' in running.status('trajectory')['reason']
-                   or 'joint_states' in running.status('kinematics')['last_refusal'], TIMEOUT,
-                   'joint_states refused')
+        # kinematics checks every joint_states message (the trajectory node takes tool_state)
+        wait_until(lambda: refusal_counts(running)[0] > counts[0]
+                   and 'joint_states' in running.status('kinematics')['last_refusal'], TIMEOUT,
+                   'kinematics to refuse the joint_states')
     assert np.allclose(running.wait_at_rest(), before, atol=2e-6)
     assert running.dead() == []
     if running.status('guard')['state'] == 'halted':     # a refused reference latches a halt
