@@ -26,6 +26,8 @@ from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
 
 
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
+_STAMP = struct.Struct('<iI')       # builtin_interfaces/Time in little-endian CDR
+_EFFORTS = struct.Struct('<3d')     # JointState's last field, three efforts
 
 
 def time_to_ns(stamp: Time) -> int:
@@ -212,9 +214,19 @@ class JointStateDecoder:
     def __init__(self) -> None:
         self._key: tuple[Any, ...] | None = None
         self._values: tuple[np.ndarray, np.ndarray | None] | str = ''
+        # The last good message's length and bytes but for its stamp and its three efforts.
+        self._same: tuple[int, bytes] | None = None
 
     def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray | None]:
-        """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None."""
+        """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None.
+
+        A message whose bytes equal the last good one's but for the stamp (bytes 4-11 of the
+        little-endian CDR) and the three effort values (its last 24 bytes) is not even
+        deserialized (~1 us instead of ~19 us): at rest that is every message."""
+        same = self._same
+        if same is not None and len(data) == same[0] and data[12:-24] == same[1]:
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            return sec * 1_000_000_000 + nanosec, *self._values  # type: ignore[misc]
         msg = deserialize_message(data, JointState)
         key = (msg.name, msg.position, msg.velocity)     # NaN never equals: checked each time
         if key != self._key:
@@ -225,5 +237,9 @@ class JointStateDecoder:
                 self._values = str(error)
             self._key = key
         if isinstance(self._values, str):
+            self._same = None
             raise MessageError(self._values)
+        little_endian = data[:2] == b'\x00\x01'
+        self._same = ((len(data), data[12:-24]) if little_endian and len(msg.effort) == 3
+                      and data.endswith(_EFFORTS.pack(*msg.effort)) else None)
         return time_to_ns(msg.header.stamp), *self._values

@@ -51,3 +51,26 @@ def test_a_malformed_reading_is_refused_every_time_it_comes(message: bytes, reas
         with pytest.raises(MessageError, match=reason):
             decoder.decode(message)
     assert np.array_equal(decoder.decode(good)[1], [0.2, 0.2, 0.2])
+
+
+def test_a_reading_that_differs_only_in_stamp_and_effort_skips_deserialisation(monkeypatch) -> None:
+    """At rest every message differs from the last only in its stamp and efforts: its bytes
+    say so and it is not deserialized; any other difference (a position, the number of
+    efforts) is decoded and checked again."""
+    import orthoglide_ros.nodes.messages as messages
+    calls = []
+    original = messages.deserialize_message
+    monkeypatch.setattr(messages, 'deserialize_message',
+                        lambda data, kind: calls.append(1) or original(data, kind))
+    decoder = JointStateDecoder()
+    first = decoder.decode(serialized([0.2, 0.21, 0.22], stamp_s=1))
+    again = decoder.decode(serialized([0.2, 0.21, 0.22], effort=(7.0, 8.0, 9.0), stamp_s=5))
+    assert len(calls) == 1 and again[0] == 5_000_000_000 and again[1] is first[1]
+    moved = decoder.decode(serialized([0.2, 0.21, 0.23], stamp_s=6))
+    assert len(calls) == 2 and np.array_equal(moved[1], [0.2, 0.21, 0.23])
+    with pytest.raises(MessageError, match='NaN'):
+        decoder.decode(serialized([0.2, 0.21, float('nan')], stamp_s=7))
+    two_efforts = decoder.decode(serialized([0.2, 0.21, 0.23], effort=(1.0, 2.0), stamp_s=8))
+    assert len(calls) == 4 and two_efforts[0] == 8_000_000_000
+    decoder.decode(serialized([0.2, 0.21, 0.23], effort=(1.0, 2.0), stamp_s=9))
+    assert len(calls) == 5, 'without three efforts at the end every message is decoded'
