@@ -6,6 +6,7 @@ descriptors, DiagnosticStatus messages and exit codes.
 from __future__ import annotations
 
 import enum
+import gc
 import inspect
 import math
 import sys
@@ -441,6 +442,10 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     program = Path(sys.argv[0]).name
     try:
         node = node_factory()
+        # What exists now (rclpy, numpy, the node: ~40,000 objects) lives as long as the
+        # process. Out of the cyclic collector's sight: a full collection over them takes
+        # 8-20 ms (measured), which stalled a hop, the planning or the servo loop at random.
+        gc.freeze()
         rclpy.spin(node)
     except OrthoglideError as error:
         print(f'{program}: {error}', file=sys.stderr)
