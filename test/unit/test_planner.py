@@ -482,7 +482,7 @@ def test_refused_target_during_motion_keeps_the_motion_and_its_path(refused: np.
 
 def test_motion_needs_a_measured_state() -> None:
     plan = Planner(MACHINE, GUARD, SETTINGS)
-    with pytest.raises(PlanningError, match='joint_states'):
+    with pytest.raises(PlanningError, match='no measured state yet'):
         plan.move_to(np.zeros(3), START)
 
 
