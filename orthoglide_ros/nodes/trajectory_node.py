@@ -56,6 +56,14 @@ def _without_overrides(settings: Settings) -> Settings:
                                                 rapid_override=0.0))
 
 
+def _finite_point(msg: PointStamped) -> FloatArray:
+    """The point of a PointStamped (m); MessageError when it is NaN or Inf."""
+    point = np.array([msg.point.x, msg.point.y, msg.point.z])
+    if not np.all(np.isfinite(point)):
+        raise MessageError('the point is NaN or Inf')
+    return point
+
+
 def _point_text(point: FloatArray | None) -> str:
     return '' if point is None else ' '.join(f'{value:.6f}' for value in point)
 
@@ -176,9 +184,7 @@ class TrajectoryNode(SuiteNode):
     def _check_setpoint(self, msg: PointStamped) -> None:
         try:
             self._check_header(msg.header)
-            point = np.array([msg.point.x, msg.point.y, msg.point.z])
-            if not np.all(np.isfinite(point)):
-                raise MessageError('the point is NaN or Inf')
+            _finite_point(msg)
         except MessageError as error:
             self._refuse(f'setpoint: {error}')
             return
@@ -315,17 +321,12 @@ class TrajectoryNode(SuiteNode):
         malformed one (frame, NaN) is refused by itself, also when good ones follow it."""
         newest = None
         for msg in self._tool_states.take():
-            point = np.array([msg.point.x, msg.point.y, msg.point.z])
-            if msg.header.frame_id != self._machine.frame_id:
-                error = (f'frame_id must be {self._machine.frame_id!r}, '
-                         f'got {msg.header.frame_id!r}')
-            elif not np.all(np.isfinite(point)):
-                error = 'the point is NaN or Inf'
-            else:
-                newest = point
-                continue
-            if f'tool_state: {error}' != self._refusal:
-                self._refuse(f'tool_state: {error}')
+            try:
+                self._check_frame(msg.header)
+                newest = _finite_point(msg)
+            except MessageError as error:
+                if f'tool_state: {error}' != self._refusal:
+                    self._refuse(f'tool_state: {error}')
         if newest is None:
             return
         self._measured = newest
@@ -399,11 +400,14 @@ class TrajectoryNode(SuiteNode):
             self._planner.stop(at)
 
     # --- acting on commands -------------------------------------------------------------------
-    def _check_header(self, header: Header) -> None:
-        """A command's frame must be the machine frame and its stamp (if set) near the clock."""
+    def _check_frame(self, header: Header) -> None:
         if header.frame_id != self._machine.frame_id:
             raise MessageError(f'frame_id must be {self._machine.frame_id!r}, '
                                f'got {header.frame_id!r}')
+
+    def _check_header(self, header: Header) -> None:
+        """A command's frame must be the machine frame and its stamp (if set) near the clock."""
+        self._check_frame(header)
         stamp = time_to_ns(header.stamp)
         tolerance = self._settings.trajectory.stamp_tolerance
         if stamp != 0 and abs(stamp - self._now_ns()) > tolerance * 1e9:
