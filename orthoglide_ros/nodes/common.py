@@ -9,6 +9,7 @@ import enum
 import gc
 import inspect
 import math
+import signal
 import sys
 import threading
 import time
@@ -28,6 +29,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
@@ -430,6 +432,27 @@ def _shut_down(context: Any) -> bool:
     return True
 
 
+def init_stopping_on_signals(args: list[str] | None = None) -> Any:
+    """rclpy.init for a node process; SIGINT and SIGTERM then shut its context down, raising nothing.
+
+    rclpy's own handlers chain to Python's, which raises KeyboardInterrupt wherever the main
+    thread is at that moment. Inside rclpy's ``Future.__init__`` that leaves a half-built Task
+    whose ``__del__`` prints a traceback at exit (seen in CI, about once in 1,300 test runs).
+    Here the handler hands the shutdown to a thread of its own: the executor registered a
+    wake-up for it, so spin returns at its next wait, and a half-done callback completes.
+    Returns the default context.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    context = rclpy.get_default_context()
+
+    def shut_down(signum: int, frame: Any) -> None:
+        threading.Thread(target=context.try_shutdown, name='shutdown', daemon=True).start()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, shut_down)
+    return context
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """main() of every node executable: init, spin until Ctrl-C/SIGTERM, clean shutdown.
 
@@ -437,7 +460,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """
     ensure_ament_prefix_path()
     ensure_dds_profile()
-    rclpy.init(args=args)
+    init_stopping_on_signals(args)
     node = None
     program = Path(sys.argv[0]).name
     try:
@@ -450,13 +473,13 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except OrthoglideError as error:
         print(f'{program}: {error}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except (RCLError, RuntimeError):
         # Ctrl-C/SIGTERM can shut the context down while the executor builds its wait set
-        # (RCLError) or takes a message (RuntimeError from the pybind layer): a clean shutdown.
-        # The error can come a moment before the context reads as shut down (seen once: a
-        # take interrupted by Ctrl-C), hence the grace.
+        # (RCLError) or takes a message (RuntimeError from the pybind layer), or while the
+        # node is being built: a clean shutdown. The error can come a moment before the
+        # context reads as shut down (seen once: a take interrupted by Ctrl-C), hence the grace.
         if node is None or not _shut_down(node.context):
             raise
     finally:
