@@ -77,6 +77,7 @@ class PathMsg(NamedTuple):
     stamp_ns: int
     frame_id: str
     points: np.ndarray          # (N, 3) positions of the poses
+    pose_frames: dict[str, int]  # each frame_id of the poses: the first pose with it
 
 
 def _align(position: int, size: int) -> int:
@@ -149,16 +150,38 @@ def decode_diagnostic_array(data: bytes) -> DiagnosticArrayMsg:
     return DiagnosticArrayMsg(stamp, statuses)
 
 
+def _pose_stamped(data: bytes, position: int) -> tuple[str, tuple[float, ...], int]:
+    """geometry_msgs/PoseStamped from ``position``: frame_id, position (x, y, z), end."""
+    _, frame, position = _header(data, _align(position, 4))
+    position = _align(position, 8)
+    return frame, _POSE.unpack_from(data, position)[:3], position + _POSE.size
+
+
 def decode_path(data: bytes) -> PathMsg:
+    """nav_msgs/Path. Poses from the second on start 8-aligned, so when their frame_ids are
+    the first pose's they all have one size: read at once with numpy (100,000 poses in a few
+    ms; rclpy's deserialisation takes seconds), else pose by pose."""
     stamp, frame_id, position = _header(data)
     count, position = _count(data, position)
-    points = []
-    for _ in range(count):
-        _, _, position = _header(data, _align(position, 4))
-        position = _align(position, 8)
-        points.append(_POSE.unpack_from(data, position)[:3])
-        position += _POSE.size
-    return PathMsg(stamp, frame_id, np.array(points, dtype=np.float64).reshape(count, 3))
+    if count == 0:
+        return PathMsg(stamp, frame_id, np.zeros((0, 3)), {})
+    frame, first, position = _pose_stamped(data, position)
+    frames, points = {frame: 0}, [first]
+    label = frame.encode() + b'\x00'
+    stride = _align(_ORIGIN + 12 + len(label), 8) - _ORIGIN + _POSE.size
+    rest = count - 1
+    if rest and 0 <= len(data) - position - rest * stride < 4:     # (4: trailing padding)
+        rows = np.frombuffer(data, np.uint8, rest * stride, position).reshape(rest, stride)
+        if (np.all(rows[:, 8:12].copy().view('<u4') == len(label))
+                and np.all(rows[:, 12:12 + len(label)] == np.frombuffer(label, np.uint8))):
+            tail = np.ndarray((rest, 3), '<f8', data, position + stride - _POSE.size,
+                              (stride, 8))
+            return PathMsg(stamp, frame_id, np.vstack([first, tail]), frames)
+    for index in range(1, count):
+        frame, point, position = _pose_stamped(data, position)
+        frames.setdefault(frame, index)
+        points.append(point)
+    return PathMsg(stamp, frame_id, np.array(points, dtype=np.float64), frames)
 
 
 # --- header stamps: where they are, to move them (replay onto the live clock) ----------------
@@ -416,7 +439,9 @@ DECODERS: dict[str, Callable[[bytes], Any]] = {
 
 def check_encapsulation(data: bytes) -> None:
     """Little-endian plain CDR only (what ROS 2 Jazzy's Fast DDS sends for these types)."""
-    if len(data) < 4 or data[0] != 0 or data[1] != 1:
+    if len(data) < 4:
+        raise DecodeError(f'{len(data)} bytes: too short for a CDR message')
+    if data[0] != 0 or data[1] != 1:
         raise DecodeError(f'unsupported CDR encapsulation {bytes(data[:2]).hex() or "(none)"} '
                           '(expected 0001, little-endian CDR)')
 

@@ -13,12 +13,13 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
 
 from orthoglide_ros.bag.cdr import (
-    TrajectoryMsg, decode_joint_trajectory, decode_tool_trajectory, encode_joint_trajectory,
-    encode_multi_dof_trajectory, trajectory_head,
+    TrajectoryMsg, decoder, decode_joint_trajectory, decode_tool_trajectory,
+    encode_joint_trajectory, encode_multi_dof_trajectory, trajectory_head,
 )
 from orthoglide_ros.core.chunk import TrajectoryChunk, chunk_rows
 from orthoglide_ros.core.errors import DecodeError, MessageError
@@ -28,6 +29,7 @@ from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
 _STAMP = struct.Struct('<iI')       # builtin_interfaces/Time in little-endian CDR
 _EFFORTS = struct.Struct('<3d')     # JointState's last field, three efforts
+_DECODE_PATH = decoder('nav_msgs/msg/Path')
 
 
 def time_to_ns(stamp: Time) -> int:
@@ -243,3 +245,22 @@ class JointStateDecoder:
         self._same = ((len(data), data[12:-24]) if little_endian and len(msg.effort) == 3
                       and data.endswith(_EFFORTS.pack(*msg.effort)) else None)
         return time_to_ns(msg.header.stamp), *self._values
+
+
+def path_from_cdr(data: bytes, frame_id: str) -> tuple[Header, np.ndarray]:
+    """The header and the points (N, 3) m of a serialized nav_msgs/Path (a raw subscription).
+
+    A path of 100,000 poses decodes in a few ms (rclpy's message objects took 3.5 s). Every
+    pose's frame_id must be ``frame_id`` or empty; MessageError when it is not or when the
+    message is malformed (the header's own frame is the caller's to check)."""
+    try:
+        decoded = _DECODE_PATH(data)
+    except DecodeError as error:
+        raise MessageError(str(error)) from None
+    for frame, index in sorted(decoded.pose_frames.items(), key=lambda item: item[1]):
+        if frame not in ('', frame_id):
+            raise MessageError(f'pose {index}: frame_id must be {frame_id!r} or empty, '
+                               f'got {frame!r}')
+    sec, nanosec = divmod(decoded.stamp_ns, 1_000_000_000)
+    header = Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=decoded.frame_id)
+    return header, decoded.points

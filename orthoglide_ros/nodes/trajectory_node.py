@@ -39,7 +39,7 @@ from orthoglide_ros.nodes.common import (
     link_counts,
     declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import cartesian_chunk_to_cdr, time_to_ns
+from orthoglide_ros.nodes.messages import cartesian_chunk_to_cdr, path_from_cdr, time_to_ns
 from orthoglide_ros.nodes.program_interface import ProgramInterface
 
 _STATUS_PERIOD = 1.0    # s between periodic status messages (more often on every change)
@@ -110,7 +110,8 @@ class TrajectoryNode(SuiteNode):
                                              on_arrival=self._plan_pending_setpoint)
         self._jogs = PolledSubscription(self, TwistStamped, 'jog', INPUT_QOS,
                                         on_arrival=self._take_jogs)
-        self.create_subscription(Path, 'path', self._on_path, INPUT_QOS)
+        # Raw: a path of 100,000 poses takes rclpy 3.5 s to deserialise, numpy a few ms.
+        self.create_subscription(Path, 'path', self._on_path, INPUT_QOS, raw=True)
         self.create_subscription(Float64, 'speed_scale', self._on_speed_scale, INPUT_QOS)
         # The measured tool point (the start state, the re-sync): kinematics' tool_state (FK of
         # joint_states, 100 Hz), not the driver's 500 Hz joint_states: one reader fewer for the
@@ -263,16 +264,13 @@ class TrajectoryNode(SuiteNode):
             self._jog_velocity = np.zeros(3)
             self.get_logger().warning(f'jog: no jog message for {timeout:g} s (deadman): stopping')
 
-    def _on_path(self, msg: Path) -> None:
-        def follow(at: int) -> None:
-            for index, pose in enumerate(msg.poses):
-                if pose.header.frame_id not in ('', self._machine.frame_id):
-                    raise MessageError(f'pose {index}: frame_id must be {self._machine.frame_id!r}'
-                                       f' or empty, got {pose.header.frame_id!r}')
-            points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
-                               for p in msg.poses], dtype=np.float64).reshape(-1, 3)
-            self._planner.follow(points, at)
-        self._command('path', msg.header, follow)
+    def _on_path(self, data: bytes) -> None:
+        try:
+            header, points = path_from_cdr(data, self._machine.frame_id)
+        except MessageError as error:
+            self._refuse(f'path: {error}')
+            return
+        self._command('path', header, lambda at: self._planner.follow(points, at))
 
     def _on_speed_scale(self, msg: Float64, info: dict[str, int]) -> None:
         # The guard's publication stamp of its answer (motion/lead.py), not when this node,

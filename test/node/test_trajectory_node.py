@@ -78,11 +78,12 @@ class Rig:
         msg.point.x, msg.point.y, msg.point.z = (float(x) for x in point)
         self.setpoint.publish(msg)
 
-    def send_path(self, points: Any, frame: str = FRAME) -> None:
+    def send_path(self, points: Any, frame: str = FRAME, pose_frames: Any = None) -> None:
         msg = Path()
         msg.header.frame_id = frame
-        for point in points:
+        for index, point in enumerate(points):
             pose = PoseStamped()
+            pose.header.frame_id = pose_frames[index] if pose_frames else ''
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(x) for x in point)
             msg.poses.append(pose)
         self.path.publish(msg)
@@ -324,6 +325,9 @@ REFUSALS = [
     (lambda rig: rig.send_path([[0.01, 0.0, 0.0]] * 6), 'max_path_segments'),
     (lambda rig: rig.send_path([[0.01, 0.0, 0.0], [0.01, 0.0, -0.3]]), 'segment 1'),
     (lambda rig: rig.send_path([[0.01, 0.0, 0.0]], frame='map'), "frame_id must be"),
+    (lambda rig: rig.send_path([[0.01, 0.0, 0.0], [0.02, 0.0, 0.0]], pose_frames=[FRAME, 'map']),
+     "path: pose 1: frame_id must be 'orthoglide_base' or empty, got 'map'"),
+    (lambda rig: rig.send_path([[0.01, 0.0, 0.0], [0.02, float('nan'), 0.0]]), 'NaN or Inf'),
     (lambda rig: rig.speed_scale.publish(Float64(data=1.5)), 'speed_scale must be in [0, 1]'),
     (lambda rig: rig.speed_scale.publish(Float64(data=float('nan'))), 'speed_scale must be in [0, 1]'),
     (lambda rig: rig.publish_tool([0.01, 0.0, 0.0], frame='world'),

@@ -297,7 +297,7 @@ def test_cdr_decoders_match_the_rosbags_serializer() -> None:
 
 
 @pytest.mark.parametrize('data, message', [
-    (b'', 'encapsulation'), (b'\x01\x00\x00\x00' + bytes(40), 'encapsulation'),
+    (b'', 'too short for a CDR message'), (b'\x01\x00\x00\x00' + bytes(40), 'encapsulation'),
     (b'\x00\x01\x00\x00\x01\x00', 'malformed'),
 ])
 def test_cdr_decoders_refuse_malformed_messages(data: bytes, message: str) -> None:
