@@ -176,7 +176,7 @@ class FeedRunner:
     def drop(self) -> None:
         self.held = self.after = None
 
-    def start(self, start: int, points: FloatArray, caps: list[float], replan_window: float,
+    def start(self, start: int, points: FloatArray, caps: FloatArray, replan_window: float,
               jerk_tolerance: float) -> FeedMove | None:
         """The path engine's motion through ``points`` (from the rest state at ``start``),
         prepared one re-plan window ahead, or None when the chord pieces take it: moving at
@@ -190,8 +190,8 @@ class FeedRunner:
                                 feed_override=self._speed_factor(),
                                 jerk_tolerance=jerk_tolerance)
         try:
-            feed = PathFeed(self._verifier.machine, points, settings,
-                            np.asarray(caps, dtype=np.float64), history=replan_window + _HISTORY)
+            feed = PathFeed(self._verifier.machine, points, settings, caps,
+                            history=replan_window + _HISTORY)
             if not suits_engine(feed.path):
                 return None
             check_curve(self._verifier, feed.path)

@@ -23,6 +23,7 @@ that stands for P_i (exactly P_i at a stop), over all runs together.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -56,14 +57,14 @@ class FittedPath:
         """The last value of the parameter u (the number of chords)."""
         return float(len(self.vertices) - 1)
 
-    @property
+    @cached_property
     def scale(self) -> FloatArray:
         """Each run's mean chord length, m: the run's w = its u times this."""
         lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.vertices, axis=0),
                                                                   axis=1))])
         return np.diff(lengths[self.stops]) / np.diff(self.stops)
 
-    @property
+    @cached_property
     def stop_w(self) -> FloatArray:
         """The parameter w (about the arc length, m) at each stop."""
         return np.concatenate([[0.0], np.cumsum(np.diff(self.stops) * self.scale)])
@@ -106,6 +107,14 @@ class FittedPath:
         d3 = np.broadcast_to(-q0 + 3 * q1 - 3 * q2 + q3, p.shape)
         return p, d1, d2, d3
 
+    def span_controls(self) -> FloatArray:
+        """The four control points of every span, (n, 4, 3): span i (chord i) is the piece
+        u in [i, i + 1]."""
+        spans = np.arange(len(self.vertices) - 1)
+        run = np.searchsorted(self.stops, spans, side='right') - 1
+        base = self.offset[run] + spans - self.stops[run]
+        return self.control[base[:, None] + np.arange(4)]
+
 
 def distinct_vertices(points: FloatArray) -> np.ndarray:
     """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it
@@ -127,22 +136,32 @@ def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.n
     return np.vstack(parts), np.array(offsets, dtype=np.int64)
 
 
+# The uniform cubic B-spline basis at the check points t of a span: p = P q, dp/du = D q.
+_P = np.stack([(1 - _CHECKS) ** 3, 3 * _CHECKS ** 3 - 6 * _CHECKS ** 2 + 4,
+               -3 * _CHECKS ** 3 + 3 * _CHECKS ** 2 + 3 * _CHECKS + 1, _CHECKS ** 3], axis=1) / 6
+_D = np.stack([-(1 - _CHECKS) ** 2, 3 * _CHECKS ** 2 - 4 * _CHECKS,
+               -3 * _CHECKS ** 2 + 2 * _CHECKS + 1, _CHECKS ** 2], axis=1) / 2
+
+
 def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
-    """Chords whose span leaves the tolerance of the chord or moves unevenly along it."""
+    """Chords whose span leaves the tolerance of the chord or moves unevenly along it (every
+    span at the check points at once, as (check, coordinate, span) arrays: one matrix product
+    each for p and dp/du; 100,000 chords take a few tens of ms)."""
     count = len(path.vertices) - 1
-    u = (np.arange(count)[:, None] + _CHECKS[None, :]).ravel()
-    u[_CHECKS.size - 1::_CHECKS.size] -= 1e-12     # the end of span i, not the start of i + 1
-    p, d1, _, _ = path.evaluate(u)
-    a = np.repeat(path.vertices[:-1], _CHECKS.size, axis=0)
-    chord = np.repeat(np.diff(path.vertices, axis=0), _CHECKS.size, axis=0)
-    length2 = np.sum(chord * chord, axis=1)
+    q = path.span_controls().transpose(1, 2, 0).reshape(4, 3 * count)
+    p = (_P @ q).reshape(_CHECKS.size, 3, count)
+    d1 = (_D @ q).reshape(_CHECKS.size, 3, count)
+    a = path.vertices[:-1].T
+    chord = np.diff(path.vertices, axis=0).T
+    length2 = np.sum(chord * chord, axis=0)
     t = np.clip(np.sum((p - a) * chord, axis=1) / length2, 0.0, 1.0)
-    distance = np.linalg.norm(p - a - t[:, None] * chord, axis=1)
+    off = p - a - t[:, None, :] * chord
+    distance2 = np.sum(off * off, axis=1)
     # The parameter speed |dp/du| stays within a factor 2 of the chord length (uneven chords
     # make a uniform spline crawl or rush, which the grid of the feed cannot follow).
     rate = np.sum(d1 * chord, axis=1) / length2
-    bad = (distance > tolerance) | (rate < 0.5) | (rate > 2.0)
-    return np.nonzero(bad.reshape(count, _CHECKS.size).any(axis=1))[0]
+    bad = (distance2 > tolerance ** 2) | (rate < 0.5) | (rate > 2.0)
+    return np.nonzero(bad.any(axis=0))[0]
 
 
 def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False) -> FittedPath:

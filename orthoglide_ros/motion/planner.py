@@ -253,7 +253,8 @@ class Planner:
         """
         if self._timeline.position is None:
             raise PlanningError('no measured state yet (waiting for the measured tool point)')
-        targets = np.asarray(list(points), dtype=np.float64)
+        targets = np.asarray(points if isinstance(points, np.ndarray) else list(points),
+                             dtype=np.float64)
         if targets.size == 0:
             raise PlanningError('the path is empty')
         if targets.ndim != 2 or targets.shape[1] != 3:
@@ -261,10 +262,11 @@ class Planner:
         if len(targets) > self._settings.max_path_segments:
             raise PlanningError(f'the path has {len(targets)} segments, more than '
                                 f'max_path_segments = {self._settings.max_path_segments}')
-        caps = [math.inf] * len(targets) if speeds is None else [float(v) for v in speeds]
-        if len(caps) != len(targets):
-            raise PlanningError(f'{len(caps)} speeds for {len(targets)} points')
-        if not all(cap > 0.0 and not math.isnan(cap) for cap in caps):
+        caps = (np.full(len(targets), math.inf) if speeds is None else np.asarray(
+            speeds if isinstance(speeds, np.ndarray) else list(speeds), dtype=np.float64))
+        if caps.shape != (len(targets),):
+            raise PlanningError(f'{caps.size} speeds for {len(targets)} points')
+        if not np.all(caps > 0.0):       # (NaN too)
             raise PlanningError('every speed cap must be > 0 (inf for none)')
         if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0.0):
             raise PlanningError(f'the path tolerance must be > 0, got {tolerance}')
@@ -287,7 +289,7 @@ class Planner:
                                          self._settings.replan_window,
                                          self._settings.jerk_tolerance)
             if feed is None:
-                self._replanner.replan(start, list(targets), caps)
+                self._replanner.replan(start, list(targets), caps.tolist())
             else:
                 self._queue.drop()
                 self._timeline.replace([feed], feed.changed_at, restart=True)
