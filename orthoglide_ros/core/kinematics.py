@@ -193,6 +193,44 @@ class Conditioning:
         return self.psi[..., 2]
 
 
+_NEAR_DOUBLE = 1e-6      # |r| above 1 - this: two eigenvalues (nearly) equal, LAPACK instead
+_FEW = 200               # matrices below which LAPACK alone is faster (its overhead is per call)
+
+
+def symmetric_eigenvalues(matrix: FloatArray) -> FloatArray:
+    """Eigenvalues, ascending, of symmetric 3x3 matrices (..., 3, 3).
+
+    In closed form where that is accurate, Smith's trigonometric solution of the
+    characteristic cubic: with q = tr(A) / 3, p = sqrt(|A - q I|_F^2 / 6) and
+    r = det((A - q I) / p) / 2, they are q + 2 p cos(phi + 2 pi k / 3), phi = acos(r) / 3.
+    Near a double eigenvalue (|r| -> 1, as on the workspace's diagonal) acos amplifies
+    rounding by 1 / sqrt(1 - r^2): there np.linalg.eigvalsh takes over, so the result is as
+    accurate as LAPACK's everywhere (~1e-13 relative), in about a third of its time for many
+    matrices (its per-matrix overhead dominated the guard check of a 100,000-segment path);
+    for fewer than _FEW, LAPACK alone is faster.
+    """
+    a = np.asarray(matrix, dtype=np.float64)
+    if a.size < 9 * _FEW:
+        return np.linalg.eigvalsh(a)
+    q = np.trace(a, axis1=-2, axis2=-1) / 3.0
+    a11, a22, a33 = a[..., 0, 0] - q, a[..., 1, 1] - q, a[..., 2, 2] - q
+    a12, a13, a23 = a[..., 0, 1], a[..., 0, 2], a[..., 1, 2]
+    p = np.sqrt((a11 * a11 + a22 * a22 + a33 * a33
+                 + 2.0 * (a12 * a12 + a13 * a13 + a23 * a23)) / 6.0)
+    determinant = (a11 * (a22 * a33 - a23 * a23) - a12 * (a12 * a33 - a23 * a13)
+                   + a13 * (a12 * a23 - a22 * a13))
+    with np.errstate(invalid='ignore', divide='ignore'):
+        r = determinant / (2.0 * p ** 3)
+    phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+    largest = q + 2.0 * p * np.cos(phi)
+    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    values = np.stack([smallest, 3.0 * q - largest - smallest, largest], axis=-1)
+    exact = ~(np.abs(r) <= 1.0 - _NEAR_DOUBLE)          # (p = 0 gives NaN: exact too)
+    if np.any(exact):
+        values[exact] = np.linalg.eigvalsh(a[exact])
+    return values
+
+
 def conditioning(position: ArrayLike, leg_length: float) -> Conditioning:
     """Compute psi, kappa and singularity distances (eq. 3, 5, 7, 8) at one or N points."""
     p = _as_points(position, 'position')
@@ -201,7 +239,7 @@ def conditioning(position: ArrayLike, leg_length: float) -> Conditioning:
     inverse = legs / (-root)[..., np.newaxis]
     # Singular values of J^-1 from the eigenvalues of the symmetric (J^-1)^T J^-1, ascending.
     gram = np.einsum('...ki,...kj->...ij', inverse, inverse)
-    sigma = np.sqrt(np.clip(np.linalg.eigvalsh(gram), 0.0, None))
+    sigma = np.sqrt(np.clip(symmetric_eigenvalues(gram), 0.0, None))
     with np.errstate(divide='ignore'):
         psi = 1.0 / sigma          # descending: psi_1 = 1 / sigma_min(J^-1)
         kappa = sigma[..., 2] / sigma[..., 0]

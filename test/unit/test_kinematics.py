@@ -10,7 +10,7 @@ from orthoglide_ros.core.errors import KinematicsError
 from orthoglide_ros.core.kinematics import (
     actuator_derivatives, conditioning, forward_kinematics, inverse_jacobian,
     inverse_jacobian_derivative, inverse_kinematics, jacobian, parallel_jacobian,
-    serial_jacobian_diagonal,
+    serial_jacobian_diagonal, symmetric_eigenvalues,
 )
 from orthoglide_ros.core.workspace import design_workspace
 
@@ -153,3 +153,23 @@ def test_inverse_kinematics_rejects_malformed_input(bad: list) -> None:
 def test_velocity_amplification_is_scale_invariant() -> None:
     points = random_points(100, seed=11)
     assert np.allclose(conditioning(points, L).psi, conditioning(points * 2, 2 * L).psi)
+
+
+def test_closed_form_eigenvalues_match_lapack_on_the_workspace_and_its_diagonals() -> None:
+    """conditioning's eigenvalues of (J^-1)^T J^-1: the closed form where it is accurate,
+    LAPACK near double eigenvalues (the diagonals, where two singular values are equal) and
+    for few matrices; each case at LAPACK's accuracy."""
+    line = np.linspace(DESIGN.cube_min, DESIGN.cube_max, 500)
+    diagonals = np.concatenate([np.stack([line, line, line], axis=1),
+                                np.stack([line, line, -line], axis=1),
+                                np.stack([line, np.zeros_like(line), line], axis=1)])
+    for points in (random_points(20000, seed=5), diagonals, random_points(3, seed=6)):
+        inverse = inverse_jacobian(points, L)
+        gram = np.einsum('...ki,...kj->...ij', inverse, inverse)
+        expected = np.linalg.eigvalsh(gram)
+        got = symmetric_eigenvalues(gram)
+        assert got.shape == expected.shape
+        assert np.max(np.abs(got - expected) / expected[:, 2:]) < 1e-12
+        assert np.max(np.abs(got[:, 0] - expected[:, 0]) / expected[:, 0]) < 1e-11
+    assert np.allclose(symmetric_eigenvalues(np.broadcast_to(2.5 * np.eye(3), (300, 3, 3))), 2.5,
+                       rtol=1e-15, atol=0.0)
