@@ -560,3 +560,29 @@ def encode_multi_dof_trajectory(stamp_ns: int, frame_id: str, joint: str, times_
     doubles = np.column_stack([positions, rotation, velocities, zeros, accelerations, zeros])
     integers = np.column_stack([np.ones((count, 3), np.int64), _durations(times_s)])
     return _encode_points(_prefix(stamp_ns, frame_id, [joint], count), kinds, integers, doubles)
+
+
+class JointStateEncoder:
+    """Serialized sensor_msgs/JointState for fixed joint ``names`` and three values per field
+    (the driver's 500 Hz joint_states): a template with the stamp and the nine doubles packed
+    in. Published as bytes this costs the driver ~15 us a message instead of ~50 us through
+    an rclpy message object (docs/performance.md)."""
+
+    def __init__(self, names: Sequence[str], count: int = 3) -> None:
+        buffer = _prefix(0, '', names, 0)[:-4]      # header and names, without a point count
+        self._offsets = []
+        for _ in range(3):                          # position, velocity, effort
+            _put_u32(buffer, count)
+            buffer.extend(bytes(_align(len(buffer), 8) - len(buffer)))
+            self._offsets.append(len(buffer))
+            buffer.extend(bytes(8 * count))
+        self._template = bytes(buffer)
+        self._values = struct.Struct(f'<{count}d')
+
+    def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> bytes:
+        buffer = bytearray(self._template)
+        _TIME.pack_into(buffer, _ORIGIN, *divmod(int(stamp_ns), 1_000_000_000))
+        for offset, values in zip(self._offsets, (position, velocity, effort)):
+            self._values.pack_into(buffer, offset, *values)
+        return bytes(buffer)

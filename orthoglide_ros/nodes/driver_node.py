@@ -14,16 +14,17 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from orthoglide_ros.bag.cdr import JointStateEncoder
 from orthoglide_ros.core import params
 from orthoglide_ros.drive.servo import InjectedFaults
-from orthoglide_ros.drive.drive import Drive, DriveState, JointSample
+from orthoglide_ros.drive.drive import Drive, DriveState
 from orthoglide_ros.core.errors import OrthoglideError
 from orthoglide_ros.core.machine import JOINT_NAMES
 from orthoglide_ros.core.settings import Settings, changed_values
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, STATE_QOS, Level, StatusReporter, SuiteNode, declare_machine, run,
 )
-from orthoglide_ros.nodes.messages import joint_chunk_from_cdr, ns_to_time
+from orthoglide_ros.nodes.messages import joint_chunk_from_cdr
 
 COMMAND_TOPIC = 'joint_command'
 STATUS_PERIOD_S = 0.1
@@ -40,6 +41,8 @@ class DriverNode(SuiteNode):
         self._drive = Drive.from_settings(machine, settings.driver)
         config = self._drive.config
         self._states = self.create_publisher(JointState, 'joint_states', STATE_QOS)
+        # Serialized from a template (bag/cdr.py): a third of the CPU of an rclpy message.
+        self._encoder = JointStateEncoder(JOINT_NAMES)
         self._status = StatusReporter(self, 'driver_status')
         self.create_subscription(JointTrajectory, COMMAND_TOPIC, self._on_command, COMMAND_QOS,
                                  raw=True)
@@ -67,16 +70,11 @@ class DriverNode(SuiteNode):
         if now <= 0:
             return      # use_sim_time and no /clock yet
         for sample in self._drive.advance(now):
-            self._states.publish(self._joint_state(sample))
+            self._states.publish(self._encoder.encode(sample.stamp_ns, sample.position,
+                                                      sample.velocity, sample.effort))
         if self._drive.events:
             self._log_events()
             self._publish_status()
-
-    def _joint_state(self, sample: JointSample) -> JointState:
-        msg = JointState(name=list(JOINT_NAMES), position=sample.position.tolist(),
-                         velocity=sample.velocity.tolist(), effort=sample.effort.tolist())
-        msg.header.stamp = ns_to_time(sample.stamp_ns)
-        return msg
 
     def _on_command(self, data: bytes) -> None:
         self._advance()

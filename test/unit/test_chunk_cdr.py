@@ -9,9 +9,12 @@ import pytest
 from geometry_msgs.msg import Transform
 from hypothesis import given, settings, strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from orthoglide_ros.bag.cdr import decode_multi_dof_trajectory, decode_joint_trajectory
+from orthoglide_ros.bag.cdr import (
+    JointStateEncoder, decode_joint_trajectory, decode_multi_dof_trajectory,
+)
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import MessageError
 from orthoglide_ros.nodes.messages import (
@@ -125,3 +128,20 @@ def test_a_truncated_chunk_is_refused() -> None:
     for end in (10, 60, len(data) - 9):
         with pytest.raises(MessageError):
             joint_chunk_from_cdr(data[:end])
+
+
+@settings(max_examples=60, deadline=None)
+@given(stamp_ns=st.integers(0, (2 ** 31 - 1) * 10 ** 9),
+       values=st.lists(st.floats(width=64, allow_nan=False), min_size=9, max_size=9))
+def test_encoded_joint_states_equal_the_built_messages(stamp_ns: int, values: list[float]) -> None:
+    names = ('actuator_1', 'actuator_2', 'actuator_3')
+    data = JointStateEncoder(names).encode(stamp_ns, values[0:3], values[3:6], values[6:9])
+    expected = JointState(name=list(names), position=values[0:3], velocity=values[3:6],
+                          effort=values[6:9])
+    expected.header.stamp.sec, expected.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    assert deserialize_message(data, JointState) == expected
+    # The same reading at another time differs in the stamp's bytes only (the padding is
+    # zero): what JointStateDecoder's fast path compares.
+    later = JointStateEncoder(names).encode(stamp_ns + 2_000_001, values[0:3], values[3:6],
+                                            values[6:9])
+    assert len(later) == len(data) and later[12:] == data[12:]
