@@ -586,3 +586,22 @@ class JointStateEncoder:
         for offset, values in zip(self._offsets, (position, velocity, effort)):
             self._values.pack_into(buffer, offset, *values)
         return bytes(buffer)
+
+
+class StampedEncoder:
+    """Serialized messages of a std_msgs/Header with a fixed ``frame_id`` and ``count``
+    doubles: geometry_msgs/PointStamped (3) and TwistStamped (6, linear then angular), as
+    kinematics publishes tool_state and tool_twist at 100 Hz."""
+
+    def __init__(self, frame_id: str, count: int) -> None:
+        buffer = _prefix(0, frame_id, (), 0)[:-8]    # the header, without name or point counts
+        buffer.extend(bytes(_align(len(buffer), 8) - len(buffer)))
+        self._offset = len(buffer)
+        self._template = bytes(buffer + bytes(8 * count))
+        self._values = struct.Struct(f'<{count}d')
+
+    def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        buffer = bytearray(self._template)
+        _TIME.pack_into(buffer, _ORIGIN, *divmod(int(stamp_ns), 1_000_000_000))
+        self._values.pack_into(buffer, self._offset, *values)
+        return bytes(buffer)

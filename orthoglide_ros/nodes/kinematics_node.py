@@ -15,6 +15,7 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from orthoglide_ros.bag.cdr import StampedEncoder
 from orthoglide_ros.core import params
 from orthoglide_ros.core.errors import KinematicsError, MessageError
 from orthoglide_ros.core.settings import Settings
@@ -46,6 +47,9 @@ class KinematicsNode(SuiteNode):
         self._joint_reference = self.create_publisher(JointTrajectory, 'joint_reference', COMMAND_QOS)
         self._tool_state = self.create_publisher(PointStamped, 'tool_state', STATE_QOS)
         self._tool_twist = self.create_publisher(TwistStamped, 'tool_twist', STATE_QOS)
+        # Serialized from templates (bag/cdr.py): ~10 us a message instead of ~45 us.
+        self._point_encoder = StampedEncoder(self._machine.frame_id, 3)
+        self._twist_encoder = StampedEncoder(self._machine.frame_id, 6)
         self._markers = self.create_publisher(MarkerArray, 'machine_markers', STATE_QOS)
         self._references = self.create_subscription(MultiDOFJointTrajectory, 'cartesian_reference',
                                                     self._on_reference, COMMAND_QOS, raw=True)
@@ -115,16 +119,10 @@ class KinematicsNode(SuiteNode):
                 self._report(Level.ERROR, 'refused', f'joint_states: {error}')
             return
         self._measured = (stamp_ns, actuators)
-        point = PointStamped()
-        point.header.stamp = ns_to_time(stamp_ns)
-        point.header.frame_id = self._machine.frame_id
-        point.point.x, point.point.y, point.point.z = position.tolist()
-        self._tool_state.publish(point)
+        self._tool_state.publish(self._point_encoder.encode(stamp_ns, position))
         if velocities is not None:
-            twist = TwistStamped()
-            twist.header = point.header
-            twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = velocity.tolist()
-            self._tool_twist.publish(twist)
+            self._tool_twist.publish(self._twist_encoder.encode(stamp_ns, (*velocity, 0.0, 0.0,
+                                                                           0.0)))
 
     def _tool_point(self, actuators: np.ndarray, velocities: np.ndarray | None
                     ) -> tuple[np.ndarray, np.ndarray]:

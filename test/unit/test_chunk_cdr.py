@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Transform
+from geometry_msgs.msg import PointStamped, Transform, TwistStamped
 from hypothesis import given, settings, strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from orthoglide_ros.bag.cdr import (
-    JointStateEncoder, decode_joint_trajectory, decode_multi_dof_trajectory,
+    JointStateEncoder, StampedEncoder, decode_joint_trajectory, decode_multi_dof_trajectory,
 )
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import MessageError
@@ -145,3 +145,24 @@ def test_encoded_joint_states_equal_the_built_messages(stamp_ns: int, values: li
     later = JointStateEncoder(names).encode(stamp_ns + 2_000_001, values[0:3], values[3:6],
                                             values[6:9])
     assert len(later) == len(data) and later[12:] == data[12:]
+
+
+@settings(max_examples=60, deadline=None)
+@given(stamp_ns=st.integers(0, (2 ** 31 - 1) * 10 ** 9),
+       values=st.lists(st.floats(width=64, allow_nan=False), min_size=6, max_size=6),
+       frame=st.sampled_from(['', 'a', 'orthoglide_base', 'abcdefg']))
+def test_encoded_stamped_points_and_twists_equal_the_built_messages(stamp_ns: int,
+                                                                     values: list[float],
+                                                                     frame: str) -> None:
+    point = PointStamped()
+    twist = TwistStamped()
+    for msg in (point, twist):
+        msg.header.frame_id = frame
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    point.point.x, point.point.y, point.point.z = values[:3]
+    twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = values[:3]
+    twist.twist.angular.x, twist.twist.angular.y, twist.twist.angular.z = values[3:]
+    assert deserialize_message(StampedEncoder(frame, 3).encode(stamp_ns, values[:3]),
+                               PointStamped) == point
+    assert deserialize_message(StampedEncoder(frame, 6).encode(stamp_ns, values),
+                               TwistStamped) == twist
