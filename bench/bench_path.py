@@ -20,10 +20,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path as NavPath
+from rclpy.serialization import serialize_message
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from bench.report import machine_line, table, toppra_duration
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
@@ -32,7 +41,12 @@ from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.motion import pathfeed
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.safety.rules import GuardLimits
+from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.tools.jobs import pocket_job
+from orthoglide_ros.tools.suite import status_value
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+from support.ros import DomainLease, Launcher, RosClient, wait_until  # noqa: E402
 
 CHUNK = 20
 TOLERANCE = 1e-5          # m, the path tolerance the engine is given
@@ -158,13 +172,18 @@ def run_engine(machine: MachineDescription, vertices: np.ndarray, period: float
     return p, v, a, cpu
 
 
+def big_circle() -> np.ndarray:
+    """BIG + 1 vertices of circles of 20 mm radius, 3000 chords a turn, from the home point."""
+    radius = 0.02
+    angles = np.linspace(0.0, 2 * np.pi * BIG / 3000, BIG + 1)
+    return np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
+                     np.zeros_like(angles)], axis=1)
+
+
 def first_sample(machine: MachineDescription, planner: Planner, period: float
                  ) -> tuple[float, float]:
     """Wall time from a 100,000-segment circle to its first 20 ms of samples: planner, engine."""
-    radius = 0.02
-    angles = np.linspace(0.0, 2 * np.pi * BIG / 3000, BIG + 1)
-    vertices = np.stack([radius * np.cos(angles) - radius, radius * np.sin(angles),
-                         np.zeros_like(angles)], axis=1)
+    vertices = big_circle()
     planner.reset(vertices[0])
     began = time.perf_counter()
     planner.follow(vertices[1:], planner.next_index + 1)
@@ -175,6 +194,63 @@ def first_sample(machine: MachineDescription, planner: Planner, period: float
     next(iter(pathfeed.plan_path(machine, vertices, pathfeed.PathSettings(
         tolerance=TOLERANCE, sample_period=period))))
     return ours, time.perf_counter() - began
+
+
+def through_the_node(vertices: np.ndarray, trials: int = 3) -> list[float]:
+    """Wall time (s) from publishing a Path of ``vertices[1:]`` (serialized beforehand: rclpy
+    takes about a second to serialize 100,000 poses) to trajectory_node, to the first
+    cartesian_reference chunk received, per trial. The installed node runs alone on a domain
+    of its own and is told the tool is at ``vertices[0]``; after each trial it is stopped and
+    re-synchronised there."""
+    frame = load_machine().frame_id
+    lease = DomainLease()
+    launcher = Launcher(lease, Path(tempfile.mkdtemp(prefix='bench_path_')))
+    client = RosClient(lease, 'bench_path')
+    try:
+        launcher.start('trajectory_node', ros_args=[
+            '-p', f'trajectory.max_path_segments:={len(vertices)}'])
+        tool = client.publisher(PointStamped, 'tool_state', STATE_QOS)
+        path = client.publisher(NavPath, 'path', INPUT_QOS)
+        reference = client.subscribe(MultiDOFJointTrajectory, 'cartesian_reference', COMMAND_QOS,
+                                     raw=True)
+        status = client.subscribe(DiagnosticStatus, 'trajectory_status', 100)
+        for publisher in (tool, path):
+            client.wait_for_subscribers(publisher, timeout=60.0)
+        at_start = PointStamped()
+        at_start.header.frame_id = frame
+        at_start.point.x, at_start.point.y, at_start.point.z = map(float, vertices[0])
+        message = NavPath()
+        message.header.frame_id = frame
+        for vertex in vertices[1:]:
+            pose = PoseStamped()
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, vertex)
+            message.poses.append(pose)
+        data = serialize_message(message)
+        times = []
+        for _ in range(trials):
+            def idle_at_start() -> bool:
+                tool.publish(at_start)
+                last = status.messages[-1] if status.messages else None
+                measured = (status_value(last, 'measured') or 'nan nan nan') if last else 'nan'
+                return (last is not None and status_value(last, 'state') == 'idle'
+                        and np.allclose([float(x) for x in measured.split()], vertices[0],
+                                        atol=2e-6))
+            wait_until(idle_at_start, 60.0, 'trajectory_node idle at the start', period=0.05)
+            count = len(reference.messages)
+            began = time.monotonic()
+            path.publish(data)
+            wait_until(lambda: len(reference.messages) > count, 60.0, 'the first chunk',
+                       period=0.001)
+            times.append(time.monotonic() - began)
+            client.call(Trigger, '/trajectory/stop', Trigger.Request())
+            wait_until(lambda: status.messages and status_value(status.messages[-1], 'state')
+                       == 'idle', 60.0, 'the stop')
+            time.sleep(1.0)       # the stopped stream's last sample is due, the node settles
+        return times
+    finally:
+        client.close()
+        launcher.shutdown()
+        lease.release()
 
 
 def main() -> str:
@@ -204,11 +280,16 @@ def main() -> str:
                          deviation(vertices, p) * 1e6, cpu / motion])
             print(rows[-1], flush=True)
     ours_first, engine_first = first_sample(machine, planner, period)
+    node_first = through_the_node(big_circle())
+    print('through the node', node_first, flush=True)
     results = table(['curve', 'engine', 'motion s', 'TOPP-RA bound s', 'ratio', 'worst v/limit',
                      'worst a/limit', 'worst j/limit', 'max deviation um', 'CPU s per s'], rows)
     first = table(['100,000-segment circle', 'planner', 'engine'],
                   [['follow to first 20 ms of samples (ms)', ours_first * 1e3, engine_first * 1e3]])
-    print(results, first, sep='\n\n')
+    node = table(['100,000-segment circle published to trajectory_node', 'ms'],
+                 [[f'publish -> first chunk received, trial {k + 1}', t * 1e3]
+                  for k, t in enumerate(node_first)])
+    print(results, first, node, sep='\n\n')
     return '\n\n'.join([
         '## Dense paths against the TOPP-RA bound (`bench/bench_path.py`)',
         machine_line(),
@@ -218,8 +299,11 @@ def main() -> str:
         '`Planner.follow` (junction_tolerance 0.1 mm); `engine` is `motion.pathfeed` '
         f'(tolerance {TOLERANCE * 1e3:g} mm). Ratios over every 1 ms sample through the exact '
         'IK derivatives (jerk: forward difference of the accelerations); deviation: largest '
-        'distance of a sample from the programmed polyline.',
-        results, first,
+        'distance of a sample from the programmed polyline. The 100,000-segment circle '
+        '(circles of 20 mm radius, 3000 chords a turn): in this process through `Planner.follow` '
+        'and `plan_path`, and published serialized to the installed trajectory_node, alone on a '
+        'domain of its own, until its first cartesian_reference chunk is received here.',
+        results, first, node,
         f'Load average at the end of the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
         '(CPU figures are per process; the wall-clock first-sample times suffer from the load).',
     ])
