@@ -71,3 +71,23 @@ def test_lower_priority_adds_to_every_thread() -> None:
 def test_lower_priority_never_raises_it(increment: int) -> None:
     base = run_child('pass')['nice']
     assert run_child(f'lower_priority({increment})')['nice'] == base
+
+
+def _threads_after_numpy(preamble: str, env: dict[str, str]) -> tuple[str, int]:
+    code = (preamble + "\nimport os, numpy\nnumpy.ones((300, 300)) @ numpy.ones((300, 300))\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), len(os.listdir('/proc/self/task')))")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60, env=env, check=True)
+    setting, threads = done.stdout.split()
+    return setting, int(threads)
+
+
+def test_node_processes_run_numpy_on_one_blas_thread() -> None:
+    """Importing the node package (every node executable does, before numpy) leaves OpenBLAS
+    no worker thread: one would run above the node's SCHED_FIFO priority and spin after a
+    threaded product. A value the user set is kept."""
+    env = {k: v for k, v in os.environ.items() if k != 'OPENBLAS_NUM_THREADS'}
+    single = _threads_after_numpy('', {**env, 'OPENBLAS_NUM_THREADS': '1'})[1]
+    assert _threads_after_numpy('import orthoglide_ros.nodes', env) == ('1', single)
+    assert _threads_after_numpy('import orthoglide_ros.nodes',
+                                {**env, 'OPENBLAS_NUM_THREADS': '2'})[0] == '2'
