@@ -5,6 +5,7 @@ on its status topic and keeps running.
 """
 from __future__ import annotations
 
+import math
 import struct
 from typing import Any, Callable
 
@@ -19,7 +20,7 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
 
 from orthoglide_ros.bag.cdr import (
     TrajectoryMsg, decoder, decode_joint_trajectory, decode_tool_trajectory,
-    encode_joint_trajectory, encode_multi_dof_trajectory, trajectory_head,
+    encode_joint_trajectory, encode_multi_dof_trajectory, joint_state_layout, trajectory_head,
 )
 from orthoglide_ros.core.chunk import TrajectoryChunk, chunk_rows
 from orthoglide_ros.core.errors import DecodeError, MessageError
@@ -28,7 +29,6 @@ from orthoglide_ros.core.machine import JOINT_NAMES, joint_order
 
 TOOL_JOINT = 'tool'   # the single "joint" of MultiDOFJointTrajectory: the tool point P
 _STAMP = struct.Struct('<iI')       # builtin_interfaces/Time in little-endian CDR
-_EFFORTS = struct.Struct('<3d')     # JointState's last field, three efforts
 _DECODE_PATH = decoder('nav_msgs/msg/Path')
 
 
@@ -202,49 +202,85 @@ def joint_state_from_msg(msg: JointState) -> tuple[int, np.ndarray, np.ndarray |
     return time_to_ns(msg.header.stamp), positions, velocities
 
 
-class JointStateDecoder:
-    """:func:`joint_state_from_msg` for serialized joint_states (a raw subscription), checking
-    and converting only what changed.
+def _value_bytes(data: bytes, position_at: int, velocity_at: int | None) -> bytes:
+    """The bytes of a serialized JointState's three positions and three velocities (if any)."""
+    return data[position_at:position_at + 24] + (
+        b'' if velocity_at is None else data[velocity_at:velocity_at + 24])
 
-    At rest the driver sends the same reading 500 times a second with new stamps and efforts
-    (the servo's force hunts around the stiction): a message with the previous one's names,
-    positions and velocities has its values and its verdict, so it is only deserialized. The
-    decoder then returns the very same arrays, which tells a caller that nothing it uses
-    changed (treat them as read-only). A malformed message raises MessageError each time.
+
+class JointStateDecoder:
+    """:func:`joint_state_from_msg` for serialized joint_states (a raw subscription), with
+    the checks and refusals of that function, at a fraction of its cost.
+
+    The driver's messages keep one layout (names, counts, so the byte offsets of the values):
+    once a message has been deserialized and found good, a message of the same length whose
+    bytes outside the stamp and the values equal it is read at those offsets (~5 us instead of
+    ~50 us through rclpy's message, 500 times a second while moving). When its positions and
+    velocities are also the last ones (at rest, where only the stamp and the efforts change)
+    the very same arrays are returned, which tells a caller that nothing it uses changed
+    (treat them as read-only). A malformed message raises MessageError each time.
     """
 
     def __init__(self) -> None:
-        self._key: tuple[Any, ...] | None = None
-        self._values: tuple[np.ndarray, np.ndarray | None] | str = ''
-        # The last good message's length and bytes but for its stamp and its three efforts.
-        self._same: tuple[int, bytes] | None = None
+        self._layout: tuple[int, tuple[tuple[int, int, bytes], ...], int, int | None,
+                            tuple[int, ...]] | None = None
+        self._last: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
 
     def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray | None]:
-        """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None.
-
-        A message whose bytes equal the last good one's but for the stamp (bytes 4-11 of the
-        little-endian CDR) and the three effort values (its last 24 bytes) is not even
-        deserialized (~1 us instead of ~19 us): at rest that is every message."""
-        same = self._same
-        if same is not None and len(data) == same[0] and data[12:-24] == same[1]:
+        """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None."""
+        layout = self._layout
+        if layout is not None and len(data) == layout[0] and all(
+                data[start:end] == part for start, end, part in layout[1]):
             sec, nanosec = _STAMP.unpack_from(data, 4)
-            return sec * 1_000_000_000 + nanosec, *self._values  # type: ignore[misc]
+            return sec * 1_000_000_000 + nanosec, *self._values_at(data, *layout[2:])
         msg = deserialize_message(data, JointState)
-        key = (msg.name, msg.position, msg.velocity)     # NaN never equals: checked each time
-        if key != self._key:
-            try:
-                _, positions, velocities = joint_state_from_msg(msg)
-                self._values = (positions, velocities)
-            except MessageError as error:
-                self._values = str(error)
-            self._key = key
-        if isinstance(self._values, str):
-            self._same = None
-            raise MessageError(self._values)
-        little_endian = data[:2] == b'\x00\x01'
-        self._same = ((len(data), data[12:-24]) if little_endian and len(msg.effort) == 3
-                      and data.endswith(_EFFORTS.pack(*msg.effort)) else None)
-        return time_to_ns(msg.header.stamp), *self._values
+        stamp_ns, positions, velocities = joint_state_from_msg(msg)
+        self._layout = layout = self._layout_of(data, msg)
+        self._last = None if layout is None else (_value_bytes(data, *layout[2:4]), positions,
+                                                  velocities)
+        return stamp_ns, positions, velocities
+
+    def _values_at(self, data: bytes, position_at: int, velocity_at: int | None,
+                   order: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray | None]:
+        values = _value_bytes(data, position_at, velocity_at)
+        last = self._last
+        if last is not None and values == last[0]:
+            return last[1], last[2]
+        numbers = struct.unpack(f'<{len(values) // 8}d', values)
+        if not all(map(math.isfinite, numbers[:3])):
+            raise MessageError('position contains NaN or Inf')
+        if not all(map(math.isfinite, numbers[3:])):
+            raise MessageError('velocity contains NaN or Inf')
+        positions = np.array([numbers[k] for k in order])
+        velocities = (np.array([numbers[3 + k] for k in order]) if velocity_at is not None
+                      else None)
+        self._last = (values, positions, velocities)
+        return positions, velocities
+
+    @staticmethod
+    def _layout_of(data: bytes, msg: JointState) -> tuple[int, tuple[tuple[int, int, bytes],
+                                                                     ...], int, int | None,
+                                                      tuple[int, ...]] | None:
+        """Where a good message keeps its values (little-endian CDR only): its length, the
+        byte ranges outside the stamp and the doubles with their bytes, the offsets of the
+        positions and velocities, and the joint order."""
+        if data[:2] != b'\x00\x01':
+            return None
+        try:
+            layout = joint_state_layout(data)
+        except (DecodeError, struct.error):
+            return None
+        doubles = np.concatenate([layout.doubles, layout.ignored])
+        skip = {4 + k for k in range(8)} | {int(at) + k for at in doubles for k in range(8)}
+        parts, start = [], 0
+        for index in range(len(data) + 1):
+            if index == len(data) or index in skip:
+                if index > start:
+                    parts.append((start, index, data[start:index]))
+                start = index + 1
+        velocity_at = int(layout.doubles[3]) if len(layout.doubles) == 6 else None
+        return (len(data), tuple(parts), int(layout.doubles[0]), velocity_at,
+                tuple(int(k) for k in joint_order(msg.name)))
 
 
 def path_from_cdr(data: bytes, frame_id: str) -> tuple[Header, np.ndarray]:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from orthoglide_ros.core.errors import MessageError
 from orthoglide_ros.core.machine import JOINT_NAMES
-from orthoglide_ros.nodes.messages import JointStateDecoder
+from orthoglide_ros.nodes.messages import JointStateDecoder, joint_state_from_msg
 
 
 def serialized(position, effort=(1.0, 2.0, 3.0), stamp_s: int = 1, velocity=(0.0, 0.0, 0.0),
@@ -53,10 +54,11 @@ def test_a_malformed_reading_is_refused_every_time_it_comes(message: bytes, reas
     assert np.array_equal(decoder.decode(good)[1], [0.2, 0.2, 0.2])
 
 
-def test_a_reading_that_differs_only_in_stamp_and_effort_skips_deserialisation(monkeypatch) -> None:
-    """At rest every message differs from the last only in its stamp and efforts: its bytes
-    say so and it is not deserialized; any other difference (a position, the number of
-    efforts) is decoded and checked again."""
+def test_a_reading_in_the_same_layout_is_read_without_deserialisation(monkeypatch) -> None:
+    """The driver's messages keep one layout: after the first, a message whose bytes outside
+    the stamp and the values equal the last good one's is read at the same offsets, not
+    deserialized, and checked just the same; at rest (the stamp and the efforts change) it
+    gives the same arrays. Another layout (names in another order, two efforts) is decoded."""
     import orthoglide_ros.nodes.messages as messages
     calls = []
     original = messages.deserialize_message
@@ -66,11 +68,47 @@ def test_a_reading_that_differs_only_in_stamp_and_effort_skips_deserialisation(m
     first = decoder.decode(serialized([0.2, 0.21, 0.22], stamp_s=1))
     again = decoder.decode(serialized([0.2, 0.21, 0.22], effort=(7.0, 8.0, 9.0), stamp_s=5))
     assert len(calls) == 1 and again[0] == 5_000_000_000 and again[1] is first[1]
-    moved = decoder.decode(serialized([0.2, 0.21, 0.23], stamp_s=6))
-    assert len(calls) == 2 and np.array_equal(moved[1], [0.2, 0.21, 0.23])
-    with pytest.raises(MessageError, match='NaN'):
-        decoder.decode(serialized([0.2, 0.21, float('nan')], stamp_s=7))
+    moved = decoder.decode(serialized([0.2, 0.21, 0.23], velocity=(0.0, 0.0, 0.5), stamp_s=6))
+    assert len(calls) == 1 and moved[0] == 6_000_000_000
+    assert np.array_equal(moved[1], [0.2, 0.21, 0.23]) and np.array_equal(moved[2], [0, 0, 0.5])
+    for bad, reason in (([0.2, 0.21, float('nan')], 'position contains NaN'),
+                        ([0.2, float('inf'), 0.2], 'position contains NaN')):
+        with pytest.raises(MessageError, match=reason):
+            decoder.decode(serialized(bad, stamp_s=7))
+    with pytest.raises(MessageError, match='velocity contains NaN'):
+        decoder.decode(serialized([0.2] * 3, velocity=(0.0, float('nan'), 0.0), stamp_s=7))
+    assert len(calls) == 1
+    swapped = decoder.decode(serialized([0.3, 0.1, 0.2], names=list(reversed(JOINT_NAMES))))
+    assert len(calls) == 2 and np.array_equal(swapped[1], [0.2, 0.1, 0.3])
+    swapped = decoder.decode(serialized([0.4, 0.1, 0.2], names=list(reversed(JOINT_NAMES))))
+    assert len(calls) == 2 and np.array_equal(swapped[1], [0.2, 0.1, 0.4])
     two_efforts = decoder.decode(serialized([0.2, 0.21, 0.23], effort=(1.0, 2.0), stamp_s=8))
-    assert len(calls) == 4 and two_efforts[0] == 8_000_000_000
+    assert len(calls) == 3 and two_efforts[0] == 8_000_000_000
     decoder.decode(serialized([0.2, 0.21, 0.23], effort=(1.0, 2.0), stamp_s=9))
-    assert len(calls) == 5, 'without three efforts at the end every message is decoded'
+    assert len(calls) == 4, 'efforts not one per joint: every message is deserialized'
+
+
+@settings(max_examples=80, deadline=None)
+@given(readings=st.lists(st.tuples(st.lists(st.floats(width=64), min_size=3, max_size=3),
+                                   st.booleans(), st.booleans()), min_size=1, max_size=12))
+def test_every_reading_decodes_as_joint_state_from_msg_does(readings) -> None:
+    """A sequence of readings, some repeated, some with NaN, some without velocities: the
+    decoder's answer for each is joint_state_from_msg's, refusal reasons included."""
+    decoder = JointStateDecoder()
+    for stamp, (values, with_velocity, repeat) in enumerate(readings):
+        velocity = [v * 0.5 for v in values] if with_velocity else []
+        for again in range(1 + repeat):
+            msg = JointState(name=list(JOINT_NAMES), position=values, velocity=velocity,
+                             effort=[1.0, 2.0, float(again)])
+            msg.header.stamp.sec = stamp
+            try:
+                expected = joint_state_from_msg(msg)
+            except MessageError as error:
+                with pytest.raises(MessageError) as refused:
+                    decoder.decode(serialize_message(msg))
+                assert str(refused.value) == str(error)
+                continue
+            got = decoder.decode(serialize_message(msg))
+            assert got[0] == expected[0] and np.array_equal(got[1], expected[1])
+            assert (got[2] is None) == (expected[2] is None)
+            assert got[2] is None or np.array_equal(got[2], expected[2])
