@@ -30,6 +30,7 @@ from orthoglide_ros.program.runner import Job, JobState, Runner, RunnerSettings
 
 _PERIOD = 1.0             # s between periodic program_status messages
 _RUNNING_PERIOD = 0.2     # s between them while a job runs (line, progress)
+_LOCATE_PERIOD = 0.05     # s between the tick's locations of the tool on the program
 _LEVELS = {JobState.REFUSED: Level.WARN, JobState.ABORTED: Level.WARN}
 
 Clock = Callable[[], tuple[int, int]]     # (now, at) sample indices
@@ -61,6 +62,8 @@ class ProgramInterface:
         self._job = node.create_publisher(DiagnosticStatus, 'program_job', STATUS_QOS)
         self._reported: tuple | None = None
         self._last_ns = 0
+        self._events: tuple | None = None     # the runner's state etc. when last located
+        self._located_ns = 0
         node.create_subscription(KeyValue, 'program', self._on_program, INPUT_QOS)
         node.create_subscription(String, 'mdi', self._on_mdi, INPUT_QOS)
         node.create_subscription(UInt32, 'program_run_from', self._on_run_from, INPUT_QOS)
@@ -102,12 +105,23 @@ class ProgramInterface:
 
     def publish(self, force: bool = False) -> None:
         """program_status on every change of state, reason, warning or switches; the line and
-        progress periodically (a dense contour changes lines hundreds of times a second)."""
+        progress periodically (a dense contour changes lines hundreds of times a second).
+
+        Locating the tool on the program (the line, the progress, the notices passed) costs
+        a planner state lookup: it is done at most every _LOCATE_PERIOD from the tick unless
+        the runner's state, reason, warning or switches changed (a command forces it)."""
+        runner = self._runner
+        clock_ns = self._node.get_clock().now().nanoseconds
+        events = (runner.state, runner.reason, runner.warning, runner.single_block,
+                  runner.optional_stop)
+        if (not force and events == self._events
+                and clock_ns - self._located_ns < _LOCATE_PERIOD * 1e9):
+            return
+        self._events, self._located_ns = events, clock_ns
         now, _ = self._clock()
-        status = self._runner.status(now)
+        status = runner.status(now)
         key = (status.state, status.file, status.loaded, status.warning, status.reason,
                status.single_block, status.optional_stop)
-        clock_ns = self._node.get_clock().now().nanoseconds
         period = _RUNNING_PERIOD if status.state == JobState.RUNNING else _PERIOD
         if not force and key == self._reported and clock_ns - self._last_ns < period * 1e9:
             return

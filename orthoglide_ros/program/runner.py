@@ -456,6 +456,7 @@ class Runner:
             return False
         end = command.points[self._issued[1] - 1]
         if np.linalg.norm(rest - end) > _AT_END:
+            self._locate(now)          # the block where the tool stopped
             self._finish(JobState.ABORTED, f'{self._source}: the motion stopped before the end '
                          f'of the block (at {", ".join(f"{v:.6f}" for v in rest)} m)', now)
             return False
