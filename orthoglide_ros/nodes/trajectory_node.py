@@ -87,6 +87,7 @@ class TrajectoryNode(SuiteNode):
         self._period_ns = planner_settings.period_ns
         self._measured: FloatArray | None = None        # m, the latest tool_state
         self._refusal = ''          # reason of the last refusal
+        self._refusals = 0          # refusals so far (a client cannot miss one in the status)
         self._refused_now = False   # the next status says state=refused
         # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
         # published that much later as a whole: the planner's clock runs this far behind.
@@ -482,6 +483,7 @@ class TrajectoryNode(SuiteNode):
 
     def _refuse(self, reason: str) -> None:
         self._refusal = reason
+        self._refusals += 1
         self._refused_now = True
         self.get_logger().warning(f'refused: {reason}')
         self._report(force=True)
@@ -576,7 +578,7 @@ class TrajectoryNode(SuiteNode):
         state = 'refused' if self._refused_now else planner_state
         # A refusal changes nothing: the planner's state after it is no news, so the refused
         # status stays the latest (status is keep-last 1) until a real change or the period.
-        key = (planner_state, self._refusal)
+        key = (planner_state, self._refusal, self._refusals)
         if not force and key == self._reported:
             return
         self._reported = key
@@ -596,6 +598,7 @@ class TrajectoryNode(SuiteNode):
             'start_lead': self._start_lead(),
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
+            'refused': self._refusals,
             'links': link_counts(self, [self._reference], [self._tool_states.subscription]),
         })
 

@@ -270,11 +270,13 @@ def test_garbage_is_refused_and_nothing_moves(running: RunningSuite, garbage_pub
     else:
         publisher = garbage_publishers[topic]
     counts = refusal_counts(running)
-    running.client.status['trajectory'].clear()
+    refused = int(running.status('trajectory')['refused'])
     publisher.publish(message)
     if topic in ('setpoint', 'path', 'speed_scale'):
-        running.wait_status('trajectory', lambda v: v['state'] == 'refused' and v['reason'].startswith(topic),
-                            f'the {topic} refused')
+        # The refusal count, not state=refused: the status topic keeps the latest message only,
+        # and a status right after the refusal may replace it before this client has it.
+        running.wait_status('trajectory', lambda v: int(v['refused']) > refused
+                            and v['reason'].startswith(topic), f'the {topic} refused')
     elif topic == 'cartesian_reference':
         wait_until(lambda: refusal_counts(running)[0] > counts[0], TIMEOUT, 'kinematics to refuse')
     elif topic == 'joint_reference':
