@@ -23,7 +23,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.callback_groups import CallbackGroup
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -432,25 +432,28 @@ def _shut_down(context: Any) -> bool:
     return True
 
 
-def init_stopping_on_signals(args: list[str] | None = None) -> Any:
-    """rclpy.init for a node process; SIGINT and SIGTERM then shut its context down, raising nothing.
+def stop_on_signals(executor: SingleThreadedExecutor) -> threading.Event:
+    """After this, SIGINT and SIGTERM set the returned event and wake ``executor``; nothing
+    is raised and nothing is shut down under the spinning thread.
 
     rclpy's own handlers chain to Python's, which raises KeyboardInterrupt wherever the main
-    thread is at that moment. Inside rclpy's ``Future.__init__`` that leaves a half-built Task
-    whose ``__del__`` prints a traceback at exit (seen in CI, about once in 1,300 test runs).
-    Here the handler hands the shutdown to a thread of its own: the executor registered a
-    wake-up for it, so spin returns at its next wait, and a half-done callback completes.
-    Returns the default context.
+    thread is at that moment: inside rclpy's ``Future.__init__`` that left a half-built Task
+    whose ``__del__`` printed a traceback at exit (seen in CI). Shutting the context down from
+    another thread instead races with the spin (the global executor is shut down with the
+    context while a callback's handler still uses its guard condition: seen in CI too). So
+    the handler only asks: the event, and a wake-up of the executor from a thread of its own
+    (the handler runs in the main thread, which may hold the guard condition's lock); the
+    spin loop sees the event and the node shuts down in order (:func:`run`).
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    context = rclpy.get_default_context()
+    stopping = threading.Event()
 
-    def shut_down(signum: int, frame: Any) -> None:
-        threading.Thread(target=context.try_shutdown, name='shutdown', daemon=True).start()
+    def ask(signum: int, frame: Any) -> None:
+        stopping.set()
+        threading.Thread(target=executor.wake, name='stop', daemon=True).start()
 
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, shut_down)
-    return context
+        signal.signal(signum, ask)
+    return stopping
 
 
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -460,7 +463,9 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """
     ensure_ament_prefix_path()
     ensure_dds_profile()
-    init_stopping_on_signals(args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor()
+    stopping = stop_on_signals(executor)
     node = None
     program = Path(sys.argv[0]).name
     try:
@@ -469,21 +474,23 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         # process. Out of the cyclic collector's sight: a full collection over them takes
         # 8-20 ms (measured), which stalled a hop, the planning or the servo loop at random.
         gc.freeze()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while not stopping.is_set() and node.context.ok():
+            executor.spin_once()
     except OrthoglideError as error:
         print(f'{program}: {error}', file=sys.stderr)
         return 2
     except ExternalShutdownException:
         pass
     except (RCLError, RuntimeError):
-        # Ctrl-C/SIGTERM can shut the context down while the executor builds its wait set
-        # (RCLError) or takes a message (RuntimeError from the pybind layer), or while the
-        # node is being built: a clean shutdown. The error can come a moment before the
-        # context reads as shut down (seen once: a take interrupted by Ctrl-C), hence the grace.
+        # The context shut down by someone else while the executor builds its wait set
+        # (RCLError) or takes a message (RuntimeError from the pybind layer): a clean shutdown.
+        # The error can come a moment before the context reads as shut down, hence the grace.
         if node is None or not _shut_down(node.context):
             raise
     finally:
         if node is not None:
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     return 0
