@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
