@@ -8,6 +8,15 @@ TOPP-RA on each of its four sides with a stop at every 90 degree corner: at a pa
 0.01 mm a corner blend has a radius of 0.024 mm, which passes at most sqrt(a r) = 0.02 m/s, so
 stopping there is what that tolerance allows to within a fraction of a millisecond.
 
+The shipped demo program (programs/demo.ngc) runs as the job runner runs it: its planner calls
+(:func:`orthoglide_ros.program.sequence.sequence`) one after the other from the home point. Its
+bound is TOPP-RA on each piece between corners (chords turning by more than 20 degrees) along a
+cubic spline through the piece's vertices (a line for two), rest to rest, with the tool's speed
+within the programmed feed of each chord and the machine's feed limit. Its corners are blended
+within G64 P0.1 (0.1 mm) by the planner, which a stop at each corner does not do: the bound is
+then not strict there (a 90 degree blend of 0.1 mm passes at about sqrt(a r), 0.04-0.07 m/s),
+so a ratio near 1 on this program is within the accuracy of its bound.
+
 Engines:
 - planner: :class:`orthoglide_ros.motion.planner.Planner` ``follow()`` (what the node runs);
 - engine: :func:`orthoglide_ros.motion.pathfeed.plan_path` (the fitted curve and its feed).
@@ -24,9 +33,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as NavPath
@@ -37,9 +47,13 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from bench.report import machine_line, table, toppra_duration
 from orthoglide_ros.core.kinematics import actuator_derivatives, inverse_kinematics
 from orthoglide_ros.core.machine import MachineDescription, load_machine
-from orthoglide_ros.core.settings import load_settings
+from orthoglide_ros.core.paths import demo_program_path
+from orthoglide_ros.core.settings import Settings, load_settings
 from orthoglide_ros.motion import pathfeed
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
+from orthoglide_ros.program.interpreter import interpret
+from orthoglide_ros.program.sequence import PathRun, SequenceSettings, sequence
+from orthoglide_ros.program.settings import InterpreterSettings
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.nodes.common import COMMAND_QOS, INPUT_QOS, STATE_QOS
 from orthoglide_ros.tools.jobs import pocket_job
@@ -50,6 +64,7 @@ from support.ros import DomainLease, Launcher, RosClient, wait_until  # noqa: E4
 
 CHUNK = 20
 TOLERANCE = 1e-5          # m, the path tolerance the engine is given
+CORNER = math.radians(20.0)   # rad: the program's bound stops where its chords turn by more
 BIG = 100_000             # segments of the time-to-first-sample path
 Curve = Callable[[np.ndarray], np.ndarray]   # u in [0, 1] -> points (N, 3), m
 
@@ -144,13 +159,14 @@ def closest_chords(polyline: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def run_planner(planner: Planner, vertices: np.ndarray, speeds: np.ndarray | None = None,
-                tolerance: float | None = None
+                tolerance: float | None = None, rapid: bool = False
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Samples (p, v, a) of Planner.follow through the polyline (with per-segment ``speeds``
-    and a path ``tolerance``, as a program gives them), and the CPU it took (s)."""
+    """Samples (p, v, a) of Planner.follow through the polyline (with per-segment ``speeds``,
+    a path ``tolerance`` and ``rapid``, as a program gives them), and the CPU it took (s)."""
     planner.reset(vertices[0])
     began = time.process_time()
-    planner.follow(vertices[1:], planner.next_index + 1, speeds=speeds, tolerance=tolerance)
+    planner.follow(vertices[1:], planner.next_index + 1, speeds=speeds, rapid=rapid,
+                   tolerance=tolerance)
     chunks = []
     while (chunk := planner.sample(CHUNK)) is not None:
         chunks.append(chunk)
@@ -170,6 +186,67 @@ def run_engine(machine: MachineDescription, vertices: np.ndarray, period: float
     cpu = time.process_time() - began
     p, v, a = (np.concatenate([getattr(c, name) for c in parts]) for name in ('p', 'v', 'a'))
     return p, v, a, cpu
+
+
+def demo_runs(loaded: Settings) -> list[PathRun]:
+    """The shipped demo program's planner calls from the home point, as the job runner makes
+    them (arcs as chords of 1 um)."""
+    program = interpret(demo_program_path().read_text(), 'demo.ngc',
+                        InterpreterSettings.from_settings(loaded), start=np.zeros(3))
+    return [command for command in sequence(program, SequenceSettings.from_settings(loaded))
+            if isinstance(command, PathRun)]
+
+
+def corner_pieces(vertices: np.ndarray, caps: np.ndarray
+                  ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The polyline cut at its corners (chords turning by more than CORNER): each piece's
+    vertices and the speed caps of its chords."""
+    chords = np.diff(vertices, axis=0)
+    lengths = np.linalg.norm(chords, axis=1)
+    cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (lengths[:-1] * lengths[1:])
+    cuts = [0, *(np.flatnonzero(cosine < math.cos(CORNER)) + 1).tolist(), len(vertices) - 1]
+    for first, last in zip(cuts[:-1], cuts[1:]):
+        yield vertices[first:last + 1], caps[first:last]
+
+
+def piece_bound(machine: MachineDescription, vertices: np.ndarray, caps: np.ndarray) -> float:
+    """TOPP-RA rest to rest along a smooth piece (a cubic spline through its vertices by chord
+    length, the curve CAM chords stand for; a line for two), the tool's speed within the caps
+    of its chords and the machine's feed limit, s."""
+    knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(vertices, axis=0), axis=1))])
+    at = np.linspace(0.0, knots[-1], 3001)
+    dense = (CubicSpline(knots, vertices)(at) if len(vertices) > 2 else
+             vertices[0] + np.outer(at / knots[-1], vertices[-1] - vertices[0]))
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    caps = np.minimum(caps, machine.max_feed_velocity)
+
+    def feed(u: float) -> float:
+        chord = np.searchsorted(knots, u * knots[-1], side='right') - 1
+        return float(caps[min(max(chord, 0), len(caps) - 1)])
+    return toppra_duration(machine, at / knots[-1], inverse_kinematics(dense, machine.leg_length),
+                           2001, length=length, feed=feed)
+
+
+def run_program(planner: Planner, runs: list[PathRun]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+    """The runs through Planner.follow one after the other, as the job runner calls it: their
+    samples (p, v, a), the motion time (s), the largest deviation from each run's polyline (m)
+    and the CPU (s)."""
+    parts, motion, worst, cpu = [], 0.0, 0.0, 0.0
+    for run in runs:
+        vertices = np.vstack([run.start, run.points])
+        p, v, a, used = run_planner(planner, vertices, run.speeds, run.tolerance, run.rapid)
+        parts.append((p, v, a))
+        motion += (len(p) - 1) * planner.settings.sample_period
+        worst, cpu = max(worst, deviation(vertices, p)), cpu + used
+    p, v, a = (np.concatenate([part[k] for part in parts]) for k in range(3))
+    return p, v, a, motion, worst, cpu
+
+
+def program_bound(machine: MachineDescription, runs: list[PathRun]) -> float:
+    """The sum over the runs' corner pieces of :func:`piece_bound`, s."""
+    return sum(piece_bound(machine, vertices, caps) for run in runs
+               for vertices, caps in corner_pieces(np.vstack([run.start, run.points]), run.speeds))
 
 
 def big_circle() -> np.ndarray:
@@ -279,6 +356,13 @@ def main() -> str:
             rows.append([name, engine, motion, bound, motion / bound, *map(float, worst),
                          deviation(vertices, p) * 1e6, cpu / motion])
             print(rows[-1], flush=True)
+    runs = demo_runs(loaded)
+    p, v, a, motion, worst_deviation, cpu = run_program(planner, runs)
+    bound = program_bound(machine, runs)
+    rows.append(['demo program (programs/demo.ngc, G64 P0.1, F50-150 mm/s)', 'planner', motion,
+                 bound, motion / bound, *map(float, ratios(machine, p, v, a, period)),
+                 worst_deviation * 1e6, cpu / motion])
+    print(rows[-1], flush=True)
     ours_first, engine_first = first_sample(machine, planner, period)
     node_first = through_the_node(big_circle())
     print('through the node', node_first, flush=True)
@@ -295,7 +379,9 @@ def main() -> str:
         machine_line(),
         'Each curve starts at the home point, programmed as chords through points of the '
         'analytic curve; the bound is TOPP-RA on the analytic curve (no jerk limit, rest to '
-        'rest; the wave: its four sides with a stop at each corner). `planner` is '
+        'rest; the wave: its four sides with a stop at each corner; the demo program: each piece '
+        'between its corners, rest to rest, within its programmed feeds, see the module '
+        'docstring). `planner` is '
         '`Planner.follow` (junction_tolerance 0.1 mm); `engine` is `motion.pathfeed` '
         f'(tolerance {TOLERANCE * 1e3:g} mm). Ratios over every 1 ms sample through the exact '
         'IK derivatives (jerk: forward difference of the accelerations); deviation: largest '

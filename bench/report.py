@@ -6,7 +6,7 @@ import platform
 import re
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -46,20 +46,33 @@ def update_performance_doc(name: str, body: str) -> None:
     PERFORMANCE_DOC.write_text(text)
 
 
-def toppra_duration(machine, u, joints, gridpoints: int) -> float:
+def toppra_duration(machine, u, joints, gridpoints: int, length: np.ndarray | None = None,
+                    feed: Callable[[float], float] | None = None) -> float:
     """Time-optimal duration, s, of the joint path ``joints`` (sampled at ``u`` in [0, 1]) under
     the actuator velocity and acceleration limits, rest to rest, no jerk limit (TOPP-RA): the
-    bound no jerk-limited planner can beat."""
+    bound no jerk-limited planner can beat.
+
+    With ``length`` (the arc length at ``u``, m) and ``feed`` (u -> the speed cap there, m/s),
+    the tool's speed along the path is capped too (a program's feed): the arc length is a
+    fourth coordinate of the path whose velocity limit is the cap (no acceleration limit)."""
     import toppra            # here: only the benchmarks that compare against the bound need it
     import toppra.algorithm
     import toppra.constraint
-    path = toppra.SplineInterpolator(u, joints)
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(
-            np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)),
-        toppra.constraint.JointAccelerationConstraint(
-            np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration], axis=1)),
-    ]
+    velocity = np.stack([-machine.max_actuator_velocity, machine.max_actuator_velocity], axis=1)
+    acceleration = np.stack([-machine.max_actuator_acceleration, machine.max_actuator_acceleration],
+                            axis=1)
+    if feed is None:
+        path = toppra.SplineInterpolator(u, joints)
+        speed = toppra.constraint.JointVelocityConstraint(velocity)
+    else:
+        path = toppra.SplineInterpolator(u, np.column_stack([joints, length]))
+        acceleration = np.vstack([acceleration, [[-1e9, 1e9]]])
+
+        def limits(at: float) -> np.ndarray:
+            cap = feed(float(at))
+            return np.vstack([velocity, [[-cap, cap]]])
+        speed = toppra.constraint.JointVelocityConstraintVarying(limits)
+    constraints = [speed, toppra.constraint.JointAccelerationConstraint(acceleration)]
     solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(0.0, 1.0, gridpoints),
                                      parametrizer='ParametrizeConstAccel')
     return float(solver.compute_trajectory(0.0, 0.0).duration)
