@@ -25,15 +25,14 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from orthoglide_ros.core import params
-from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import JobError, MessageError, PlanningError
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.jog import Jog, jog_limits
-from orthoglide_ros.motion.lead import ChainLatency
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
+from orthoglide_ros.motion.stream import ReferenceStream
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
     link_counts,
@@ -76,9 +75,7 @@ class TrajectoryNode(SuiteNode):
         self._machine, self._settings = declare_machine(
             self, params.TRAJECTORY + params.GUARD + params.PROGRAM, on_change=self._on_settings)
         trajectory = self._settings.trajectory
-        # A motion from rest starts start_lead after its first chunk: the time a short chunk
-        # takes through the chain under SCHED_FIFO. Without real-time priority a hop can wait
-        # 100-200 ms for the CPU (docs/architecture.md), so the start keeps the replan delay.
+        # Real-time priority decides the start lead (motion/stream.py).
         self._realtime = self.use_realtime_priority(trajectory.realtime_priority)
         planner_settings = PlannerSettings.from_settings(trajectory)
         self._planner = Planner(self._machine,
@@ -89,18 +86,15 @@ class TrajectoryNode(SuiteNode):
         self._refusal = ''          # reason of the last refusal
         self._refusals = 0          # refusals so far (a client cannot miss one in the status)
         self._refused_now = False   # the next status says state=refused
-        # A motion from rest whose planning outlasted the replan delay (a loaded machine) is
-        # published that much later as a whole: the planner's clock runs this far behind.
-        self._delay_ns = 0
-        self._check_start = False
-        self._start_chunks = 0      # while a motion from rest starts: its next chunk's number
+        # Chunk sizes, the start lead and a late start's delay (the planner's clock runs that
+        # far behind the ROS clock).
+        self._stream = ReferenceStream(self._period_ns)
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
         self._handovers = 0         # the planner's engine hand-overs already logged
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
-        self._latency = ChainLatency()           # chunk -> speed_scale round trips
         self._jog: Jog | None = None            # the jog stream while one runs
         self._jog_velocity = np.zeros(3)         # m/s, the latest jog command (0: stopping)
         self._jog_heard_ns = 0                   # clock of the latest accepted jog message
@@ -142,23 +136,11 @@ class TrajectoryNode(SuiteNode):
 
     def _now_ns(self) -> int:
         """The planner's clock: the ROS clock less the delay of a late-planned motion."""
-        return self._clock_ns() - self._delay_ns
+        return self._clock_ns() - self._stream.delay_ns
 
     def _start_lead(self) -> float:
-        """s from a motion-from-rest's first chunk to its first sample (see __init__): at least
-        start_lead, more when the chain's round trips (motion/lead.py) call for it, at most
-        replan_delay."""
-        trajectory = self._settings.trajectory
-        delay = trajectory.replan_delay
-        if not self._realtime:
-            return delay
-        return self._latency.lead_ns(int(trajectory.start_lead * 1e9), int(delay * 1e9)) * 1e-9
-
-    def _jog_lead(self) -> float:
-        """s a jog stream is published ahead: jog_lead, or twice the start lead when the chain
-        is slower, at most lead_time."""
-        trajectory = self._settings.trajectory
-        return min(max(trajectory.jog_lead, 2.0 * self._start_lead()), trajectory.lead_time)
+        """s from a motion-from-rest's first chunk to its first sample (motion/stream.py)."""
+        return self._stream.start_lead(self._settings.trajectory, self._realtime)
 
     def _command_index(self, from_rest: bool = False) -> int:
         """The first sample a command may change: now + replan_delay, on the sample grid;
@@ -248,13 +230,13 @@ class TrajectoryNode(SuiteNode):
                 raise PlanningError('no measured state yet (waiting for tool_state)')
             if self._planner.speed_factor <= 0.0:
                 raise PlanningError('the speed factor (feed override x speed scale) is 0')
-            self._delay_ns = 0
-            self._latency.forget_unanswered()
+            self._stream.from_rest()
             jog = Jog(self._machine, jog_limits(self._machine, self._settings.trajectory.jog_speed),
                       self._planner.position, self._command_index(from_rest=True), self._period_ns)
             if not np.any(jog.blocked(velocity)):
                 return                                   # into the face it rests against
-            self._jog, self._check_start, self._start_chunks = jog, True, 1
+            self._jog = jog
+            self._stream.started(from_rest=True)
         self._jog_velocity = velocity
 
     def _jog_deadman(self) -> None:
@@ -276,7 +258,7 @@ class TrajectoryNode(SuiteNode):
     def _on_speed_scale(self, msg: Float64, info: dict[str, int]) -> None:
         # The guard's publication stamp of its answer (motion/lead.py), not when this node,
         # often still publishing the chunks behind the one answered, got round to it.
-        self._latency.answered(info['source_timestamp'])
+        self._stream.latency.answered(info['source_timestamp'])
         value = float(msg.data)
         if value == 0.0:
             action = self._on_guard_halt
@@ -294,7 +276,7 @@ class TrajectoryNode(SuiteNode):
         leave chunks in flight that a just-reset guard could forward from the wrong place.
         """
         self._planner.set_speed_scale(0.0, self._command_index())
-        self._latency.forget_unanswered()
+        self._stream.latency.forget_unanswered()
         if self._jog is not None:
             self._jog = None        # the guard stops the machine; its reset re-synchronises
             self.get_logger().warning('guard halt (speed_scale 0): jog dropped')
@@ -311,7 +293,7 @@ class TrajectoryNode(SuiteNode):
         """The first positive speed_scale after 0: the guard was reset, which it allows only
         with the machine at rest where its stop left it; start from there."""
         self._guard_halted = False
-        self._latency.forget_unanswered()
+        self._stream.latency.forget_unanswered()
         self._resync_if_settled(settled=True)
         self._planner.set_speed_scale(value, self._command_index())
 
@@ -428,16 +410,14 @@ class TrajectoryNode(SuiteNode):
                 raise PlanningError('jogging (release the jog or call ~/stop first)')
             starting = self._planner.state == 'idle'
             if starting:
-                self._delay_ns = 0
-                self._latency.forget_unanswered()     # everything sent has been answered or lost
+                self._stream.from_rest()
             action(self._command_index(from_rest=starting))
-            self._check_start = starting
-            self._start_chunks = 1 if starting else 0
+            self._stream.started(from_rest=starting)
         self._act(what, checked)
 
     def _motion_started(self) -> None:
         """The job runner started a motion from rest: check that it is not late downstream."""
-        self._check_start = True
+        self._stream.check_next_start()
 
     def _act(self, what: str, action: Callable[[], None]) -> None:
         self._take_tool_state()
@@ -506,16 +486,8 @@ class TrajectoryNode(SuiteNode):
         self._fill()
 
     def _fill(self) -> None:
-        """Publish chunks until the reference reaches now + lead_time + stall_margin.
-
-        A chunk holds at least chunk_duration of samples; when more is due at once (a re-plan,
-        after a stall) one chunk covers all of it: every receiver then takes one message
-        instead of a burst, which a busy single-threaded executor (the driver's) would drain
-        one per wake-up, hundreds of milliseconds late. A motion from rest, whose first sample
-        is only the start lead ahead, starts with one chunk_duration and doubles from chunk to
-        chunk up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per
-        sample in Python), so every chunk reaches the driver before the previous one runs out.
-        """
+        """Publish chunks until the reference reaches now + lead_time + stall_margin (a jog:
+        now + its jog lead); chunk sizes and a late start as motion/stream.py says."""
         trajectory = self._settings.trajectory
         samples = max(1, int(round(trajectory.chunk_duration * 1e9 / self._period_ns)))
         now = self._now_ns()
@@ -523,26 +495,19 @@ class TrajectoryNode(SuiteNode):
         if self._jog is not None:
             source = self._jog
             self._jog.command(self._jog_velocity * self._planner.speed_factor)
-            horizon = now + int(self._jog_lead() * 1e9)
+            horizon = now + int(self._stream.jog_lead(trajectory, self._realtime) * 1e9)
         else:
             source = self._planner
             self._planner.advance(now // self._period_ns)
             horizon = now + int((trajectory.lead_time + trajectory.stall_margin) * 1e9)
-        while source.next_index * self._period_ns <= horizon:
-            due = (horizon - source.next_index * self._period_ns) // self._period_ns + 1
-            count = max(samples, int(due))
-            if self._start_chunks:
-                count = min(count, samples << (self._start_chunks - 1))
-                self._start_chunks = self._start_chunks + 1 if count < due else 0
-            chunk = source.sample(count)
-            if chunk is None:
-                break
-            if self._check_start:
-                self._delay_late_start(chunk)
-            if self._delay_ns:
-                chunk = replace(chunk, stamp_ns=chunk.stamp_ns + self._delay_ns)
+        for chunk in self._stream.chunks(source, horizon, samples,
+                                         lambda: self._clock_ns() + int(self._start_lead() * 1e9)):
             self._reference.publish(cartesian_chunk_to_cdr(chunk, self._machine.frame_id))
-            self._latency.sent(time.time_ns(), short=len(chunk) <= samples)   # DDS's clock
+            self._stream.latency.sent(time.time_ns(), short=len(chunk) <= samples)  # DDS's clock
+        late = self._stream.take_late_start()
+        if late > trajectory.chunk_duration * 1e9:              # more than a chunk: log it
+            self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
+                                   'motion start delayed by as much')
         jog = self._jog
         if jog is not None and jog.ended and now // self._period_ns >= jog.next_index - 1:
             self._planner.reset(jog.position)    # the jog is over once its last sample is due
@@ -553,23 +518,6 @@ class TrajectoryNode(SuiteNode):
             self.get_logger().warning(f'path engine: {reason}; stopping on the curve, the '
                                       'chord pieces go on from there')
         self._report()
-
-    def _delay_late_start(self, chunk: TrajectoryChunk) -> None:
-        """Shift a motion from rest whose first sample would reach downstream too late.
-
-        Downstream refuses samples in the past (the guard halts on a stale chunk). A motion that
-        starts at rest can start later as a whole, so when planning took part of the start
-        lead, the motion is delayed until its first sample is a whole start lead ahead of the
-        clock at publication: the three hops to the driver always get that time.
-        """
-        self._check_start = False
-        earliest = self._clock_ns() + int(self._start_lead() * 1e9)
-        late = -(-(earliest - chunk.stamp_ns) // self._period_ns) * self._period_ns  # on the grid
-        if late > 0:
-            self._delay_ns = late
-            if late > self._settings.trajectory.chunk_duration * 1e9:    # more than a chunk: log it
-                self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
-                                       'motion start delayed by as much')
 
     def _report(self, force: bool = False) -> None:
         planner = self._planner
