@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -208,6 +208,16 @@ def _value_bytes(data: bytes, position_at: int, velocity_at: int | None) -> byte
         b'' if velocity_at is None else data[velocity_at:velocity_at + 24])
 
 
+class _Offsets(NamedTuple):
+    """Where a good serialized JointState keeps its values (:class:`JointStateDecoder`)."""
+
+    length: int                                    # bytes of the whole message
+    fixed: tuple[tuple[int, int, bytes], ...]     # (start, end, bytes) outside stamp and doubles
+    position_at: int                               # offset of the three positions
+    velocity_at: int | None                        # of the three velocities (None: none)
+    order: tuple[int, ...]                         # the joints' order in the message
+
+
 class JointStateDecoder:
     """:func:`joint_state_from_msg` for serialized joint_states (a raw subscription), with
     the checks and refusals of that function, at a fraction of its cost.
@@ -222,27 +232,26 @@ class JointStateDecoder:
     """
 
     def __init__(self) -> None:
-        self._layout: tuple[int, tuple[tuple[int, int, bytes], ...], int, int | None,
-                            tuple[int, ...]] | None = None
+        self._layout: _Offsets | None = None
         self._last: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
 
     def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray | None]:
         """Stamp (ns), actuator positions (3,) m and velocities (3,) m/s or None."""
         layout = self._layout
-        if layout is not None and len(data) == layout[0] and all(
-                data[start:end] == part for start, end, part in layout[1]):
+        if layout is not None and len(data) == layout.length and all(
+                data[start:end] == part for start, end, part in layout.fixed):
             sec, nanosec = _STAMP.unpack_from(data, 4)
-            return sec * 1_000_000_000 + nanosec, *self._values_at(data, *layout[2:])
+            return sec * 1_000_000_000 + nanosec, *self._values_at(data, layout)
         msg = deserialize_message(data, JointState)
         stamp_ns, positions, velocities = joint_state_from_msg(msg)
         self._layout = layout = self._layout_of(data, msg)
-        self._last = None if layout is None else (_value_bytes(data, *layout[2:4]), positions,
-                                                  velocities)
+        self._last = None if layout is None else (
+            _value_bytes(data, layout.position_at, layout.velocity_at), positions, velocities)
         return stamp_ns, positions, velocities
 
-    def _values_at(self, data: bytes, position_at: int, velocity_at: int | None,
-                   order: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray | None]:
-        values = _value_bytes(data, position_at, velocity_at)
+    def _values_at(self, data: bytes, layout: _Offsets
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
+        values = _value_bytes(data, layout.position_at, layout.velocity_at)
         last = self._last
         if last is not None and values == last[0]:
             return last[1], last[2]
@@ -251,19 +260,15 @@ class JointStateDecoder:
             raise MessageError('position contains NaN or Inf')
         if not all(map(math.isfinite, numbers[3:])):
             raise MessageError('velocity contains NaN or Inf')
-        positions = np.array([numbers[k] for k in order])
-        velocities = (np.array([numbers[3 + k] for k in order]) if velocity_at is not None
-                      else None)
+        positions = np.array([numbers[k] for k in layout.order])
+        velocities = (np.array([numbers[3 + k] for k in layout.order])
+                      if layout.velocity_at is not None else None)
         self._last = (values, positions, velocities)
         return positions, velocities
 
     @staticmethod
-    def _layout_of(data: bytes, msg: JointState) -> tuple[int, tuple[tuple[int, int, bytes],
-                                                                     ...], int, int | None,
-                                                      tuple[int, ...]] | None:
-        """Where a good message keeps its values (little-endian CDR only): its length, the
-        byte ranges outside the stamp and the doubles with their bytes, the offsets of the
-        positions and velocities, and the joint order."""
+    def _layout_of(data: bytes, msg: JointState) -> _Offsets | None:
+        """Where a good message keeps its values (little-endian CDR only; None otherwise)."""
         if data[:2] != b'\x00\x01':
             return None
         try:
@@ -279,8 +284,8 @@ class JointStateDecoder:
                     parts.append((start, index, data[start:index]))
                 start = index + 1
         velocity_at = int(layout.doubles[3]) if len(layout.doubles) == 6 else None
-        return (len(data), tuple(parts), int(layout.doubles[0]), velocity_at,
-                tuple(int(k) for k in joint_order(msg.name)))
+        return _Offsets(len(data), tuple(parts), int(layout.doubles[0]), velocity_at,
+                        tuple(int(k) for k in joint_order(msg.name)))
 
 
 def path_from_cdr(data: bytes, frame_id: str) -> tuple[Header, np.ndarray]:
