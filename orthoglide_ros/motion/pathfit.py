@@ -34,6 +34,7 @@ _SHIFT = 5.0 / 48.0          # k above
 _DUPLICATE = 1e-9            # m: vertices closer than this to the previous one are dropped
 _MAX_TURN = np.radians(60.0)  # a sharper corner is an exact stop whatever the tolerance
 _CHECKS = np.linspace(0.0, 1.0, 9)
+_SPAN_BLOCK = 2048             # spans checked at once (their arrays: ~0.5 MB each)
 
 
 @dataclass(frozen=True)
@@ -144,24 +145,32 @@ _D = np.stack([-(1 - _CHECKS) ** 2, 3 * _CHECKS ** 2 - 4 * _CHECKS,
 
 
 def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
-    """Chords whose span leaves the tolerance of the chord or moves unevenly along it (every
-    span at the check points at once, as (check, coordinate, span) arrays: one matrix product
-    each for p and dp/du; 100,000 chords take a few tens of ms)."""
-    count = len(path.vertices) - 1
-    q = path.span_controls().transpose(1, 2, 0).reshape(4, 3 * count)
-    p = (_P @ q).reshape(_CHECKS.size, 3, count)
-    d1 = (_D @ q).reshape(_CHECKS.size, 3, count)
-    a = path.vertices[:-1].T
-    chord = np.diff(path.vertices, axis=0).T
-    length2 = np.sum(chord * chord, axis=0)
-    t = np.clip(np.sum((p - a) * chord, axis=1) / length2, 0.0, 1.0)
-    off = p - a - t[:, None, :] * chord
-    distance2 = np.sum(off * off, axis=1)
-    # The parameter speed |dp/du| stays within a factor 2 of the chord length (uneven chords
-    # make a uniform spline crawl or rush, which the grid of the feed cannot follow).
-    rate = np.sum(d1 * chord, axis=1) / length2
-    bad = (distance2 > tolerance ** 2) | (rate < 0.5) | (rate > 2.0)
-    return np.nonzero(bad.any(axis=0))[0]
+    """Chords whose span leaves the tolerance of the chord or moves unevenly along it.
+
+    Every span at the check points at once, as (check, coordinate, span) arrays: one matrix
+    product each for p and dp/du, over blocks of _SPAN_BLOCK spans whose arrays stay in the
+    cache (100,000 chords: ~40 ms; in one block ~85 ms). The verdict does not depend on it."""
+    controls = path.span_controls()
+    failing = []
+    for first in range(0, len(controls), _SPAN_BLOCK):
+        block = controls[first:first + _SPAN_BLOCK]
+        count = len(block)
+        q = block.transpose(1, 2, 0).reshape(4, 3 * count)
+        p = (_P @ q).reshape(_CHECKS.size, 3, count)
+        d1 = (_D @ q).reshape(_CHECKS.size, 3, count)
+        start = path.vertices[first:first + count]
+        chord = (path.vertices[first + 1:first + count + 1] - start).T
+        length2 = np.sum(chord * chord, axis=0)
+        p -= start.T                        # from the chord's start
+        t = np.clip(np.sum(p * chord, axis=1) / length2, 0.0, 1.0)
+        off = p - t[:, None, :] * chord
+        distance2 = np.sum(off * off, axis=1)
+        # The parameter speed |dp/du| stays within a factor 2 of the chord length (uneven
+        # chords make a uniform spline crawl or rush, which the grid of the feed cannot follow).
+        rate = np.sum(d1 * chord, axis=1) / length2
+        bad = (distance2 > tolerance ** 2) | (rate < 0.5) | (rate > 2.0)
+        failing.append(np.nonzero(bad.any(axis=0))[0] + first)
+    return np.concatenate(failing)
 
 
 def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False) -> FittedPath:

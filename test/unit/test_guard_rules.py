@@ -383,3 +383,26 @@ def test_machine_geometry_legs_have_length_l_and_join_the_platform() -> None:
     side = MACHINE.workspace.side
     assert geometry.cube_edges.shape == (12, 2, 3)
     assert np.allclose(np.linalg.norm(geometry.cube_edges[:, 1] - geometry.cube_edges[:, 0], axis=1), side)
+
+
+def test_checking_in_blocks_gives_the_verdict_of_one_batch(monkeypatch) -> None:
+    """check_positions takes many points a block at a time: the first failure's index and
+    reason (also an unreachable point's) and the worst indices are those of one batch."""
+    import orthoglide_ros.safety.rules as rules
+    rng = np.random.default_rng(5)
+    low, high = MACHINE.workspace.cube_min, MACHINE.workspace.cube_max
+    batches = []
+    for trial in range(40):
+        points = rng.uniform(0.8 * low, 0.8 * high, (int(rng.integers(1, 60)), 3))
+        if trial % 3 == 1:
+            points[rng.integers(len(points))] = 1.1 * high           # outside the cube
+        if trial % 4 == 0:
+            points[rng.integers(len(points))] = [0.4, 0.4, 0.4]     # out of reach
+        batches.append(points)
+    whole = [check_positions(MACHINE, LIMITS, points) for points in batches]
+    monkeypatch.setattr(rules, '_BLOCK', 7)
+    blocked = [check_positions(MACHINE, LIMITS, points) for points in batches]
+    assert blocked == whole
+    assert {verdict.rule for verdict in whole} >= {None, 'reach', 'workspace'}
+    assert any(verdict.rule == 'workspace' and verdict.index >= 7 for verdict in whole)
+    assert any(verdict.rule == 'reach' and verdict.index >= 7 for verdict in whole)

@@ -262,3 +262,19 @@ def test_random_curves_any_tolerance_override_and_caps(seed: int, tolerance: flo
     assert np.allclose(v[[0, -1]], 0.0, atol=1e-12) and np.allclose(a[[0, -1]], 0.0, atol=1e-12)
     if caps is not None:
         assert_within_chord_caps(p, v, points, caps, override)
+
+
+def test_the_fit_checks_its_spans_in_blocks_with_the_same_result(monkeypatch) -> None:
+    """fit_path's span check runs over blocks of spans: the stops it finds (and so the curve)
+    do not depend on the block size."""
+    import orthoglide_ros.motion.pathfit as pathfit
+    from orthoglide_ros.tools.jobs import random_curve
+    machine = load_machine()
+    curves = [random_curve(machine.workspace, np.random.default_rng(seed)) for seed in range(6)]
+    fits = [fit_path(points, tolerance) for points in curves for tolerance in (1e-4, 1e-6)]
+    monkeypatch.setattr(pathfit, '_SPAN_BLOCK', 5)
+    blocked = [fit_path(points, tolerance) for points in curves for tolerance in (1e-4, 1e-6)]
+    for a, b in zip(fits, blocked):
+        np.testing.assert_array_equal(a.stops, b.stops)
+        np.testing.assert_array_equal(a.control, b.control)
+    assert max(len(fit.stops) for fit in fits) > 10        # the check did find failing spans
