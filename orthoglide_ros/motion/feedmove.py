@@ -57,11 +57,23 @@ def suits_engine(path: FittedPath) -> bool:
 
 
 def check_curve(verifier: Verifier, path: FittedPath) -> None:
-    """The guard rules on the fitted curve at the guard's step (every sample of the engine lies
-    on it); PlanningError with the guard's reason when it leaves the allowed region."""
+    """The guard rules on the fitted curve (every sample of the engine lies on it); PlanningError
+    with the guard's reason when it leaves the allowed region.
+
+    The rules at the guard's step along the curve, and the workspace cube exactly: a span lies
+    in the convex hull of its four control points (the B-spline basis is a partition of unity),
+    so only spans with a control point outside the cube can leave it, and those are checked at
+    their ends and at their coordinates' extrema (:meth:`FittedPath.farthest_parameters`). A
+    curve through chords whose vertices are inside can bulge out between the step's points:
+    without this the guard would halt the motion there."""
     end = float(path.stop_w[-1])
     count = max(2, int(math.ceil(end / verifier.guard.segment_check_step)) + 1)
-    verdict = verifier.guard_verdict(path.at(np.linspace(0.0, end, count))[0])
+    points = [path.at(np.linspace(0.0, end, count))[0]]
+    cube, tolerance = verifier.machine.workspace, verifier.guard.cube_tolerance
+    if not np.all(cube.contains(path.control, tolerance)):
+        hull_out = ~cube.contains(path.span_controls(), tolerance).all(axis=1)
+        points.append(path.evaluate(path.farthest_parameters(np.flatnonzero(hull_out)))[0])
+    verdict = verifier.guard_verdict(np.concatenate(points))
     if not verdict.ok:
         raise PlanningError(f'the smoothed path would leave the allowed region: {verdict.reason}')
 

@@ -116,6 +116,25 @@ class FittedPath:
         base = self.offset[run] + spans - self.stops[run]
         return self.control[base[:, None] + np.arange(4)]
 
+    def farthest_parameters(self, spans: np.ndarray) -> FloatArray:
+        """u of the points of ``spans`` (chord indices) where a coordinate of the curve can be
+        largest or smallest: each span's two ends and the points inside it where a coordinate's
+        dp/du vanishes (dp/du is a quadratic in t, its roots in closed form). Over these the
+        curve's axis-aligned extent is exact."""
+        spans = np.asarray(spans, dtype=np.int64)
+        q = self.span_controls()[spans]                       # (k, 4, 3)
+        # 2 dp/du = a t^2 + b t + c per coordinate (the derivative of the basis in evaluate()).
+        a = -q[:, 0] + 3.0 * q[:, 1] - 3.0 * q[:, 2] + q[:, 3]
+        b = 2.0 * (q[:, 0] - 2.0 * q[:, 1] + q[:, 2])
+        c = q[:, 2] - q[:, 0]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            root = np.sqrt(b * b - 4.0 * a * c)               # NaN: no real root
+            half = -0.5 * (b + np.copysign(root, b))          # the stable pair of roots
+            roots = np.stack([half / a, c / half, -c / b], axis=-1)   # the last: a = 0
+        inside = np.isfinite(roots) & (roots > 0.0) & (roots < 1.0)
+        span_of = np.broadcast_to(spans[:, None, None], roots.shape)
+        return np.concatenate([spans, spans + 1.0, span_of[inside] + roots[inside]])
+
 
 def distinct_vertices(points: FloatArray) -> np.ndarray:
     """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it

@@ -11,7 +11,7 @@ from the node's wiring:
   is only the start lead ahead, starts with one chunk_duration and doubles from chunk to chunk
   up to the horizon: each hop's work grows with a chunk's samples (~0.1 ms per sample in
   Python), so every chunk reaches the driver before the previous one runs out.
-- **The start lead** (:meth:`ReferenceStream.start_lead`): from a motion-from-rest's first
+- **The start lead** (:meth:`StreamTiming.start_lead`): from a motion-from-rest's first
   chunk to its first sample, the chain's measured latency (:mod:`orthoglide_ros.motion.lead`)
   within [start_lead, replan_delay]; without real-time priority a hop can wait 100-200 ms for
   the CPU (docs/architecture.md), so the start keeps the replan delay.
@@ -19,7 +19,7 @@ from the node's wiring:
   A motion that starts at rest can start later as a whole, so when planning took part of the
   start lead, the motion is delayed until its first sample is a whole start lead ahead of the
   clock at publication (on the sample grid): the three hops to the driver always get that
-  time. The delay stays until the next motion from rest (:attr:`ReferenceStream.delay_ns`: the
+  time. The delay stays until the next motion from rest (:attr:`StreamTiming.delay_ns`: the
   planner's clock runs that far behind the ROS clock).
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ class SampleSource(Protocol):
     def sample(self, count: int) -> TrajectoryChunk | None: ...
 
 
-class ReferenceStream:
+class StreamTiming:
     """Chunks of a sample source up to a horizon, and the timing of a motion from rest."""
 
     def __init__(self, period_ns: int) -> None:

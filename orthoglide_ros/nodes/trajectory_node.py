@@ -32,7 +32,7 @@ from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import Settings
 from orthoglide_ros.motion.jog import Jog, jog_limits
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
-from orthoglide_ros.motion.stream import ReferenceStream
+from orthoglide_ros.motion.stream import StreamTiming
 from orthoglide_ros.nodes.common import (
     COMMAND_QOS, INPUT_QOS, STATE_QOS, Level, PolledSubscription, StatusReporter, SuiteNode,
     link_counts,
@@ -88,7 +88,7 @@ class TrajectoryNode(SuiteNode):
         self._refused_now = False   # the next status says state=refused
         # Chunk sizes, the start lead and a late start's delay (the planner's clock runs that
         # far behind the ROS clock).
-        self._stream = ReferenceStream(self._period_ns)
+        self._stream = StreamTiming(self._period_ns)
         self._guard_halted = False   # speed_scale 0 seen and no positive one since
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0

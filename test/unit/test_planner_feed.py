@@ -223,6 +223,41 @@ def test_the_guard_rules_check_the_smoothed_curve() -> None:
         check_curve(verifier, fit_path(outside, TOLERANCE))
 
 
+def bulging_arc() -> np.ndarray:
+    """1 mm chords of a 10 mm circle whose top reaches 9 um beyond the cube's +x face, with
+    no vertex near it: every vertex and chord is inside (by 3.5 um and more), the fitted curve
+    (~6 um inside the circle) is not, between the guard step's points (1 mm apart)."""
+    radius, top = 0.01, float(MACHINE.workspace.cube_max)
+    step = 2.0 * np.arcsin(0.0005 / radius)
+    angles = (np.arange(-30, 31) + 0.5) * step
+    centre = np.array([top - radius + 9e-6, 0.0, 0.0])
+    return centre + radius * np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)],
+                                      axis=1)
+
+
+def test_a_curve_bulging_out_of_the_cube_between_the_checks_is_found() -> None:
+    """check_curve checks the workspace cube exactly (each span within its control points'
+    hull, else at its coordinates' extrema): the arc's curve leaves the cube between the
+    guard step's points and is refused; the planner then runs the path on the chord pieces,
+    every sample inside the cube (before, the engine took it: the curve reached 2.7 um and
+    its samples 1.2 um beyond the face, past the guard's 1 um tolerance: a guard halt)."""
+    arc = bulging_arc()
+    cube = MACHINE.workspace
+    assert np.all(cube.contains(arc, -3e-6))
+    path = fit_path(arc, TOLERANCE)
+    assert suits_engine(path)
+    dense = path.evaluate(np.linspace(0.0, path.end, 100001))[0]
+    assert not np.all(cube.contains(dense, GUARD.cube_tolerance))
+    with pytest.raises(PlanningError, match='outside the workspace cube'):
+        check_curve(Verifier(MACHINE, GUARD, SETTINGS.jerk_tolerance), path)
+    plan = planner()
+    plan.reset(arc[0])
+    plan.follow(arc[1:], START)
+    _, p, v, a = drain(plan).arrays()
+    check_stream(p, v, a, arc[0], arc[1:])
+    assert np.all(cube.contains(p, GUARD.cube_tolerance))
+
+
 def test_a_path_the_fit_refuses_goes_to_the_chord_pieces() -> None:
     """Repeated points (no two distinct ones for the fit): the chord pieces take the path, as
     without the engine (here: at rest already, nothing moves)."""

@@ -11,7 +11,7 @@ from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.core.settings import load_settings
 from orthoglide_ros.motion.lead import MIN_ROUND_TRIPS
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
-from orthoglide_ros.motion.stream import ReferenceStream
+from orthoglide_ros.motion.stream import StreamTiming
 from orthoglide_ros.safety.rules import GuardLimits
 
 MS = 1_000_000
@@ -32,7 +32,7 @@ def _planner(loaded) -> Planner:
     return planner
 
 
-def _start(planner: Planner, stream: ReferenceStream, at: int = 5) -> None:
+def _start(planner: Planner, stream: StreamTiming, at: int = 5) -> None:
     stream.from_rest()
     planner.move_to(TARGET, at, speed=0.05)      # ~0.7 s: longer than every horizon here
     stream.started(from_rest=True)
@@ -40,7 +40,7 @@ def _start(planner: Planner, stream: ReferenceStream, at: int = 5) -> None:
 
 def test_a_motion_from_rest_starts_short_and_doubles_up_to_the_horizon(loaded) -> None:
     planner = _planner(loaded)
-    stream = ReferenceStream(planner.settings.period_ns)
+    stream = StreamTiming(planner.settings.period_ns)
     _start(planner, stream)
     first = planner.next_index
     horizon = (first + 300) * stream.period_ns
@@ -59,7 +59,7 @@ def test_a_motion_from_rest_starts_short_and_doubles_up_to_the_horizon(loaded) -
 
 def test_a_command_while_moving_goes_out_in_one_chunk(loaded) -> None:
     planner = _planner(loaded)
-    stream = ReferenceStream(planner.settings.period_ns)
+    stream = StreamTiming(planner.settings.period_ns)
     planner.move_to(TARGET, 5, speed=0.05)
     stream.started(from_rest=False)
     horizon = (planner.next_index + 199) * stream.period_ns
@@ -69,7 +69,7 @@ def test_a_command_while_moving_goes_out_in_one_chunk(loaded) -> None:
 def test_a_late_start_delays_the_whole_motion_on_the_grid(loaded) -> None:
     planner = _planner(loaded)
     period = planner.settings.period_ns
-    stream = ReferenceStream(period)
+    stream = StreamTiming(period)
     _start(planner, stream)
     first = planner.next_index
     # The earliest a first sample may be: 3.5 periods after the planned one.
@@ -89,7 +89,7 @@ def test_a_late_start_delays_the_whole_motion_on_the_grid(loaded) -> None:
 def test_the_start_lead_follows_the_chain_within_its_bounds(loaded) -> None:
     trajectory = dataclasses.replace(loaded.trajectory, start_lead=0.01, replan_delay=0.2,
                                      jog_lead=0.15, lead_time=0.25)
-    stream = ReferenceStream(MS)
+    stream = StreamTiming(MS)
     assert stream.start_lead(trajectory, realtime=False) == pytest.approx(0.2)
     assert stream.start_lead(trajectory, realtime=True) == pytest.approx(0.2)   # nothing known
     for k in range(MIN_ROUND_TRIPS):
