@@ -6,7 +6,9 @@ velocity and acceleration limits through the exact IK, no jerk limit, rest to re
 jerk-limited planner can be faster. The cornered wave (the demo's 3D contour) is bounded by
 TOPP-RA on each of its four sides with a stop at every 90 degree corner: at a path tolerance of
 0.01 mm a corner blend has a radius of 0.024 mm, which passes at most sqrt(a r) = 0.02 m/s, so
-stopping there is what that tolerance allows to within a fraction of a millisecond.
+stopping there is what that tolerance allows to within a fraction of a millisecond. The
+curves of chords under 0.1 mm also run with their coordinates rounded to 1 um, as a program
+with three decimals in mm gives them (same bound).
 
 The shipped demo program (programs/demo.ngc) runs as the job runner runs it: its planner calls
 (:func:`orthoglide_ros.program.sequence.sequence`) one after the other from the home point. Its
@@ -65,6 +67,8 @@ from support.ros import DomainLease, Launcher, RosClient, wait_until  # noqa: E4
 CHUNK = 20
 TOLERANCE = 1e-5          # m, the path tolerance the engine is given
 CORNER = math.radians(20.0)   # rad: the program's bound stops where its chords turn by more
+ROUNDED = 1e-6            # m: coordinates as a G-code program writes them, 3 decimals in mm
+DENSE = 1e-4              # m: curves of shorter mean chords run rounded too
 BIG = 100_000             # segments of the time-to-first-sample path
 Curve = Callable[[np.ndarray], np.ndarray]   # u in [0, 1] -> points (N, 3), m
 
@@ -339,8 +343,11 @@ def main() -> str:
     planner = Planner(machine, GuardLimits.from_settings(machine, loaded.guard), settings)
     cases = []
     for name, (curve,), chords in curves(machine):
-        cases.append((name, curve(np.linspace(0.0, 1.0, chords + 1)),
-                      sum(toppra_bound(machine, c) for c in (curve,))))
+        vertices = curve(np.linspace(0.0, 1.0, chords + 1))
+        cases.append((name, vertices, toppra_bound(machine, curve)))
+        if np.mean(np.linalg.norm(np.diff(vertices, axis=0), axis=1)) < DENSE:
+            cases.append((f'{name}, rounded to 1 um', np.round(vertices / ROUNDED) * ROUNDED,
+                          cases[-1][2]))
     contour, sides = wave_sides(machine)
     cases.append(('demo 3D wave, 90 deg corners, 1 mm chords', contour,
                   sum(toppra_bound(machine, side) for side in sides)))
@@ -378,7 +385,8 @@ def main() -> str:
         '## Dense paths against the TOPP-RA bound (`bench/bench_path.py`)',
         machine_line(),
         'Each curve starts at the home point, programmed as chords through points of the '
-        'analytic curve; the bound is TOPP-RA on the analytic curve (no jerk limit, rest to '
+        'analytic curve ("rounded to 1 um": its coordinates rounded as in a program with three '
+        'decimals in mm); the bound is TOPP-RA on the analytic curve (no jerk limit, rest to '
         'rest; the wave: its four sides with a stop at each corner; the demo program: each piece '
         'between its corners, rest to rest, within its programmed feeds, see the module '
         'docstring). `planner` is '

@@ -25,8 +25,6 @@ from bench.report import machine_line, table
 from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.machine import load_machine
 from orthoglide_ros.core.settings import load_settings
-from orthoglide_ros.motion.feedmove import suits_engine
-from orthoglide_ros.motion.pathfit import fit_path
 from orthoglide_ros.motion.planner import Planner, PlannerSettings
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.tools.jobs import random_curve
@@ -46,12 +44,12 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
     points = random_curve(machine.workspace, rng)
     tolerance = float(rng.choice([1e-5, 1e-4]))
     speeds = rng.uniform(0.02, 1.0, len(points) - 1) if seed % 2 else None
-    engine = suits_engine(fit_path(points, tolerance))
     try:
         p, v, a, _ = run_planner(planner, points, speeds, tolerance)
         fault = planner.fault
     except PlanningError as error:
-        return seed, f'refused: {error}', engine, 0.0
+        return seed, f'refused: {error}', False, 0.0
+    engine = planner.engine_paths > 0
     worst = ratios(machine, p, v, a, settings.sample_period)
     problems = []
     if worst[0] > 1.0 + 1e-9 or worst[1] > 1.0 + 1e-9:

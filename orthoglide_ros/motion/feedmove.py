@@ -19,7 +19,8 @@ import numpy as np
 
 from orthoglide_ros.core.chunk import AT_REST
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
-from orthoglide_ros.core.kinematics import FloatArray
+from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
+from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.builder import MoveBuilder
 from orthoglide_ros.motion.moves import States
 from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
@@ -38,6 +39,15 @@ from orthoglide_ros.motion.verify import Verifier
 # junction tolerance where the engine stops, and merges collinear chords.
 SMOOTH_VERTICES_PER_RUN = 40
 _TURN = 1e-6        # rad: a vertex whose chords turn by less counts as collinear
+# ... unless its feed could not be this many times as fast as the chords at the actuators' speed
+# (feed.lower_bound() against chord_time()): measured on 30 dense paths, the feed took 1.4x
+# its bound, the chord pieces 1-13x the chords' time; above a ratio of 10 the feed was 4-12x
+# slower than the pieces (chords of uneven length, coordinates rounded to 1 um on chords of
+# 0.08 mm: noise the fit follows, its third derivative sets a crawling turn-jerk speed), below
+# it at most 1.6x (random curves with speed caps of 0.02-1 m/s) and on every smooth curve of
+# bench_path 0.36-0.63x.
+ENGINE_BOUND_RATIO = 10.0
+_CHORD_SAMPLES = 4096   # chords chord_time() looks at, at most
 KEPT = 10.0         # s of samples kept before the re-plan window
 _HISTORY = 2.0      # s: how far back of what the path engine produced a re-plan may reach,
                     # beyond the re-plan window (it produces ahead of what is sent)
@@ -54,6 +64,30 @@ def suits_engine(path: FittedPath) -> bool:
     turning = np.arccos(np.clip(cosine, -1.0, 1.0)) > _TURN
     smooth = turning & ~np.isin(np.arange(1, len(path.vertices) - 1), path.stops)
     return int(np.count_nonzero(smooth)) >= SMOOTH_VERTICES_PER_RUN * (len(path.stops) - 1)
+
+
+def chord_time(machine: MachineDescription, points: FloatArray, caps: FloatArray,
+               override: float) -> float:
+    """s through the polyline ``points`` along its chords, each at the speed the actuators'
+    velocity limits allow in its direction at its middle (through J^-1), the feed limit and
+    its cap (``caps`` per chord, inf for none) at ``override``: no acceleration, no corners,
+    a rough lower bound of what the chord pieces take. Over at most _CHORD_SAMPLES chords
+    spread along the path, scaled by the length (a long path: ~2 ms instead of ~70)."""
+    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    chords = np.unique(np.linspace(0, len(lengths) - 1, min(len(lengths), _CHORD_SAMPLES))
+                       .astype(np.int64))
+    chords = chords[lengths[chords] > 0.0]
+    if chords.size == 0:
+        return 0.0
+    direction = (points[chords + 1] - points[chords]) / lengths[chords, None]
+    zero = np.zeros_like(direction)
+    _, rate, _, _ = actuator_derivatives(0.5 * (points[chords] + points[chords + 1]), direction,
+                                         zero, zero, machine.leg_length)
+    speed = np.min(machine.max_actuator_velocity / np.maximum(np.abs(rate), 1e-12), axis=1)
+    feed = machine.max_feed_velocity     # as the feed's SpeedLimit: never past it, also above 1
+    speed = np.minimum(speed, np.minimum(np.minimum(caps[chords] * override, feed),
+                                         feed * override))
+    return float(np.sum(lengths[chords] / speed) * np.sum(lengths) / np.sum(lengths[chords]))
 
 
 def check_curve(verifier: Verifier, path: FittedPath) -> None:
@@ -184,6 +218,7 @@ class FeedRunner:
         # finish (a dwell mid-contour a user should hear of), and the latest reason.
         self.handovers = 0
         self.handover_reason = ''
+        self.started = 0        # paths the engine took
 
     def drop(self) -> None:
         self.held = self.after = None
@@ -192,8 +227,9 @@ class FeedRunner:
               jerk_tolerance: float) -> FeedMove | None:
         """The path engine's motion through ``points`` (from the rest state at ``start``),
         prepared one re-plan window ahead, or None when the chord pieces take it: moving at
-        ``start``, a path that is not a dense contour (:func:`suits_engine`), or one the fit, the
-        guard (:func:`check_curve`) or the first window refuses."""
+        ``start``, a path that is not a dense contour (:func:`suits_engine`), one whose feed
+        could not be ENGINE_BOUND_RATIO times as fast as its chords (:func:`chord_time`), or
+        one the fit, the guard (:func:`check_curve`) or the first window refuses."""
         state = self._timeline.state_at(start)
         if (len(points) < 3 or np.linalg.norm(state.v) > AT_REST
                 or np.linalg.norm(state.a) > AT_REST):
@@ -204,13 +240,15 @@ class FeedRunner:
         try:
             feed = PathFeed(self._verifier.machine, points, settings, caps,
                             history=replan_window + _HISTORY)
-            if not suits_engine(feed.path):
+            if not suits_engine(feed.path) or feed.lower_bound() > ENGINE_BOUND_RATIO * \
+                    chord_time(self._verifier.machine, points, caps, settings.feed_override):
                 return None
             check_curve(self._verifier, feed.path)
             move = FeedMove(feed, start)
             move.prepare(start + self._timeline.window, self._timeline.window)
         except (PlanningError, KinematicsError):
             return None
+        self.started += 1
         return move
 
     def current(self, holding: bool) -> FeedMove | None:

@@ -149,6 +149,15 @@ class PathFeed:
         while not self.finished and self._n <= until:
             self._step()
 
+    def lower_bound(self) -> float:
+        """s that no plan of this feed at its override beats: rest to rest along the grid at
+        the largest speed the curve, the caps and the bands allow at each grid point (x at
+        most the limit curve, u_ddot constant between grid points; the filter's window T
+        not counted)."""
+        root = np.sqrt(self._env.bands(0, self._end)[2])
+        with np.errstate(divide='ignore'):
+            return float(np.sum(2.0 * np.diff(self._u) / (root[:-1] + root[1:])))
+
     def states(self, local: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """p, v, a, j at local sample indices (produced and still kept; beyond the end of a
         finished plan: at rest at its end)."""

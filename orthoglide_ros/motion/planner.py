@@ -183,6 +183,12 @@ class Planner:
         return self._timer.fault
 
     @property
+    def engine_paths(self) -> int:
+        """How many paths the path engine has taken since the planner was made (the others
+        went to the chord pieces: docs/planning.md, "Which engine takes a path")."""
+        return self._feeds.started
+
+    @property
     def engine_handovers(self) -> tuple[int, str]:
         """How many paths the path engine has handed to the chord pieces since the planner was
         made (a window it could not plan within the limits: the feed stopped on its curve and

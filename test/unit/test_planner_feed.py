@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.motion.feedmove import check_curve, suits_engine
-from orthoglide_ros.motion.pathfeed import PathFeed
+from orthoglide_ros.motion.feedmove import (ENGINE_BOUND_RATIO, check_curve, chord_time,
+                                            suits_engine)
+from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings, plan_path
 from orthoglide_ros.motion.pathfit import fit_path
 from orthoglide_ros.motion.verify import Verifier
 from support.reference import distance_to_polyline
@@ -17,6 +18,7 @@ from test_planner import (GUARD, MACHINE, SETTINGS, START, assert_at_rest, asser
                           assert_limits, circle, demo_wave, drain, planner)
 
 TOLERANCE = SETTINGS.junction_tolerance
+START_POINT = np.zeros(3)
 
 
 def tight_circle() -> np.ndarray:
@@ -69,6 +71,35 @@ def test_the_engine_runs_dense_curves_far_faster_than_the_chord_pieces() -> None
             assert plan.fault is None
             samples[engine] = len(p)
         assert samples[True] < 0.6 * samples[False], samples
+
+
+def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
+    """A 20 mm circle of 0.08 mm chords with its coordinates rounded to 1 um (G-code with three
+    decimals in mm): the fit follows the rounding, whose third derivative caps the feed's
+    turn-jerk speed (plan_path takes ~10x as long as on the exact circle). Its lower bound is
+    then over ENGINE_BOUND_RATIO times the chords' time: the chord pieces take it, as without
+    the engine, faster than the feed; the exact circle stays on the engine."""
+    exact = np.vstack([START_POINT, circle(0.02, 0.00008)])
+    rounded = np.round(exact / 1e-6) * 1e-6
+    settings = PathSettings(tolerance=TOLERANCE)
+    for points, on_engine in ((exact, True), (rounded, False)):
+        feed = PathFeed(MACHINE, points, settings)
+        ratio = feed.lower_bound() / chord_time(MACHINE, points, np.full(len(points) - 1, np.inf),
+                                                1.0)
+        assert (ratio <= ENGINE_BOUND_RATIO) == on_engine, ratio
+        samples = {}
+        for engine in (True, False):
+            plan = planner(path_engine=engine)
+            plan.reset(points[0])
+            plan.follow(points[1:], START)
+            _, p, v, a = drain(plan).arrays()
+            check_stream(p, v, a, points[0], points[1:])
+            samples[engine] = len(p)
+        feed_alone = sum(len(part.p) for part in plan_path(MACHINE, points, settings))
+        if on_engine:
+            assert samples[True] < 0.6 * samples[False] and samples[True] <= feed_alone + 1
+        else:
+            assert samples[True] == samples[False] < 0.5 * feed_alone, (samples, feed_alone)
 
 
 @pytest.mark.parametrize('vertices', [dense_circle()[:2500], tight_circle()[:-30]],
