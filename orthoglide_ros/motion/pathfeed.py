@@ -152,11 +152,12 @@ class PathFeed:
     def lower_bound(self) -> float:
         """s that no plan of this feed at its override beats: rest to rest along the grid at
         the largest speed the curve, the caps and the bands allow at each grid point (x at
-        most the limit curve, u_ddot constant between grid points; the filter's window T
-        not counted)."""
+        most the limit curve, u_ddot constant between grid points), and the filter's window
+        T at every stop after the first (its dwell there, and at the end)."""
         root = np.sqrt(self._env.bands(0, self._end)[2])
         with np.errstate(divide='ignore'):
-            return float(np.sum(2.0 * np.diff(self._u) / (root[:-1] + root[1:])))
+            raw = float(np.sum(2.0 * np.diff(self._u) / (root[:-1] + root[1:])))
+        return raw + self._window * (np.count_nonzero(self._stop) - 1)
 
     def states(self, local: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """p, v, a, j at local sample indices (produced and still kept; beyond the end of a
