@@ -27,6 +27,7 @@ from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings
 from orthoglide_ros.motion.pathfit import FittedPath
 from orthoglide_ros.motion.pathqueue import PathQueue
 from orthoglide_ros.motion.pathtimer import PathTimer
+from orthoglide_ros.motion.reachability import allowed_speed
 from orthoglide_ros.motion.replan import Replanner
 from orthoglide_ros.motion.timeline import Timeline
 from orthoglide_ros.motion.verify import Verifier
@@ -84,9 +85,7 @@ def chord_time(machine: MachineDescription, points: FloatArray, caps: FloatArray
     _, rate, _, _ = actuator_derivatives(0.5 * (points[chords] + points[chords + 1]), direction,
                                          zero, zero, machine.leg_length)
     speed = np.min(machine.max_actuator_velocity / np.maximum(np.abs(rate), 1e-12), axis=1)
-    feed = machine.max_feed_velocity     # as the feed's SpeedLimit: never past it, also above 1
-    speed = np.minimum(speed, np.minimum(np.minimum(caps[chords] * override, feed),
-                                         feed * override))
+    speed = np.minimum(speed, allowed_speed(machine.max_feed_velocity, caps[chords], override))
     return float(np.sum(lengths[chords] / speed) * np.sum(lengths) / np.sum(lengths[chords]))
 
 

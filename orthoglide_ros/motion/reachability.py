@@ -113,6 +113,12 @@ class RawProfile:
         return u, v0 + a0 * tau, a0, area
 
 
+def allowed_speed(feed: float, caps: FloatArray, override: float) -> FloatArray:
+    """Speed caps (m/s) at an override: within the feed limit ``feed``, which the override
+    scales too (an override above 1 raises the caps, never the feed limit)."""
+    return np.minimum(np.minimum(caps * override, feed), feed * override)
+
+
 class SpeedLimit:
     """The Cartesian speed allowed along the path at a feed override, m/s: the feed limit
     ``max_feed_velocity`` times the override, and each chord's programmed cap times the
@@ -136,10 +142,6 @@ class SpeedLimit:
                 last, width = self._table[-1], 2 ** (len(self._table) - 1)
                 self._table.append(np.minimum(last[:-width], last[width:]))
 
-    def _allowed(self, caps: FloatArray, override: float) -> FloatArray:
-        """Speed caps at an override: within the feed limit, which the override scales too."""
-        return np.minimum(np.minimum(caps * override, self._feed), self._feed * override)
-
     def at(self, w: FloatArray, override: float) -> FloatArray:
         """The allowed speed at each w (a sample's place on the curve)."""
         if self._caps is None:
@@ -148,7 +150,7 @@ class SpeedLimit:
         last = len(self._caps) - 1
         chord = np.clip(np.floor(u).astype(np.int64), 0, last)
         side = np.clip(np.where(u - chord < 0.5, chord - 1, chord + 1), 0, last)
-        return self._allowed(np.minimum(self._caps[chord], self._caps[side]), override)
+        return allowed_speed(self._feed, np.minimum(self._caps[chord], self._caps[side]), override)
 
     def around(self, w: FloatArray, override: float) -> FloatArray:
         """The allowed speed at each grid point w_i: the lowest over the chords that the
@@ -168,7 +170,7 @@ class SpeedLimit:
             here = level == k
             table, width = self._table[k], 2 ** k
             lowest[here] = np.minimum(table[first[here]], table[final[here] - width + 1])
-        return self._allowed(lowest, override)
+        return allowed_speed(self._feed, lowest, override)
 
 
 class Envelope:
