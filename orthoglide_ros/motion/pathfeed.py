@@ -49,7 +49,13 @@ from orthoglide_ros.motion.reachability import (
 )
 
 _ATTEMPTS = 16                    # re-plans of one window before giving up
-_MOST_SAMPLES = 10_000_000       # samples of one window: beyond, the feed has stalled
+# A window's plan slower than this many times its time at the untightened limit curve (plus
+# a dwell of T per stop in it and _STALL_SLACK) has come to a standstill: tightenings that
+# cannot fix a sample (one whose moving average reaches back before the window) compound
+# until the feed crawls, and sampling a crawl would take minutes. The slowest windows that
+# passed in 200 random curves (20010000-20010199) and the two that hand over took 1.7x.
+_STALL_RATIO = 50.0
+_STALL_SLACK = 0.5                # s
 _CHECK_AHEAD = 60              # grid points checked beyond the kept ones, at least
 
 
@@ -117,6 +123,10 @@ class PathFeed:
         self._dt = settings.sample_period
         self._history = history
         self._end = len(self._u) - 1
+        # s at the limit curve from the start to each grid point, at the override ``_free_at``
+        # (at a lower override f the limit curve's times are at most _free_at / f as long)
+        self._free = np.concatenate([[0.0], np.cumsum(self._limit_times())])
+        self._free_at = self._override
         self._last = self._end          # the grid point the plan ends at (a hold's: earlier)
         self._raw, self._lo, self._x0, self._now, self._n = RawProfile(), 0, 0.0, 0.0, 0
         # The grid points passed so far: the time the raw profile leaves each, and its x there.
@@ -154,10 +164,14 @@ class PathFeed:
         the largest speed the curve, the caps and the bands allow at each grid point (x at
         most the limit curve, u_ddot constant between grid points), and the filter's window
         T at every stop after the first (its dwell there, and at the end)."""
+        return float(self._free[-1] * max(1.0, self._free_at / self._override)
+                     + self._window * (np.count_nonzero(self._programmed) - 1))
+
+    def _limit_times(self) -> FloatArray:
+        """s of each grid step at the envelope's limit curve (u_ddot constant between points)."""
         root = np.sqrt(self._env.bands(0, self._end)[2])
         with np.errstate(divide='ignore'):
-            raw = float(np.sum(2.0 * np.diff(self._u) / (root[:-1] + root[1:])))
-        return raw + self._window * (np.count_nonzero(self._stop) - 1)
+            return 2.0 * np.diff(self._u) / (root[:-1] + root[1:])
 
     def states(self, local: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """p, v, a, j at local sample indices (produced and still kept; beyond the end of a
@@ -322,6 +336,7 @@ class PathFeed:
             self._within_since = min(self._within_since, self._now)
             if self._now >= self._within_since + window:
                 self._checked_override = self._override
+        kept = env.save(lo, lo + settings.window)
         for _ in range(_ATTEMPTS):
             x = passes(env, lo, hi, self._x0, self._carried)
             t0, u0, v0, a0, end, starts = pieces(u[lo:keep + 1], x[:keep - lo + 1],
@@ -330,8 +345,7 @@ class PathFeed:
             trial = self._raw.extended(t0, u0, v0, a0, end)
             upto = (math.ceil((end + window) / dt - 1e-9) if keep == last
                     else math.ceil(end / dt) - 1)
-            if upto - n > _MOST_SAMPLES:
-                raise PlanningError(f'the feed came to a standstill {u[lo]:.4f} m along the path')
+            self._check_pace(lo, keep, end, kept)
             times = np.arange(n, upto + 1) * dt
             # Checked beyond what is kept (with the rest of this window's plan) for at least a
             # filter window T, so that a sample whose average reaches into the kept part can
@@ -360,6 +374,7 @@ class PathFeed:
                 hi = min(lo + settings.window, last)
                 keep = hi if hi == last else lo + settings.commit
         else:
+            env.restore(kept)
             raise PlanningError(f'the path could not be planned within the limits near '
                                 f'{u[lo]:.4f} m along it')
         self._raw_from = max(self._raw_from, n * dt - self._history - 2 * window)
@@ -372,6 +387,17 @@ class PathFeed:
             self._arrival = end
         self._emit(*(s[:len(times)] for s in samples))
         self.finished = keep == last
+
+    def _check_pace(self, lo: int, keep: int, end: float, kept: tuple) -> None:
+        """PlanningError when the plan from grid point ``lo`` to ``keep``, ending at ``end`` s,
+        crawls (_STALL_RATIO); the envelope is restored to ``kept`` (:meth:`Envelope.save`)
+        first."""
+        free = (self._free[keep] - self._free[lo]) * max(1.0, self._free_at / self._override)
+        dwells = self._window * np.count_nonzero(self._stop[lo + 1:keep + 1])
+        if end - self._now > _STALL_RATIO * free + dwells + _STALL_SLACK:
+            self._env.restore(kept)
+            raise PlanningError(f'the feed came to a standstill {self._u[lo]:.4f} m along the '
+                                f'path ({end - self._now:.1f} s for {free:.3f} s at its limits)')
 
     def _ahead(self, x: FloatArray, lo: int, keep: int, hi: int, last: int) -> tuple[int, int]:
         """The last grid points to check and to carry beyond ``keep``: the next window

@@ -204,6 +204,17 @@ class Envelope:
         self.vmax = machine.max_actuator_velocity
         self.x_fixed = self._x_shape
 
+    def save(self, lo: int, hi: int) -> tuple[int, FloatArray, FloatArray, FloatArray]:
+        """The tightening at grid points lo..hi, for :meth:`restore` (a window that failed
+        leaves the envelope as it found it: its tightenings could not make it pass)."""
+        part = slice(lo, hi + 1)
+        return lo, self.eta_x[part].copy(), self.eta_a[part].copy(), self.brake[part].copy()
+
+    def restore(self, saved: tuple[int, FloatArray, FloatArray, FloatArray]) -> None:
+        lo, eta_x, eta_a, brake = saved
+        part = slice(lo, lo + len(eta_x))
+        self.eta_x[part], self.eta_a[part], self.brake[part] = eta_x, eta_a, brake
+
     def set_speed(self, feed_override: float, speed_limit: FloatArray) -> None:
         """The x-only bounds at a feed override: the actuator velocity limits (an override
         above 1 raises the Cartesian feed caps only, never these), the Cartesian feed caps

@@ -278,3 +278,25 @@ def test_the_fit_checks_its_spans_in_blocks_with_the_same_result(monkeypatch) ->
         np.testing.assert_array_equal(a.stops, b.stops)
         np.testing.assert_array_equal(a.control, b.control)
     assert max(len(fit.stops) for fit in fits) > 10        # the check did find failing spans
+
+
+def test_a_crawling_window_is_refused_and_leaves_the_envelope_as_it_found_it(monkeypatch
+                                                                                 ) -> None:
+    """A window whose plan is far slower than its limit curve allows is a standstill (the
+    tightenings compounding on a sample they cannot fix): refused before it is sampled, and
+    the tightenings of its attempts are undone, so that the hold that follows plans on the
+    envelope the window started with."""
+    import orthoglide_ros.motion.pathfeed as pathfeed
+    feed = pathfeed.PathFeed(MACHINE, circle(0.04, 3000), SETTINGS)
+    feed.produce(0)
+    env = feed._env
+    before = env.eta_x.copy(), env.eta_a.copy(), env.brake.copy()
+    env_lo = feed._lo
+    # Every attempt's tightening compounds at the window's points: a sample the window cannot fix.
+    monkeypatch.setattr(pathfeed, 'filtered', lambda *args: (
+        (np.zeros((0, 3)),) * 4 + (np.zeros(0),), (np.array([0]), np.array([[1.0, 1.0, 30.0]]))))
+    with pytest.raises(PlanningError, match='standstill'):
+        feed.produce(feed.produced)
+    assert feed._lo == env_lo
+    for now, then in zip((env.eta_x, env.eta_a, env.brake), before):
+        np.testing.assert_array_equal(now, then)
