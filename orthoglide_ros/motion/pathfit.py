@@ -79,6 +79,20 @@ class FittedPath:
         k = (1.0 / self.scale[run])[:, None]
         return p, d1 * k, d2 * k ** 2, d3 * k ** 3
 
+    def w_of(self, u: FloatArray) -> FloatArray:
+        """w at vertex parameters u (the inverse of :meth:`chord_of`)."""
+        u = np.asarray(u, dtype=np.float64)
+        run = np.clip(np.searchsorted(self.stops, u, side='right') - 1, 0, len(self.scale) - 1)
+        return self.stop_w[run] + (u - self.stops[run]) * self.scale[run]
+
+    def span_thirds(self) -> FloatArray:
+        """|d3p/dw3| on each span (constant on a cubic span: the third difference of its
+        four control points), m^-2: (n,)."""
+        spans = np.arange(len(self.vertices) - 1)
+        run = np.searchsorted(self.stops, spans, side='right') - 1
+        third = np.diff(self.control, n=3, axis=0)[self.offset[run] + spans - self.stops[run]]
+        return np.sqrt(np.einsum('ij,ij->i', third, third)) / self.scale[run] ** 3
+
     def chord_of(self, w: FloatArray) -> FloatArray:
         """The vertex parameter u at each w: u in [i, i + 1] lies on the span of chord i."""
         return self._vertex_parameter(w)[0]

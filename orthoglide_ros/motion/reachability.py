@@ -23,6 +23,7 @@ _TIGHTEN = 1.02                   # extra tightening beyond a sample's excess
 _TINY = 1e-12
 _SPEED_CHANGE = 0.1             # largest relative change of |dp/du| over a grid step
 _JERK_SHARE = 0.8              # of the jerk limit the turn jerk may take at a steady speed
+_HIDDEN_THIRD = 1.5             # a span's |d3p/dw3| over this times the grid's is capped too
 _BRAKE_FLOOR = 0.1             # a braking's |w_ddot| cap stays above this share of the bands
 
 
@@ -173,6 +174,38 @@ class SpeedLimit:
         return allowed_speed(self._feed, lowest, override)
 
 
+def _turn_jerk_cap(machine: MachineDescription, r3: FloatArray) -> FloatArray:
+    """The largest x at which the turn jerk rho''' u_dot^3 (r3: (N, 3) rho''' per unit of w^3)
+    stays within _JERK_SHARE of the jerk limits."""
+    return np.min((_JERK_SHARE * machine.max_actuator_jerk
+                   / np.maximum(np.abs(r3), _TINY)) ** (2.0 / 3.0), axis=1)
+
+
+def _span_turn_jerk(machine: MachineDescription, path: FittedPath, w: FloatArray,
+                    d3: FloatArray) -> FloatArray:
+    """The turn-jerk cap on x at each grid point w_i from the spans between w_(i-1) and w_(i+1)
+    whose third derivative (constant on a cubic span) is over _HIDDEN_THIRD times the larger
+    of the grid's ``d3`` (N, 3) either side: on chords shorter than the grid step most spans
+    hold no grid point, and one uneven chord of a dense circle gives its spans a third
+    derivative that the grid misses; its samples then ran at 20x the jerk limit, which no
+    tightening near a window's start fixes. Each such span is capped at its middle."""
+    cap = np.full(len(w), np.inf)
+    thirds = path.span_thirds()
+    span = np.clip(np.floor(path.chord_of(w)).astype(np.int64), 0, len(thirds) - 1)
+    grid = np.linalg.norm(d3, axis=1)
+    # The grid interval each span lies in (the last one starting at or before it).
+    interval = np.clip(np.searchsorted(span, np.arange(len(thirds)), side='right') - 1,
+                       0, len(w) - 2)
+    level = np.maximum(grid[interval], grid[interval + 1])
+    hidden = np.flatnonzero(thirds > _HIDDEN_THIRD * level)
+    if hidden.size:
+        p, d1, d2, d3s = path.at(path.w_of(hidden + 0.5))
+        x = _turn_jerk_cap(machine, actuator_derivatives(p, d1, d2, d3s, machine.leg_length)[3])
+        np.minimum.at(cap, interval[hidden], x)
+        np.minimum.at(cap, interval[hidden] + 1, x)
+    return cap
+
+
 class Envelope:
     """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
 
@@ -191,9 +224,9 @@ class Envelope:
         self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
         self._speed = np.linalg.norm(d1, axis=1)
         x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
-        # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too.
-        x_jerk = np.min((_JERK_SHARE * machine.max_actuator_jerk
-                         / np.maximum(np.abs(r3), _TINY)) ** (2.0 / 3.0), axis=1)
+        # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too,
+        # at the grid points and on every span between them (:func:`_span_turn_jerk`).
+        x_jerk = np.minimum(_turn_jerk_cap(machine, r3), _span_turn_jerk(machine, path, u, d3))
         self._x_shape = np.minimum(np.min(x_flat, axis=1), x_jerk)
         self.eta_x = np.full(len(u), _VELOCITY_MARGIN)
         self.eta_a = np.full(len(u), _ACCELERATION_MARGIN)
