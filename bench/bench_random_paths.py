@@ -33,9 +33,10 @@ SEED = 20_000_000
 
 
 def one_curve(seed: int) -> tuple[int, str, bool, float]:
-    """Run curve ``seed``: (seed, 'ok' / 'refused: ...' / 'VIOLATION: ...' / 'handed over: ...'
-    (within every check, but the path engine stopped on the curve and the chord pieces
-    finished it), on the engine, motion s)."""
+    """Run curve ``seed``: (seed, 'ok' / 'ok, N window(s) planned again' (a window the feed
+    could not plan, planned again from the first sample not sent) / 'refused: ...' /
+    'VIOLATION: ...' / 'handed over: ...' (within every check, but the path engine stopped on
+    the curve and the chord pieces finished it), on the engine, motion s)."""
     machine = load_machine()
     loaded = load_settings()
     settings = PlannerSettings.from_settings(loaded.trajectory)
@@ -76,6 +77,8 @@ def one_curve(seed: int) -> tuple[int, str, bool, float]:
             problems.append(f'speed at {np.max(fast):.4f} of its cap')
     verdict = ('VIOLATION: ' + '; '.join(problems) if problems
                else f'handed over: {reason}' if handovers else 'ok')
+    if verdict == 'ok' and planner.engine_replans:
+        verdict = f'ok, {planner.engine_replans} window(s) planned again'
     return seed, verdict, engine, (len(p) - 1) * settings.sample_period
 
 
@@ -93,11 +96,13 @@ def main() -> str:
     violations = [r for r in results if r[1].startswith('VIOLATION')]
     refusals = [r for r in results if r[1].startswith('refused')]
     handed = [r for r in results if r[1].startswith('handed over')]
+    replanned = sum(1 for r in results if r[1].startswith('ok, '))
     on_engine = sum(1 for r in results if r[2])
-    rows = [[count, on_engine, len(violations), len(refusals), len(handed),
+    rows = [[count, on_engine, len(violations), len(refusals), replanned, len(handed),
              float(sum(r[3] for r in results)), wall]]
     result = table(['curves', 'on the path engine', 'violations', 'refusals',
-                    'engine hand-overs', 'motion s (all)', 'wall s'], rows)
+                    'windows planned again', 'engine hand-overs', 'motion s (all)', 'wall s'],
+                   rows)
     listed = '; '.join(f'{seed} ({"engine" if engine else "chords"}): {verdict}'
                        for seed, verdict, engine, _ in (violations + refusals + handed)[:10])
     print(result)

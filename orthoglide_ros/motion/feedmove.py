@@ -217,6 +217,7 @@ class FeedRunner:
         # finish (a dwell mid-contour a user should hear of), and the latest reason.
         self.handovers = 0
         self.handover_reason = ''
+        self.replans = 0        # failed windows planned again from the first sample not sent
         self.started = 0        # paths the engine took
 
     def drop(self) -> None:
@@ -259,21 +260,33 @@ class FeedRunner:
         return self.held if holding else None
 
     def prepare(self, feed: FeedMove, until: int) -> bool:
-        """Produce the feed up to ``until``; False when it failed and stopped off its curve.
+        """Produce the feed a re-plan window beyond ``until``; False when it failed and stopped
+        off its curve.
 
-        When a window ahead fails (the feed cannot plan it within the limits), the feed stops on
-        its curve from the first sample not yet sent and the chord pieces take on the rest of
-        the path once it is at rest (:meth:`hand_over`); when even that stop is refused, a
-        jerk-limited 3-DoF stop drops the path and the timer's fault says why.
+        When a window ahead fails (the feed cannot plan it within the limits: typically a
+        sample whose moving average reaches back before the window, which only an earlier
+        braking fixes), the feed is planned again from the first sample not yet sent, up to a
+        re-plan window before the failed one. When that fails too, the feed stops on its curve
+        from there and the chord pieces take on the rest of the path once it is at rest
+        (:meth:`hand_over`); when even that stop is refused, a jerk-limited 3-DoF stop drops
+        the path and the timer's fault says why.
         """
+        window = self._timeline.window
         try:
-            feed.prepare(until, self._timeline.window)
+            feed.prepare(until + window, window)
             return True
         except PlanningError as error:
-            start = self._timeline.next_index
+            start = max(self._timeline.next_index, feed.changed_at)
+            try:
+                feed.change(lambda engine, local: engine.replan(local), start, window)
+                feed.prepare(until + window, window)
+                self.replans += 1
+                return True
+            except PlanningError:
+                pass
             try:
                 self.change(feed, lambda engine, local: engine.hold(local), start)
-                feed.prepare(until, self._timeline.window)
+                feed.prepare(until + window, window)
             except PlanningError:
                 # From the first sample not sent, when the feed produced it (else its last).
                 last = max(min(feed.start + feed.feed.produced - 1, start), feed.start)

@@ -241,6 +241,11 @@ class PathFeed:
                 self._now = leave
         self.finished = self.finished and self._lo >= self._last
 
+    def replan(self, at: int) -> None:
+        """Plan again from sample ``at`` on, within the limits as they are: a window further
+        on failed, and a plan from before it can begin the braking it needs sooner."""
+        self._cut(at)
+
     def set_override(self, override: float, at: int) -> None:
         """A new feed override (the speed factor, > 0) from sample ``at`` on. When it is
         lower, the samples are checked against the higher one until the feed is back within

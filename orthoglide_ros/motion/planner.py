@@ -195,6 +195,12 @@ class Planner:
         the chord pieces went on from there), and the latest reason."""
         return self._feeds.handovers, self._feeds.handover_reason
 
+    @property
+    def engine_replans(self) -> int:
+        """How many windows the path engine could not plan and planned again from the first
+        sample not sent (the motion went on along the curve), since the planner was made."""
+        return self._feeds.replans
+
     def abandon(self) -> None:
         """Drop the motion and the rest of its path at once, without a stop of its own.
 

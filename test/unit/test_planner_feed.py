@@ -189,29 +189,74 @@ def test_a_hold_the_engine_refuses_stops_off_the_curve_and_resumes_by_the_chord_
     assert_at_rest(p, v, a, vertices[-1])
 
 
-def test_a_window_the_feed_cannot_plan_stops_on_the_curve_and_the_chord_pieces_finish(
-        monkeypatch) -> None:
-    """A window ahead that the feed cannot plan (seen on 1 random curve in a few hundred;
-    forced here once): the feed stops on its curve from the first sample not sent, then the
-    chord pieces take the rest of the path from there, to its end, without a fault; the
-    planner counts the hand-over."""
+def failing_feed(monkeypatch, times: int) -> tuple:
+    """A planner on three turns of the dense circle whose feed fails its next ``times``
+    windows (not a hold's) after the first 100 samples (forced): the planner, the path and the
+    stream so far."""
     plan = planner()
     turn = dense_circle()
-    vertices = np.vstack([turn, turn[1:], turn[1:]])
+    vertices = np.vstack([turn, turn, turn])
     plan.follow(vertices, START)
     stream = drain(plan, samples=100)
     step = PathFeed._step
-    failures = []
+    failures: list[int] = []
 
-    def fail_once(self) -> None:
-        if not self._holding and not failures:
+    def fail(self) -> None:
+        if not self._holding and len(failures) < times:
             failures.append(self.produced)
             raise PlanningError('forced by the test')
         step(self)
     with monkeypatch.context() as patch:
-        patch.setattr(PathFeed, '_step', fail_once)
+        patch.setattr(PathFeed, '_step', fail)
         drain(plan, stream, samples=400)
-    assert failures
+    assert len(failures) == times
+    return plan, vertices, stream
+
+
+def test_a_window_the_feed_cannot_plan_is_planned_again_from_the_first_sample_not_sent(
+        monkeypatch) -> None:
+    """A window ahead that the feed cannot plan (forced here once; on random curves: a sample
+    whose average reaches back before the window, seeds 20001671 and 20002287): the feed is
+    planned again from the first sample not sent (it is produced a re-plan window ahead) and
+    goes on along its curve, no stop, no hand-over."""
+    plan, vertices, stream = failing_feed(monkeypatch, 1)
+    _, p, v, a = drain(plan, stream).arrays()
+    assert plan.fault is None, plan.fault
+    assert plan.engine_replans == 1 and plan.engine_handovers[0] == 0
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert_at_rest(p, v, a, vertices[-1])
+    # No stop on the way: the tool is at rest only at the start and the end.
+    speed = np.linalg.norm(v, axis=1)
+    moving = np.flatnonzero(speed > 1e-6)
+    assert np.all(speed[moving[0]:moving[-1]] > 1e-6)
+
+
+def test_an_uneven_chord_in_a_dense_circle_stays_on_the_engine() -> None:
+    """Three turns of the dense circle with one vertex skipped after each turn (a chord twice
+    as long): its spans' third derivative is far above the grid's, which sees none of them
+    (chords of 0.084 mm, grid 0.5 mm). The envelope caps the turn jerk on those spans too:
+    without that the samples there ran at 20x the jerk limit, the windows failed and the feed
+    handed over (2.34 s). Now within every limit, on the curve to the end, no hand-over."""
+    plan = planner()
+    turn = dense_circle()
+    vertices = np.vstack([turn, turn[1:], turn[1:]])
+    plan.follow(vertices, START)
+    _, p, v, a = drain(plan).arrays()
+    assert plan.fault is None, plan.fault
+    assert plan.engine_paths == 1 and plan.engine_handovers[0] == 0
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert_at_rest(p, v, a, vertices[-1])
+    # The even three turns take 0.99 s.
+    assert len(p) * SETTINGS.sample_period < 1.5
+
+
+def test_a_window_the_feed_cannot_plan_again_stops_on_the_curve_and_the_chord_pieces_finish(
+        monkeypatch) -> None:
+    """A window ahead that the feed cannot plan, nor plan again from the first sample not sent
+    (forced here): the feed stops on its curve from there, then the chord pieces take the
+    rest of the path from there, to its end, without a fault; the planner counts the
+    hand-over."""
+    plan, vertices, stream = failing_feed(monkeypatch, 2)
     _, p, v, a = drain(plan, stream).arrays()
     assert plan.fault is None, plan.fault
     assert plan.engine_handovers == (1, 'forced by the test')
@@ -226,7 +271,7 @@ def test_a_feed_that_fails_while_sampling_stops_with_a_fault(monkeypatch) -> Non
     the fault said."""
     plan = planner()
     turn = dense_circle()
-    vertices = np.vstack([turn, turn[1:], turn[1:]])
+    vertices = np.vstack([turn, turn, turn])
     plan.follow(vertices, START)
     stream = drain(plan, samples=100)
 
