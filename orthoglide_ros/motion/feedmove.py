@@ -58,12 +58,15 @@ _TRY_STEP = 10      # samples later each time
 
 def suits_engine(path: FittedPath) -> bool:
     """Does the path engine take this fitted path (dense and curved) rather than the chord
-    pieces?"""
-    chords = np.diff(path.vertices, axis=0)
+    pieces? Counted on the programmed points (a thinned run has fewer vertices than it was
+    programmed with), the fit's stops mapped onto them by length along the polyline."""
+    points = path.programmed
+    chords = np.diff(points, axis=0)
     lengths = np.linalg.norm(chords, axis=1)
     cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (lengths[:-1] * lengths[1:])
     turning = np.arccos(np.clip(cosine, -1.0, 1.0)) > _TURN
-    smooth = turning & ~np.isin(np.arange(1, len(path.vertices) - 1), path.stops)
+    stops = np.searchsorted(path.programmed_arc, path.arc[path.stops])
+    smooth = turning & ~np.isin(np.arange(1, len(points) - 1), stops)
     return int(np.count_nonzero(smooth)) >= SMOOTH_VERTICES_PER_RUN * (len(path.stops) - 1)
 
 
@@ -183,11 +186,11 @@ class FeedMove:
         self.changed_at = at
 
     def remaining(self, index: int) -> tuple[list[FloatArray], list[float]]:
-        """The vertices not yet passed at the produced sample ``index``, and the speed cap of
+        """The programmed points not yet passed at the produced sample ``index``, and the cap of
         the chord ending at each (inf for none): what the chord-piece engine takes over."""
-        first = self.feed.vertex_after(index - self.start)
-        vertices = self.feed.path.vertices
-        caps = self.feed.chord_caps
+        first = self.feed.programmed_after(index - self.start)
+        vertices = self.feed.path.programmed
+        caps = self.feed.programmed_caps
         chord_caps = ([math.inf] * (len(vertices) - first) if caps is None
                       else [float(c) for c in caps[first - 1:]])
         return [v.copy() for v in vertices[first:]], chord_caps

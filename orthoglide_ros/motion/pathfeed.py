@@ -99,19 +99,22 @@ class PathFeed:
     def __init__(self, machine: MachineDescription, points: FloatArray, settings: PathSettings,
                  caps: FloatArray | None = None, history: float = 0.5) -> None:
         points = np.asarray(points, dtype=np.float64)
-        chord_caps = None       # the caps of the chords of path.vertices (None: none)
+        programmed_caps = None  # the caps of the chords of path.programmed (None: none)
         if caps is not None:
             caps = np.asarray(caps, dtype=np.float64)
             if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
                 raise PlanningError(f'expected {len(points) - 1} speed caps > 0, got {caps.shape}')
-            # The caps of the chords the fit keeps: the one ending at each distinct vertex.
-            chord_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
+            # The caps of the chords between distinct points: the one ending at each.
+            programmed_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
         self._machine = machine
         self._settings = settings
-        self.path = fit_path(points, settings.tolerance, settings.exact_stop)
+        self.path = fit_path(points, settings.tolerance, settings.exact_stop, caps)
+        # The caps of the chords of path.vertices (a thinned run's: the lowest it runs along).
+        chord_caps = (None if programmed_caps is None
+                      else self.path.programmed_chord_caps(programmed_caps))
         self._u, self._stop = grid(self.path, settings.grid_step)
         self._programmed = self._stop.copy()        # the path's own stops
-        self.chord_caps = chord_caps
+        self.programmed_caps = programmed_caps
         self._limit = SpeedLimit(machine, self.path, chord_caps)
         self._env = Envelope(machine, self.path, self._u, self._stop)
         self._override = settings.feed_override
@@ -189,12 +192,11 @@ class PathFeed:
                 x[after] = 0.0
         return out[0], out[1], out[2], out[3]
 
-    def vertex_after(self, local: int) -> int:
-        """The index in ``path.vertices`` of the first vertex not yet passed at the produced
-        sample ``local`` (its place on the curve, mapped to the chord it lies on)."""
+    def programmed_after(self, local: int) -> int:
+        """The index in ``path.programmed`` of the first programmed point not yet passed at
+        the produced sample ``local`` (its place on the curve, by length along the polyline)."""
         w = self._buffer[4][min(max(local - self._first, 0), len(self._buffer[4]) - 1)]
-        return min(int(math.floor(float(self.path.chord_of(np.array([w]))[0]))) + 1,
-                   len(self.path.vertices) - 1)
+        return self.path.programmed_after(float(self.path.chord_of(np.array([w]))[0]))
 
     @property
     def first_kept(self) -> int:

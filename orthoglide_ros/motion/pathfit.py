@@ -13,6 +13,10 @@ d2 / 16 from each (0.006 mm for 1 mm chords on a 10 mm radius). At a run's ends 
 starts exactly at the vertex (tangent Q_1 - Q_0, near the chord), with zero curvature. A single chord is exactly
 straight.
 
+A dense run is first thinned to evenly spaced points on its polyline (:func:`_thinned`), within
+half the tolerance of it, so that rounding noise in the programmed points or chords of uneven
+length do not reach the curve's derivatives; the vertices are then those points.
+
 Every span is checked against its own chord at 9 points (distance, and the speed along the
 chord dp/du . chord / |chord|^2 within [1/2, 2]: moving forward, neither crawling nor rushing); a
 span that fails makes both of its vertices exact stops and the runs are fitted again, so
@@ -22,6 +26,7 @@ that stands for P_i (exactly P_i at a stop), over all runs together.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -35,23 +40,56 @@ _DUPLICATE = 1e-9            # m: vertices closer than this to the previous one 
 _MAX_TURN = np.radians(60.0)  # a sharper corner is an exact stop whatever the tolerance
 _CHECKS = np.linspace(0.0, 1.0, 9)
 _SPAN_BLOCK = 2048             # spans checked at once (their arrays: ~0.5 MB each)
+_THIN_SHARE = 0.5              # of the tolerance: a programmed point from a thinned run's chord
+_THIN_LONGEST = 2e-3           # m: the longest chord of a thinned run
+_THIN_FACTOR = 2.0             # a run is thinned to chords at least this times its median chord
+_THIN_SHRINK = 0.7             # the next spacing tried when one leaves a point too far
 
 
 @dataclass(frozen=True)
 class FittedPath:
     """The curve p(u), u in [0, n]: the vertices, the control points and the exact stops.
 
-    vertices: (n + 1, 3) m, the programmed points (duplicates dropped).
+    vertices: (n + 1, 3) m, the points the curve is fitted to: the programmed points
+        (duplicates dropped), or, in a thinned run, points on the programmed polyline at even
+        spacing (:func:`fit_path`).
     stops: sorted vertex indices where the tool stops (0 and n included); runs lie between.
     control: (n + 1 + 2 r, 3) m, each run's control points with its two reflected ends, run
         after run (r runs).
     offset: (r,) index into ``control`` of each run's first reflected point.
+    arc: (n + 1,) m, where each vertex lies along the programmed polyline (its length from
+        the first point).
+    programmed: (m + 1, 3) m, the programmed points, duplicates dropped.
     """
 
     vertices: FloatArray
     stops: np.ndarray
     control: FloatArray
     offset: np.ndarray
+    arc: FloatArray
+    programmed: FloatArray
+
+    @cached_property
+    def programmed_arc(self) -> FloatArray:
+        """(m + 1,) m: each programmed point's length along the programmed polyline."""
+        return _along(self.programmed)
+
+    def programmed_chord_caps(self, caps: FloatArray) -> FloatArray:
+        """The speed cap of each chord of ``vertices`` (n,) from ``caps`` (m,) of the
+        programmed chords: the lowest of the programmed chords it runs along."""
+        along = self.programmed_arc
+        last = len(caps) - 1
+        first = np.clip(np.searchsorted(along, self.arc[:-1], side='right') - 1, 0, last)
+        final = np.clip(np.searchsorted(along, self.arc[1:], side='left') - 1, 0, last)
+        lowest = np.minimum.reduceat(caps, first) if len(first) else np.zeros(0)
+        return np.minimum(np.minimum(lowest, caps[first]), caps[final])
+
+    def programmed_after(self, u: float) -> int:
+        """The index in ``programmed`` of the first programmed point beyond the curve's place
+        at vertex parameter ``u`` (by length along the polyline)."""
+        at = float(np.interp(u, np.arange(len(self.arc)), self.arc))
+        return min(int(np.searchsorted(self.programmed_arc, at, side='right')),
+                   len(self.programmed) - 1)
 
     @property
     def end(self) -> float:
@@ -150,6 +188,44 @@ class FittedPath:
         return np.concatenate([spans, spans + 1.0, span_of[inside] + roots[inside]])
 
 
+def _along(points: FloatArray) -> FloatArray:
+    """Each point's length along the polyline from the first, m."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def _thinned(run: FloatArray, along: FloatArray, allowed: float
+             ) -> tuple[FloatArray, FloatArray, float]:
+    """A dense run on fewer, evenly spaced points of its polyline: (points, their lengths
+    along it, the largest distance of a programmed point from the new chord it lies on).
+
+    The fit follows its vertices, so rounding noise in them (1 um on chords of 0.08 mm: a
+    program's three decimals in mm) or chords of uneven length give the curve a third
+    derivative far above the true one's. The spacing is the longest, up to _THIN_LONGEST, that
+    keeps every programmed point within ``allowed`` m of its new chord (tried from the longest,
+    _THIN_SHRINK shorter each time); a run that this would not thin to chords at least
+    _THIN_FACTOR times its median chord stays as programmed (deviation 0). Every point of a new
+    chord then lies within that deviation of the programmed polyline: the polyline between
+    the chord's ends (both on it) projects onto the whole chord, and its distance from the
+    chord's line is largest at a programmed point."""
+    total = float(along[-1] - along[0])
+    median = float(np.median(np.diff(along)))
+    spacing = min(_THIN_LONGEST, total)
+    while spacing >= _THIN_FACTOR * median and len(run) > 3:
+        count = int(math.ceil(total / spacing))
+        at = np.linspace(along[0], along[-1], count + 1)
+        points = np.stack([np.interp(at, along, run[:, k]) for k in range(3)], axis=1)
+        points[0], points[-1] = run[0], run[-1]
+        chord = np.clip(np.searchsorted(at, along, side='right') - 1, 0, count - 1)
+        start, direction = points[chord], points[chord + 1] - points[chord]
+        length2 = np.maximum(np.sum(direction * direction, axis=1), 1e-300)
+        t = np.clip(np.sum((run - start) * direction, axis=1) / length2, 0.0, 1.0)
+        deviation = float(np.max(np.linalg.norm(run - start - t[:, None] * direction, axis=1)))
+        if deviation <= allowed:
+            return points, at, deviation
+        spacing *= _THIN_SHRINK
+    return run, along, 0.0
+
+
 def distinct_vertices(points: FloatArray) -> np.ndarray:
     """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it
     is dropped."""
@@ -206,33 +282,59 @@ def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
     return np.concatenate(failing)
 
 
-def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False) -> FittedPath:
+def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False,
+             caps: FloatArray | None = None) -> FittedPath:
     """The smooth curve through ``points`` (N, 3), m, within ``tolerance`` m of the polyline.
 
-    ``exact_stop`` stops at every vertex (each chord exactly straight, G61).
+    ``exact_stop`` stops at every vertex (each chord exactly straight, G61). Otherwise each run
+    between the programmed stops is thinned where it is dense (:func:`_thinned`, its points
+    within _THIN_SHARE of the tolerance of the new chords) and the spans are checked against
+    the new chords within what is left of the tolerance. ``caps`` (N - 1,) m/s, the speed cap
+    of each chord (a program's F): a run is thinned only between points where the cap changes
+    (kept as vertices), so a new chord runs along chords of one cap and keeps it (a thinned
+    chord across a change would take the lowest cap it runs along, slowing the tool on up to
+    2 mm before and after a slow chord).
     """
     if not tolerance > 0.0:
         raise PlanningError(f'path tolerance must be positive, got {tolerance}')
     points = np.asarray(points, dtype=np.float64)
-    vertices = points[distinct_vertices(points)]
-    if len(vertices) < 2:
+    distinct = distinct_vertices(points)
+    programmed = points[distinct]
+    if len(programmed) < 2:
         raise PlanningError('a path needs at least two distinct points')
-    count = len(vertices) - 1
+    along = _along(programmed)
+    count = len(programmed) - 1
     stop = np.zeros(count + 1, dtype=bool)
     stop[[0, -1]] = True
     if exact_stop:
         stop[:] = True
     else:
-        chords = np.diff(vertices, axis=0)
+        chords = np.diff(programmed, axis=0)
         cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (
             np.linalg.norm(chords[:-1], axis=1) * np.linalg.norm(chords[1:], axis=1))
         second = np.linalg.norm(chords[1:] - chords[:-1], axis=1)
         stop[1:-1] = (cosine < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
+    kept = stop.copy()          # the points every thinned stretch ends at
+    if caps is not None:
+        chord_caps = np.asarray(caps, dtype=np.float64)[np.flatnonzero(distinct)[1:] - 1]
+        kept[1:-1] |= chord_caps[1:] != chord_caps[:-1]
+    # Each stretch between kept points, thinned where dense; the stops stay stops.
+    ends = np.nonzero(kept)[0]
+    parts, arcs, at_end, deviation = [programmed[:1]], [along[:1]], [0], 0.0
+    for a, b in zip(ends[:-1], ends[1:]):
+        run, at, off = _thinned(programmed[a:b + 1], along[a:b + 1], _THIN_SHARE * tolerance)
+        parts.append(run[1:])
+        arcs.append(at[1:])
+        at_end.append(at_end[-1] + len(run) - 1)
+        deviation = max(deviation, off)
+    vertices, arc = np.vstack(parts), np.concatenate(arcs)
+    stop, was = np.zeros(len(vertices), dtype=bool), stop
+    stop[np.array(at_end)[was[ends]]] = True
     while True:
         stops = np.nonzero(stop)[0]
         control, offset = _controls(vertices, stops)
-        path = FittedPath(vertices, stops, control, offset)
-        bad = _failing_spans(path, tolerance)
+        path = FittedPath(vertices, stops, control, offset, arc, programmed)
+        bad = _failing_spans(path, tolerance - deviation)
         if bad.size == 0:
             return path
         if np.all(stop[bad]) and np.all(stop[bad + 1]):

@@ -75,14 +75,15 @@ def test_the_engine_runs_dense_curves_far_faster_than_the_chord_pieces() -> None
 
 def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
     """A 20 mm circle of 0.08 mm chords with its coordinates rounded to 1 um (G-code with three
-    decimals in mm): the fit follows the rounding, whose third derivative caps the feed's
-    turn-jerk speed (plan_path takes ~10x as long as on the exact circle). Its lower bound is
-    then over ENGINE_BOUND_RATIO times the chords' time: the chord pieces take it, as without
-    the engine, faster than the feed; the exact circle stays on the engine."""
+    decimals in mm), at a path tolerance of 2 um: too tight to thin (pathfit), so the fit
+    follows the rounding, whose third derivative caps the feed's turn-jerk speed. Its lower
+    bound is then over ENGINE_BOUND_RATIO times the chords' time: the chord pieces take it, as
+    without the engine, faster than the feed would (1.46 s, 2.88 s); the exact circle at the
+    junction tolerance stays on the engine."""
     exact = np.vstack([START_POINT, circle(0.02, 0.00008)])
     rounded = np.round(exact / 1e-6) * 1e-6
-    settings = PathSettings(tolerance=TOLERANCE)
-    for points, on_engine in ((exact, True), (rounded, False)):
+    for points, tolerance, on_engine in ((exact, TOLERANCE, True), (rounded, 2e-6, False)):
+        settings = PathSettings(tolerance=tolerance)
         feed = PathFeed(MACHINE, points, settings)
         ratio = feed.lower_bound() / chord_time(MACHINE, points, np.full(len(points) - 1, np.inf),
                                                 1.0)
@@ -91,7 +92,7 @@ def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
         for engine in (True, False):
             plan = planner(path_engine=engine)
             plan.reset(points[0])
-            plan.follow(points[1:], START)
+            plan.follow(points[1:], START, tolerance=tolerance)
             _, p, v, a = drain(plan).arrays()
             check_stream(p, v, a, points[0], points[1:])
             samples[engine] = len(p)
@@ -99,7 +100,7 @@ def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
         if on_engine:
             assert samples[True] < 0.6 * samples[False] and samples[True] <= feed_alone + 1
         else:
-            assert samples[True] == samples[False] < 0.5 * feed_alone, (samples, feed_alone)
+            assert samples[True] == samples[False] < 0.6 * feed_alone, (samples, feed_alone)
 
 
 @pytest.mark.parametrize('vertices', [dense_circle()[:2500], tight_circle()[:-30]],

@@ -300,3 +300,76 @@ def test_a_crawling_window_is_refused_and_leaves_the_envelope_as_it_found_it(mon
     assert feed._lo == env_lo
     for now, then in zip((env.eta_x, env.eta_a, env.brake), before):
         np.testing.assert_array_equal(now, then)
+
+
+def rounded_circle() -> np.ndarray:
+    """The 3000-chord circle of 40 mm with its coordinates rounded to 1 um, as a program with
+    three decimals in mm gives them."""
+    return np.round(circle(0.04, 3000) / 1e-6) * 1e-6
+
+
+def test_a_dense_run_is_thinned_on_its_polyline_within_half_the_tolerance() -> None:
+    """fit_path thins a dense run to evenly spaced points on the programmed polyline: every
+    programmed point within half the tolerance of the new chords, the curve within the
+    tolerance of the programmed polyline, the lengths along it increasing and the programmed
+    points kept for a hand-over; a run of long chords stays as programmed."""
+    points = rounded_circle()
+    for tolerance in (1e-4, 1e-5):
+        path = fit_path(points, tolerance)
+        assert 20 < len(path.vertices) < len(points) / 2
+        np.testing.assert_array_equal(path.programmed, points)
+        assert np.max(distance_to_polyline(path.vertices, points)) < 1e-12      # on it
+        assert np.max(distance_to_polyline(points, path.vertices)) <= 0.5 * tolerance
+        chords = np.linalg.norm(np.diff(path.vertices, axis=0), axis=1)
+        assert np.ptp(chords[1:-1]) < 1e-3 * np.mean(chords)                    # even
+        assert np.all(np.diff(path.arc) > 0.0) and path.arc[-1] == pytest.approx(
+            np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)), rel=1e-12)
+        u = np.linspace(0.0, path.end, 20 * len(path.vertices))
+        assert np.max(distance_to_polyline(path.evaluate(u)[0], points)) <= tolerance
+        after = [path.programmed_after(x) for x in np.linspace(0.0, path.end, 50)]
+        assert after[0] == 1 and after[-1] == len(points) - 1 and np.all(np.diff(after) >= 0)
+    coarse = circle(0.01, 63)          # 1 mm chords on 10 mm: too curved to thin at 0.01 mm
+    np.testing.assert_array_equal(fit_path(coarse, 1e-5).vertices, coarse)
+
+
+def test_a_thinned_chord_keeps_the_lowest_cap_it_runs_along() -> None:
+    points = np.linspace([0.0, 0.0, 0.0], [0.02, 0.0, 0.0], 401) + np.stack(
+        [np.zeros(401), 1e-4 * np.sin(np.linspace(0.0, np.pi, 401)), np.zeros(401)], axis=1)
+    caps = np.full(400, 0.5)
+    caps[123] = 0.05
+    path = fit_path(points, 1e-4)
+    assert len(path.vertices) < 100
+    thinned = path.programmed_chord_caps(caps)
+    slow = np.flatnonzero(thinned < 0.5)
+    assert thinned.min() == 0.05 and len(slow) <= 2
+    assert path.arc[slow[0]] <= path.programmed_arc[123] + 1e-12
+    assert path.arc[slow[-1] + 1] >= path.programmed_arc[124] - 1e-12
+
+
+def test_a_run_is_thinned_only_between_changes_of_cap() -> None:
+    """Given the caps, the points where the cap changes stay vertices: the slow chord keeps its
+    own length instead of slowing a thinned chord of up to 2 mm either side."""
+    points = np.linspace([0.0, 0.0, 0.0], [0.02, 0.0, 0.0], 401) + np.stack(
+        [np.zeros(401), 1e-4 * np.sin(np.linspace(0.0, np.pi, 401)), np.zeros(401)], axis=1)
+    caps = np.full(400, 0.5)
+    caps[123] = 0.05
+    path = fit_path(points, 1e-4, caps=caps)
+    assert len(path.vertices) < 100
+    for k in (123, 124):
+        assert np.min(np.linalg.norm(path.vertices - points[k], axis=1)) < 1e-15
+    thinned = path.programmed_chord_caps(caps)
+    slow = np.flatnonzero(thinned < 0.5)
+    assert len(slow) == 1 and thinned[slow[0]] == 0.05
+    assert path.arc[slow[0]] == pytest.approx(path.programmed_arc[123], abs=1e-15)
+    assert path.arc[slow[0] + 1] == pytest.approx(path.programmed_arc[124], abs=1e-15)
+    u = np.linspace(0.0, path.end, 20 * len(path.vertices))
+    assert np.max(distance_to_polyline(path.evaluate(u)[0], points)) <= 1e-4
+
+
+def test_a_rounded_dense_circle_runs_as_fast_as_the_exact_one() -> None:
+    """Rounding to 1 um made the feed crawl on the programmed points (5.2 s, 15x the bound);
+    thinned, at 0.01 mm, it takes 1.2x the exact circle's time (0.468 s, 0.386 s), every limit
+    and the tolerance kept."""
+    p, _, _ = check(rounded_circle())
+    exact, _, _ = check(circle(0.04, 3000))
+    assert len(p) <= 1.3 * len(exact)
