@@ -108,13 +108,20 @@ class Verifier:
         return passed
 
     def validate_polyline(self, points: FloatArray) -> None:
-        """Guard rules on every programmed segment, checked at the guard's step, in one call;
-        PlanningError naming the first point or segment refused."""
+        """Guard rules on every programmed segment in one call; PlanningError naming the first
+        point or segment refused.
+
+        The workspace cube at every vertex (it is convex: exact for the segments); the other
+        rules at the guard's step along the polyline: every vertex of a chord at least a step
+        long and the points a step apart inside it, and on a run of shorter chords one point per
+        step of its length (a dense path of 0.04 mm chords: 1 in 24 of its vertices, the guard's
+        own spacing on a segment; all 100,000 took ~65 ms)."""
         if not np.all(np.isfinite(points)):
             index = int(np.argwhere(~np.isfinite(points))[0][0])
             raise PlanningError(f'point {index - 1} is NaN or Inf')
+        step = self.guard.segment_check_step
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        counts = np.maximum(2, np.ceil(lengths / self.guard.segment_check_step).astype(int) + 1)
+        counts = np.maximum(2, np.ceil(lengths / step).astype(int) + 1)
         owner = np.repeat(np.arange(len(lengths)), counts)
         starts = np.cumsum(counts) - counts
         fractions = (np.arange(int(counts.sum())) - starts[owner]) / (counts[owner] - 1)
@@ -122,8 +129,24 @@ class Verifier:
         once = fractions > 0.0
         once[0] = True
         owner, fractions = owner[once], fractions[once]
+        # On chords shorter than a step, the first point in each step of length along the
+        # polyline; on the others, every point (both ends among them).
+        long = lengths[owner] >= step
+        at = np.concatenate([[0.0], np.cumsum(lengths)])[owner] + fractions * lengths[owner]
+        kept = long | np.concatenate([[True], np.diff(np.floor(at / step)) != 0])
+        kept |= np.concatenate([long[1:], [True]])      # a long chord's start, the last point
+        owner, fractions = owner[kept], fractions[kept]
+        outside = ~self.machine.workspace.contains(points, self.guard.cube_tolerance)
         dense = points[owner] + fractions[:, np.newaxis] * (points[owner + 1] - points[owner])
         verdict = self.guard_verdict(dense)
+        if outside.any():
+            # The first vertex outside the cube, unless a rule fails on an earlier segment.
+            index = int(np.argmax(outside))
+            segment = max(index - 1, 0)
+            if verdict.ok or verdict.index is None or owner[verdict.index] >= segment:
+                verdict = self.guard_verdict(points[index:index + 1])
+                where = 'target' if len(lengths) == 1 else f'segment {segment}'
+                raise PlanningError(f'{where} refused: {verdict.reason}')
         if not verdict.ok:
             where = 'target' if len(lengths) == 1 else (
                 f'segment {int(owner[verdict.index])}' if verdict.index is not None else 'path')

@@ -1,12 +1,14 @@
 """The pure planner: limits on every sample, straightness, continuity, paths, hold/resume/stop."""
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.kinematics import conditioning
 from orthoglide_ros.safety.rules import GuardLimits
 from orthoglide_ros.tools.jobs import pocket_job
 from orthoglide_ros.core.machine import MachineDescription, load_machine
@@ -457,6 +459,34 @@ def test_invalid_targets_are_refused_and_nothing_moves(points: list, reason: str
     plan = planner()
     with pytest.raises(PlanningError, match=reason):
         plan.follow(np.array(points, dtype=np.float64), START)
+    assert plan.state == 'idle' and plan.sample(CHUNK) is None
+
+
+def test_a_dense_path_is_checked_at_the_guard_step_and_the_cube_at_every_vertex() -> None:
+    """On chords shorter than the guard's step the rules other than the cube are checked one
+    point per step of length (the guard's spacing on a segment); the cube at every vertex.
+    A dense line (0.04 mm chords) leaving the cube is refused at the segment of its first
+    vertex outside; one crossing a kappa limit (lowered for the test) within a step of where
+    it crosses; nothing moves."""
+    chords = 5000
+    line = np.linspace([0.0, 0.0, 0.0], [0.0, 0.0, 0.2], chords + 1)[1:]
+    outside = int(np.argmax(~MACHINE.workspace.contains(line, GUARD.cube_tolerance)))
+    plan = planner()
+    with pytest.raises(PlanningError, match=f'segment {outside} refused: .* outside the workspace'):
+        plan.follow(line, START)
+    assert plan.state == 'idle' and plan.sample(CHUNK) is None
+    inside = line[:outside - 10]
+    kappa = conditioning(inside, MACHINE.leg_length).kappa
+    limit = float(np.median(kappa))
+    crossing = int(np.argmax(kappa > limit))
+    plan = Planner(MACHINE, replace(GUARD, slow_kappa=0.5 * (1.0 + limit), halt_kappa=limit),
+                   SETTINGS)
+    plan.reset(np.zeros(3))
+    with pytest.raises(PlanningError, match='kappa') as refusal:
+        plan.follow(inside, START)
+    segment = int(re.search(r'segment (\d+)', str(refusal.value)).group(1))
+    per_step = GUARD.segment_check_step / 4e-5
+    assert crossing - 1 <= segment <= crossing + per_step
     assert plan.state == 'idle' and plan.sample(CHUNK) is None
 
 
