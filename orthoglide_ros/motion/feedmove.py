@@ -41,13 +41,13 @@ from orthoglide_ros.motion.verify import Verifier
 SMOOTH_VERTICES_PER_RUN = 40
 _TURN = 1e-6        # rad: a vertex whose chords turn by less counts as collinear
 # ... unless its feed could not be this many times as fast as the chords at the actuators' speed
-# (feed.lower_bound() against chord_time()): measured on 30 dense paths, the feed took 1.4x
-# its bound, the chord pieces 1-13x the chords' time; above a ratio of 10 the feed was 4-12x
-# slower than the pieces (chords of uneven length, coordinates rounded to 1 um on chords of
-# 0.08 mm: noise the fit follows, its third derivative sets a crawling turn-jerk speed), below
-# it at most 1.6x (random curves with speed caps of 0.02-1 m/s) and on every smooth curve of
-# bench_path 0.36-0.63x.
-ENGINE_BOUND_RATIO = 10.0
+# (feed.lower_bound() against chord_time()). Measured on the 137 curves of 400 (campaign seeds
+# 20010000-20010399) that the engine took at a ratio of 10, against the chord pieces: below
+# a ratio of 3 the feed took 0.36-0.62x the pieces' time; at 3-5 0.41-1.19x (10 of 39
+# slower); at 5-10 0.52-1.88x (40 of 46 slower: curves with a speed cap on every chord, which
+# the fit does not thin, so it follows their uneven chords). The benchmark's curves, exact
+# and rounded to 1 um, at 0.01 and 0.1 mm, lie at 1.2-4.3.
+ENGINE_BOUND_RATIO = 5.0
 _CHORD_SAMPLES = 4096   # chords chord_time() looks at, at most
 KEPT = 10.0         # s of samples kept before the re-plan window
 _HISTORY = 2.0      # s: how far back of what the path engine produced a re-plan may reach,

@@ -103,6 +103,31 @@ def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
             assert samples[True] == samples[False] < 0.6 * feed_alone, (samples, feed_alone)
 
 
+def test_a_curve_with_a_speed_cap_on_every_chord_goes_to_the_chord_pieces() -> None:
+    """A campaign curve (bench_random_paths' draw of seed 20010009: uneven chords, a random
+    cap of 0.02-1 m/s on each) whose runs the fit cannot thin (the cap changes at every
+    vertex): its feed's lower bound is 5-10x its chords' time, where the feed was slower than
+    the chord pieces on 40 of 46 campaign curves (feedmove.ENGINE_BOUND_RATIO). The chord
+    pieces take it (3.47 s; the feed alone 6.5 s)."""
+    from orthoglide_ros.tools.jobs import random_curve
+    rng = np.random.default_rng(20010009)
+    points = random_curve(MACHINE.workspace, rng)
+    tolerance = float(rng.choice([1e-5, 1e-4]))
+    caps = rng.uniform(0.02, 1.0, len(points) - 1)
+    settings = PathSettings(tolerance=tolerance)
+    ratio = PathFeed(MACHINE, points, settings, caps).lower_bound() / chord_time(
+        MACHINE, points, caps, 1.0)
+    assert ENGINE_BOUND_RATIO < ratio < 10.0, ratio
+    plan = planner()
+    plan.reset(points[0])
+    plan.follow(points[1:], START, speeds=caps, tolerance=tolerance)
+    _, p, v, a = drain(plan).arrays()
+    check_stream(p, v, a, points[0], points[1:])
+    assert plan.engine_paths == 0
+    feed_alone = sum(len(part.p) for part in plan_path(MACHINE, points, settings, caps))
+    assert len(p) < 0.7 * feed_alone, (len(p), feed_alone)
+
+
 @pytest.mark.parametrize('vertices', [dense_circle()[:2500], tight_circle()[:-30]],
                          ids=['r40', 'r20'])
 def test_holds_from_full_speed_stop_on_the_curve_and_resumes_finish_it(vertices) -> None:
