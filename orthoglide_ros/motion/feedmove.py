@@ -19,6 +19,7 @@ import numpy as np
 
 from orthoglide_ros.core.chunk import AT_REST
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
+from orthoglide_ros.core.geometry import row_norms
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.builder import MoveBuilder
@@ -62,7 +63,7 @@ def suits_engine(path: FittedPath) -> bool:
     programmed with), the fit's stops mapped onto them by length along the polyline."""
     points = path.programmed
     chords = np.diff(points, axis=0)
-    lengths = np.linalg.norm(chords, axis=1)
+    lengths = row_norms(chords)
     cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (lengths[:-1] * lengths[1:])
     turning = np.arccos(np.clip(cosine, -1.0, 1.0)) > _TURN
     stops = np.searchsorted(path.programmed_arc, path.arc[path.stops])
@@ -77,7 +78,7 @@ def chord_time(machine: MachineDescription, points: FloatArray, caps: FloatArray
     its cap (``caps`` per chord, inf for none) at ``override``: no acceleration, no corners,
     a rough lower bound of what the chord pieces take. Over at most _CHORD_SAMPLES chords
     spread along the path, scaled by the length (a long path: ~2 ms instead of ~70)."""
-    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    lengths = row_norms(np.diff(points, axis=0))
     chords = np.unique(np.linspace(0, len(lengths) - 1, min(len(lengths), _CHORD_SAMPLES))
                        .astype(np.int64))
     chords = chords[lengths[chords] > 0.0]

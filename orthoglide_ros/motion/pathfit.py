@@ -33,6 +33,7 @@ from functools import cached_property
 import numpy as np
 
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.geometry import row_norms
 from orthoglide_ros.core.kinematics import FloatArray
 
 _SHIFT = 5.0 / 48.0          # k above
@@ -99,8 +100,7 @@ class FittedPath:
     @cached_property
     def scale(self) -> FloatArray:
         """Each run's mean chord length, m: the run's w = its u times this."""
-        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.vertices, axis=0),
-                                                                  axis=1))])
+        lengths = _along(self.vertices)
         return np.diff(lengths[self.stops]) / np.diff(self.stops)
 
     @cached_property
@@ -190,7 +190,7 @@ class FittedPath:
 
 def _along(points: FloatArray) -> FloatArray:
     """Each point's length along the polyline from the first, m."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    return np.concatenate([[0.0], np.cumsum(row_norms(np.diff(points, axis=0)))])
 
 
 def _thinned(run: FloatArray, along: FloatArray, allowed: float
@@ -219,7 +219,7 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
         start, direction = points[chord], points[chord + 1] - points[chord]
         length2 = np.maximum(np.sum(direction * direction, axis=1), 1e-300)
         t = np.clip(np.sum((run - start) * direction, axis=1) / length2, 0.0, 1.0)
-        deviation = float(np.max(np.linalg.norm(run - start - t[:, None] * direction, axis=1)))
+        deviation = float(np.max(row_norms(run - start - t[:, None] * direction)))
         if deviation <= allowed:
             return points, at, deviation
         spacing *= _THIN_SHRINK
@@ -229,7 +229,7 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
 def distinct_vertices(points: FloatArray) -> np.ndarray:
     """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it
     is dropped."""
-    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    step = row_norms(np.diff(points, axis=0))
     return np.concatenate([[True], step > _DUPLICATE])
 
 
@@ -311,8 +311,8 @@ def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False,
     else:
         chords = np.diff(programmed, axis=0)
         cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (
-            np.linalg.norm(chords[:-1], axis=1) * np.linalg.norm(chords[1:], axis=1))
-        second = np.linalg.norm(chords[1:] - chords[:-1], axis=1)
+            row_norms(chords[:-1]) * row_norms(chords[1:]))
+        second = row_norms(chords[1:] - chords[:-1])
         stop[1:-1] = (cosine < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
     kept = stop.copy()          # the points every thinned stretch ends at
     if caps is not None:

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from orthoglide_ros.core.geometry import row_norms
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.pathfit import FittedPath
@@ -192,7 +193,7 @@ def _span_turn_jerk(machine: MachineDescription, path: FittedPath, w: FloatArray
     cap = np.full(len(w), np.inf)
     thirds = path.span_thirds()
     span = np.clip(np.floor(path.chord_of(w)).astype(np.int64), 0, len(thirds) - 1)
-    grid = np.linalg.norm(d3, axis=1)
+    grid = row_norms(d3)
     # The grid interval each span lies in (the last one starting at or before it).
     interval = np.clip(np.searchsorted(span, np.arange(len(thirds)), side='right') - 1,
                        0, len(w) - 2)
@@ -222,7 +223,7 @@ class Envelope:
         flat = self._flat
         self.slope = np.where(flat, 0.0, -r2 / np.where(flat, 1.0, r1))
         self.inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, absr1))   # 1/|rho'_k|
-        self._speed = np.linalg.norm(d1, axis=1)
+        self._speed = row_norms(d1)
         x_flat = np.where(flat, self.amax / np.maximum(np.abs(r2), _TINY), np.inf)
         # At a steady speed the jerk is rho''' u_dot^3: the turn jerk of the curve caps x too,
         # at the grid points and on every span between them (:func:`_span_turn_jerk`).
@@ -381,7 +382,7 @@ def filtered(path: FittedPath, raw: RawProfile, times: FloatArray, window: float
                                 machine.leg_length)[3]
     p, v, a, j, rv, ra, rj = (x[1:] for x in (p, v, a, j, rv, ra, rj))
     vmax = machine.max_actuator_velocity * min(override, 1.0)
-    speed = np.linalg.norm(v, axis=1) / limit.at(uf[1:], override)
+    speed = row_norms(v) / limit.at(uf[1:], override)
     excess = np.stack([np.maximum(np.max(np.abs(rv) / vmax, axis=1), speed),
                        np.max(np.abs(ra) / machine.max_actuator_acceleration, axis=1),
                        np.max(np.maximum(np.abs(rj), np.abs(seen)) / jmax, axis=1)], axis=1)

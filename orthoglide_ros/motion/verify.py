@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
+from orthoglide_ros.core.geometry import row_norms
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.moves import Move, States
@@ -120,7 +121,7 @@ class Verifier:
             index = int(np.argwhere(~np.isfinite(points))[0][0])
             raise PlanningError(f'point {index - 1} is NaN or Inf')
         step = self.guard.segment_check_step
-        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        lengths = row_norms(np.diff(points, axis=0))
         counts = np.maximum(2, np.ceil(lengths / step).astype(int) + 1)
         owner = np.repeat(np.arange(len(lengths)), counts)
         starts = np.cumsum(counts) - counts
