@@ -48,7 +48,9 @@ def test_every_state_is_ruckigs_own(trajectory: Trajectory, fractions: list[floa
     for row, time in enumerate(times):
         expected = trajectory.at_time(float(time))
         for mine, theirs in zip((positions, velocities, accelerations), expected):
-            np.testing.assert_allclose(mine[row], theirs, rtol=0.0, atol=1e-12)
+            # Within rounding: the grid evaluates each phase's polynomial in another order
+            # than at_time (1.02e-12 m/s^2 seen on an acceleration of 0 at a phase boundary).
+            np.testing.assert_allclose(mine[row], theirs, rtol=0.0, atol=1e-10)
 
 
 def test_a_brake_pre_trajectory_is_evaluated() -> None:
