@@ -42,13 +42,18 @@ from orthoglide_ros.motion.verify import Verifier
 SMOOTH_VERTICES_PER_RUN = 40
 _TURN = 1e-6        # rad: a vertex whose chords turn by less counts as collinear
 # ... unless its feed could not be this many times as fast as the chords at the actuators' speed
-# (feed.lower_bound() against chord_time()). Measured on the 137 curves of 400 (campaign seeds
-# 20010000-20010399) that the engine took at a ratio of 10, against the chord pieces: below
-# a ratio of 3 the feed took 0.36-0.62x the pieces' time; at 3-5 0.41-1.19x (10 of 39
-# slower); at 5-10 0.52-1.88x (40 of 46 slower: curves with a speed cap on every chord, which
-# the fit does not thin, so it follows their uneven chords). The benchmark's curves, exact
-# and rounded to 1 um, at 0.01 and 0.1 mm, lie at 1.2-4.3.
-ENGINE_BOUND_RATIO = 5.0
+# (feed.lower_bound() against chord_time(), :func:`bound_ratio`). Measured on 30 dense paths
+# before the thinning: above a ratio of 10 the feed was 4-12x slower than the chord pieces
+# (chords of uneven length, coordinates rounded to 1 um on chords of 0.08 mm: noise the fit
+# follows, its third derivative sets a crawling turn-jerk speed). On the 137 curves of 400
+# (campaign seeds 20010000-20010399, with the thinning) that the engine took at 10: the
+# uncapped ones 0.45-1.15x the pieces' time at any ratio, those whose speed cap changes from
+# chord to chord (the fit thins no run across a change, so it follows their uneven chords)
+# 0.84-1.19x at ratios 4-5 and 0.97-1.88x above 5 (nearly all slower): where caps bind, the
+# pieces run close to the chords' time. The benchmark's curves, exact and rounded to 1 um, at
+# 0.01 and 0.1 mm, lie at 1.2-4.3.
+ENGINE_BOUND_RATIO = 10.0
+CAPPED_BOUND_RATIO = 5.0
 _CHORD_SAMPLES = 4096   # chords chord_time() looks at, at most
 KEPT = 10.0         # s of samples kept before the re-plan window
 _HISTORY = 2.0      # s: how far back of what the path engine produced a re-plan may reach,
@@ -91,6 +96,13 @@ def chord_time(machine: MachineDescription, points: FloatArray, caps: FloatArray
     speed = np.min(machine.max_actuator_velocity / np.maximum(np.abs(rate), 1e-12), axis=1)
     speed = np.minimum(speed, allowed_speed(machine.max_feed_velocity, caps[chords], override))
     return float(np.sum(lengths[chords] / speed) * np.sum(lengths) / np.sum(lengths[chords]))
+
+
+def bound_ratio(caps: FloatArray) -> float:
+    """The largest ratio of the feed's lower bound to :func:`chord_time` at which the path
+    engine takes a path with these per-chord caps: CAPPED_BOUND_RATIO when the cap changes
+    along the path, else ENGINE_BOUND_RATIO."""
+    return CAPPED_BOUND_RATIO if np.any(caps[1:] != caps[:-1]) else ENGINE_BOUND_RATIO
 
 
 def check_curve(verifier: Verifier, path: FittedPath) -> None:
@@ -232,7 +244,7 @@ class FeedRunner:
         """The path engine's motion through ``points`` (from the rest state at ``start``),
         prepared one re-plan window ahead, or None when the chord pieces take it: moving at
         ``start``, a path that is not a dense contour (:func:`suits_engine`), one whose feed
-        could not be ENGINE_BOUND_RATIO times as fast as its chords (:func:`chord_time`), or
+        could not be :func:`bound_ratio` times as fast as its chords (:func:`chord_time`), or
         one the fit, the guard (:func:`check_curve`) or the first window refuses."""
         state = self._timeline.state_at(start)
         if (len(points) < 3 or np.linalg.norm(state.v) > AT_REST
@@ -244,7 +256,7 @@ class FeedRunner:
         try:
             feed = PathFeed(self._verifier.machine, points, settings, caps,
                             history=replan_window + _HISTORY)
-            if not suits_engine(feed.path) or feed.lower_bound() > ENGINE_BOUND_RATIO * \
+            if not suits_engine(feed.path) or feed.lower_bound() > bound_ratio(caps) * \
                     chord_time(self._verifier.machine, points, caps, settings.feed_override):
                 return None
             check_curve(self._verifier, feed.path)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.motion.feedmove import (ENGINE_BOUND_RATIO, check_curve, chord_time,
-                                            suits_engine)
+from orthoglide_ros.motion.feedmove import (CAPPED_BOUND_RATIO, ENGINE_BOUND_RATIO, bound_ratio,
+                                            check_curve, chord_time, suits_engine)
 from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings, plan_path
 from orthoglide_ros.motion.pathfit import fit_path
 from orthoglide_ros.motion.verify import Verifier
@@ -107,8 +107,8 @@ def test_a_curve_with_a_speed_cap_on_every_chord_goes_to_the_chord_pieces() -> N
     """A campaign curve (bench_random_paths' draw of seed 20010009: uneven chords, a random
     cap of 0.02-1 m/s on each) whose runs the fit cannot thin (the cap changes at every
     vertex): its feed's lower bound is 5-10x its chords' time, where the feed was slower than
-    the chord pieces on 40 of 46 campaign curves (feedmove.ENGINE_BOUND_RATIO). The chord
-    pieces take it (3.47 s; the feed alone 6.5 s)."""
+    the chord pieces on nearly all such campaign curves (feedmove.CAPPED_BOUND_RATIO). The
+    chord pieces take it (3.47 s; the feed alone 6.5 s)."""
     from orthoglide_ros.tools.jobs import random_curve
     rng = np.random.default_rng(20010009)
     points = random_curve(MACHINE.workspace, rng)
@@ -117,7 +117,7 @@ def test_a_curve_with_a_speed_cap_on_every_chord_goes_to_the_chord_pieces() -> N
     settings = PathSettings(tolerance=tolerance)
     ratio = PathFeed(MACHINE, points, settings, caps).lower_bound() / chord_time(
         MACHINE, points, caps, 1.0)
-    assert ENGINE_BOUND_RATIO < ratio < 10.0, ratio
+    assert bound_ratio(caps) == CAPPED_BOUND_RATIO < ratio < ENGINE_BOUND_RATIO, ratio
     plan = planner()
     plan.reset(points[0])
     plan.follow(points[1:], START, speeds=caps, tolerance=tolerance)
