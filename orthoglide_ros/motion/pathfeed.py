@@ -167,8 +167,13 @@ class PathFeed:
         the largest speed the curve, the caps and the bands allow at each grid point (x at
         most the limit curve, u_ddot constant between grid points), and the filter's window
         T at every stop after the first (its dwell there, and at the end)."""
-        return float(self._free[-1] * max(1.0, self._free_at / self._override)
+        return float(self._free_time(0, self._end)
                      + self._window * (np.count_nonzero(self._programmed) - 1))
+
+    def _free_time(self, lo: int, hi: int) -> float:
+        """s from grid point lo to hi at the untightened limit curve, at most, at the current
+        override."""
+        return float(self._free[hi] - self._free[lo]) * max(1.0, self._free_at / self._override)
 
     def _limit_times(self) -> FloatArray:
         """s of each grid step at the envelope's limit curve (u_ddot constant between points)."""
@@ -399,7 +404,7 @@ class PathFeed:
         """PlanningError when the plan from grid point ``lo`` to ``keep``, ending at ``end`` s,
         crawls (_STALL_RATIO); the envelope is restored to ``kept`` (:meth:`Envelope.save`)
         first."""
-        free = (self._free[keep] - self._free[lo]) * max(1.0, self._free_at / self._override)
+        free = self._free_time(lo, keep)
         dwells = self._window * np.count_nonzero(self._stop[lo + 1:keep + 1])
         if end - self._now > _STALL_RATIO * free + dwells + _STALL_SLACK:
             self._env.restore(kept)
