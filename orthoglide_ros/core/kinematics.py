@@ -34,6 +34,11 @@ def _as_points(values: ArrayLike, name: str) -> FloatArray:
     return array
 
 
+def _across(x: FloatArray) -> FloatArray:
+    """For each axis i, the sum of the two coordinates of x (..., 3) orthogonal to it."""
+    return x[..., _OTHER_AXES[:, 0]] + x[..., _OTHER_AXES[:, 1]]
+
+
 def _leg_root(p: FloatArray, leg_length: float) -> FloatArray:
     """s_i = sqrt(L^2 - |p_perp,i|^2): leg i's extent along axis i, shape (..., 3), m.
 
@@ -154,14 +159,16 @@ def actuator_derivatives(position: ArrayLike, velocity: ArrayLike, acceleration:
     acc = _as_points(acceleration, 'acceleration')
     jrk = _as_points(jerk, 'jerk')
     s = _leg_root(p, leg_length)
-    w, w1, w2, w3 = (x[..., _OTHER_AXES] for x in (p, v, acc, jrk))
-    a = np.sum(w * w1, axis=-1)
-    b = np.sum(w1 * w1 + w * w2, axis=-1)
-    b_dot = np.sum(3.0 * w1 * w2 + w * w3, axis=-1)
-    s1 = -a / s
-    s2 = -b / s - a ** 2 / s ** 3
-    s3 = -b_dot / s - 3.0 * a * b / s ** 3 - 3.0 * a ** 3 / s ** 5
-    return p + s, v + s1, acc + s2, jrk + s3
+    a = _across(p * v)
+    b = _across(v * v + p * acc)
+    b_dot = _across(3.0 * v * acc + p * jrk)
+    # s_ddot = -(b + a^2/s^2)/s and s_dddot = -(b_dot + 3 a (b + a^2/s^2)/s^2)/s: without
+    # powers of s (np.power takes most of the time of the whole on chunks of samples)
+    inverse = 1.0 / s
+    inverse2 = inverse * inverse
+    bend = b + a * a * inverse2
+    return (p + s, v - a * inverse, acc - bend * inverse,
+            jrk - (b_dot + 3.0 * a * inverse2 * bend) * inverse)
 
 
 @dataclass(frozen=True)
@@ -231,6 +238,24 @@ def symmetric_eigenvalues(matrix: FloatArray) -> FloatArray:
     return values
 
 
+def _gram(m: FloatArray) -> FloatArray:
+    """m^T m of 3x3 matrices (..., 3, 3), entry by entry (einsum takes five times as long)."""
+    out = np.empty(m.shape)
+    for i in range(3):
+        for j in range(i, 3):
+            out[..., i, j] = out[..., j, i] = (m[..., 0, i] * m[..., 0, j]
+                                               + m[..., 1, i] * m[..., 1, j]
+                                               + m[..., 2, i] * m[..., 2, j])
+    return out
+
+
+def _determinant(m: FloatArray) -> FloatArray:
+    """det of 3x3 matrices (..., 3, 3) by cofactors (np.linalg.det: ten times as long)."""
+    return (m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+            - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+            + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0]))
+
+
 def conditioning(position: ArrayLike, leg_length: float) -> Conditioning:
     """Compute psi, kappa and singularity distances (eq. 3, 5, 7, 8) at one or N points."""
     p = _as_points(position, 'position')
@@ -238,7 +263,7 @@ def conditioning(position: ArrayLike, leg_length: float) -> Conditioning:
     legs = leg_vectors(p, p + root)
     inverse = legs / (-root)[..., np.newaxis]
     # Singular values of J^-1 from the eigenvalues of the symmetric (J^-1)^T J^-1, ascending.
-    gram = np.einsum('...ki,...kj->...ij', inverse, inverse)
+    gram = _gram(inverse)
     sigma = np.sqrt(np.clip(symmetric_eigenvalues(gram), 0.0, None))
     with np.errstate(divide='ignore'):
         psi = 1.0 / sigma          # descending: psi_1 = 1 / sigma_min(J^-1)
@@ -248,5 +273,5 @@ def conditioning(position: ArrayLike, leg_length: float) -> Conditioning:
         kappa=kappa,
         eta=-root,
         serial_margin=root / leg_length,
-        parallel_margin=np.abs(np.linalg.det(legs)) / leg_length ** 3,
+        parallel_margin=np.abs(_determinant(legs)) / leg_length ** 3,
     )

@@ -155,6 +155,21 @@ def test_velocity_amplification_is_scale_invariant() -> None:
     assert np.allclose(conditioning(points, L).psi, conditioning(points * 2, 2 * L).psi)
 
 
+def test_conditioning_matches_the_svd_and_determinant_of_the_jacobians() -> None:
+    """psi and kappa from the singular values of J^-1 (eq. 8), the parallel margin from
+    det A (eq. 5), against LAPACK's on thousands of points, one point and a near-singular one."""
+    t = L / math.sqrt(6.0)
+    for points in (random_points(5000, seed=9), random_points(1, seed=10),
+                   np.array([[0.999 * t] * 3])):
+        indices = conditioning(points, L)
+        sigma = np.linalg.svd(inverse_jacobian(points, L), compute_uv=False)   # descending
+        np.testing.assert_allclose(indices.psi, 1.0 / sigma[:, ::-1], rtol=1e-9)
+        np.testing.assert_allclose(indices.kappa, sigma[:, 0] / sigma[:, 2], rtol=1e-9)
+        np.testing.assert_allclose(indices.parallel_margin,
+                                   np.abs(np.linalg.det(parallel_jacobian(points, L))) / L ** 3,
+                                   rtol=1e-12, atol=1e-15)
+
+
 def test_closed_form_eigenvalues_match_lapack_on_the_workspace_and_its_diagonals() -> None:
     """conditioning's eigenvalues of (J^-1)^T J^-1: the closed form where it is accurate,
     LAPACK near double eigenvalues (the diagonals, where two singular values are equal) and
