@@ -19,7 +19,7 @@ import numpy as np
 
 from orthoglide_ros.core.chunk import AT_REST
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
-from orthoglide_ros.core.geometry import row_norms
+from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.builder import MoveBuilder
@@ -66,36 +66,35 @@ def suits_engine(path: FittedPath) -> bool:
     """Does the path engine take this fitted path (dense and curved) rather than the chord
     pieces? Counted on the programmed points (a thinned run has fewer vertices than it was
     programmed with), the fit's stops mapped onto them by length along the polyline."""
-    points = path.programmed
-    chords = np.diff(points, axis=0)
-    lengths = row_norms(chords)
-    cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (lengths[:-1] * lengths[1:])
-    turning = np.arccos(np.clip(cosine, -1.0, 1.0)) > _TURN
-    stops = np.searchsorted(path.programmed_arc, path.arc[path.stops])
-    smooth = turning & ~np.isin(np.arange(1, len(points) - 1), stops)
+    turning = path.turn < math.cos(_TURN)
+    stopped = np.zeros(len(path.programmed), dtype=bool)
+    stopped[np.searchsorted(path.programmed_arc, path.arc[path.stops])] = True
+    smooth = turning & ~stopped[1:-1]
     return int(np.count_nonzero(smooth)) >= SMOOTH_VERTICES_PER_RUN * (len(path.stops) - 1)
 
 
-def chord_time(machine: MachineDescription, points: FloatArray, caps: FloatArray,
+def chord_time(machine: MachineDescription, points: FloatArray | Polyline, caps: FloatArray,
                override: float) -> float:
     """s through the polyline ``points`` along its chords, each at the speed the actuators'
     velocity limits allow in its direction at its middle (through J^-1), the feed limit and
     its cap (``caps`` per chord, inf for none) at ``override``: no acceleration, no corners,
     a rough lower bound of what the chord pieces take. Over at most _CHORD_SAMPLES chords
     spread along the path, scaled by the length (a long path: ~2 ms instead of ~70)."""
-    lengths = row_norms(np.diff(points, axis=0))
+    line = Polyline.of(points)
+    lengths = line.lengths
     chords = np.unique(np.linspace(0, len(lengths) - 1, min(len(lengths), _CHORD_SAMPLES))
                        .astype(np.int64))
     chords = chords[lengths[chords] > 0.0]
     if chords.size == 0:
         return 0.0
-    direction = (points[chords + 1] - points[chords]) / lengths[chords, None]
+    step = line.chords[chords]
+    direction = step / lengths[chords, None]
     zero = np.zeros_like(direction)
-    _, rate, _, _ = actuator_derivatives(0.5 * (points[chords] + points[chords + 1]), direction,
+    _, rate, _, _ = actuator_derivatives(line.points[chords] + 0.5 * step, direction,
                                          zero, zero, machine.leg_length)
     speed = np.min(machine.max_actuator_velocity / np.maximum(np.abs(rate), 1e-12), axis=1)
     speed = np.minimum(speed, allowed_speed(machine.max_feed_velocity, caps[chords], override))
-    return float(np.sum(lengths[chords] / speed) * np.sum(lengths) / np.sum(lengths[chords]))
+    return float(np.sum(lengths[chords] / speed) * line.along[-1] / np.sum(lengths[chords]))
 
 
 def bound_ratio(caps: FloatArray) -> float:
@@ -239,7 +238,7 @@ class FeedRunner:
     def drop(self) -> None:
         self.held = self.after = None
 
-    def start(self, start: int, points: FloatArray, caps: FloatArray, replan_window: float,
+    def start(self, start: int, points: Polyline, caps: FloatArray, replan_window: float,
               jerk_tolerance: float) -> FeedMove | None:
         """The path engine's motion through ``points`` (from the rest state at ``start``),
         prepared one re-plan window ahead, or None when the chord pieces take it: moving at
@@ -254,7 +253,9 @@ class FeedRunner:
                                 feed_override=self._speed_factor(),
                                 jerk_tolerance=jerk_tolerance)
         try:
-            feed = PathFeed(self._verifier.machine, points, settings, caps,
+            # (no cap on any chord: none to map through the fit, 100,000 chords: ~2 ms)
+            feed = PathFeed(self._verifier.machine, points, settings,
+                            None if np.all(np.isinf(caps)) else caps,
                             history=replan_window + _HISTORY)
             if not suits_engine(feed.path) or feed.lower_bound() > bound_ratio(caps) * \
                     chord_time(self._verifier.machine, points, caps, settings.feed_override):

@@ -41,6 +41,7 @@ from typing import Iterator
 import numpy as np
 
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.pathfit import distinct_vertices, fit_path
@@ -96,27 +97,28 @@ class PathFeed:
     the last sample produced a re-plan may reach.
     """
 
-    def __init__(self, machine: MachineDescription, points: FloatArray, settings: PathSettings,
-                 caps: FloatArray | None = None, history: float = 0.5) -> None:
-        points = np.asarray(points, dtype=np.float64)
+    def __init__(self, machine: MachineDescription, points: FloatArray | Polyline,
+                 settings: PathSettings, caps: FloatArray | None = None, history: float = 0.5
+                 ) -> None:
+        line = Polyline.of(points)
         programmed_caps = None  # the caps of the chords of path.programmed (None: none)
         if caps is not None:
             caps = np.asarray(caps, dtype=np.float64)
-            if caps.shape != (len(points) - 1,) or not np.all(caps > 0.0):
-                raise PlanningError(f'expected {len(points) - 1} speed caps > 0, got {caps.shape}')
+            if caps.shape != (len(line) - 1,) or not np.all(caps > 0.0):
+                raise PlanningError(f'expected {len(line) - 1} speed caps > 0, got {caps.shape}')
             # The caps of the chords between distinct points: the one ending at each.
-            programmed_caps = caps[np.flatnonzero(distinct_vertices(points))[1:] - 1]
+            programmed_caps = caps[np.flatnonzero(distinct_vertices(line))[1:] - 1]
         self._machine = machine
         self._settings = settings
-        self.path = fit_path(points, settings.tolerance, settings.exact_stop, caps)
+        self.path = fit_path(line, settings.tolerance, settings.exact_stop, caps)
         # The caps of the chords of path.vertices (a thinned run's: the lowest it runs along).
         chord_caps = (None if programmed_caps is None
                       else self.path.programmed_chord_caps(programmed_caps))
-        self._u, self._stop = grid(self.path, settings.grid_step)
+        self._u, self._stop, on_grid = grid(self.path, settings.grid_step)
         self._programmed = self._stop.copy()        # the path's own stops
         self.programmed_caps = programmed_caps
         self._limit = SpeedLimit(machine, self.path, chord_caps)
-        self._env = Envelope(machine, self.path, self._u, self._stop)
+        self._env = Envelope(machine, self.path, self._u, self._stop, on_grid)
         self._override = settings.feed_override
         self._checked_override = self._override     # the limits samples are checked against
         self._within_since = 0.0        # s: the raw profile is within the envelope since then
@@ -299,7 +301,7 @@ class PathFeed:
             if stop >= self._end:
                 return True
             reach, c, h = controllable(self._env, lo, stop, capped=False)
-            slowest = x0 + self._env.du2[lo] * max(ck * x0 - hk for ck, hk in zip(c[0], h[0]))
+            slowest = x0 + self._env.du2[lo] * float(np.max(c[0] * x0 - h[0]))
             # (within rounding: a frontier already braking its hardest for a stop of the path
             # lies exactly on the boundary)
             return slowest <= reach[1] * (1.0 + 1e-8)

@@ -33,7 +33,7 @@ from functools import cached_property
 import numpy as np
 
 from orthoglide_ros.core.errors import PlanningError
-from orthoglide_ros.core.geometry import row_norms
+from orthoglide_ros.core.geometry import Polyline, row_dots, row_norms
 from orthoglide_ros.core.kinematics import FloatArray
 
 _SHIFT = 5.0 / 48.0          # k above
@@ -61,6 +61,9 @@ class FittedPath:
     arc: (n + 1,) m, where each vertex lies along the programmed polyline (its length from
         the first point).
     programmed: (m + 1, 3) m, the programmed points, duplicates dropped.
+    programmed_arc: (m + 1,) m, each programmed point's length along the programmed polyline.
+    turn: (m - 1,) the cosine of the angle the programmed chords turn by at each programmed
+        point between the ends.
     """
 
     vertices: FloatArray
@@ -69,11 +72,8 @@ class FittedPath:
     offset: np.ndarray
     arc: FloatArray
     programmed: FloatArray
-
-    @cached_property
-    def programmed_arc(self) -> FloatArray:
-        """(m + 1,) m: each programmed point's length along the programmed polyline."""
-        return _along(self.programmed)
+    programmed_arc: FloatArray
+    turn: FloatArray
 
     def programmed_chord_caps(self, caps: FloatArray) -> FloatArray:
         """The speed cap of each chord of ``vertices`` (n,) from ``caps`` (m,) of the
@@ -100,7 +100,7 @@ class FittedPath:
     @cached_property
     def scale(self) -> FloatArray:
         """Each run's mean chord length, m: the run's w = its u times this."""
-        lengths = _along(self.vertices)
+        lengths = Polyline(self.vertices).along
         return np.diff(lengths[self.stops]) / np.diff(self.stops)
 
     @cached_property
@@ -150,7 +150,7 @@ class FittedPath:
         span = np.minimum(np.floor(u), self.stops[run + 1] - 1)
         t = (u - span)[:, None]
         base = (self.offset[run] + span - self.stops[run]).astype(np.int64)
-        q0, q1, q2, q3 = (self.control[base + k] for k in range(4))
+        q0, q1, q2, q3 = (self.control.take(base + k, axis=0) for k in range(4))
         s = 1.0 - t
         p = (s ** 3 * q0 + (3 * t ** 3 - 6 * t ** 2 + 4) * q1
              + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * q2 + t ** 3 * q3) / 6.0
@@ -188,25 +188,22 @@ class FittedPath:
         return np.concatenate([spans, spans + 1.0, span_of[inside] + roots[inside]])
 
 
-def _along(points: FloatArray) -> FloatArray:
-    """Each point's length along the polyline from the first, m."""
-    return np.concatenate([[0.0], np.cumsum(row_norms(np.diff(points, axis=0)))])
-
-
 def _thinned(run: FloatArray, along: FloatArray, allowed: float
              ) -> tuple[FloatArray, FloatArray, float]:
     """A dense run on fewer, evenly spaced points of its polyline: (points, their lengths
-    along it, the largest distance of a programmed point from the new chord it lies on).
+    along it, the largest distance of a programmed point from the new polyline's point at the
+    same length along it).
 
     The fit follows its vertices, so rounding noise in them (1 um on chords of 0.08 mm: a
     program's three decimals in mm) or chords of uneven length give the curve a third
     derivative far above the true one's. The spacing is the longest, up to _THIN_LONGEST, that
-    keeps every programmed point within ``allowed`` m of its new chord (tried from the longest,
-    _THIN_SHRINK shorter each time); a run that this would not thin to chords at least
-    _THIN_FACTOR times its median chord stays as programmed (deviation 0). Every point of a new
-    chord then lies within that deviation of the programmed polyline: the polyline between
-    the chord's ends (both on it) projects onto the whole chord, and its distance from the
-    chord's line is largest at a programmed point."""
+    keeps every programmed point within ``allowed`` m of the new polyline's point at its
+    length along the old one (tried from the longest, _THIN_SHRINK shorter each time); a run
+    that this would not thin to chords at least _THIN_FACTOR times its median chord stays as
+    programmed (deviation 0). Every point of a new chord then lies within that deviation of
+    the programmed polyline's point at the same length: between two programmed points their
+    difference is linear in the length, so its norm is largest at one of them (or at the
+    chord's ends, which lie on the polyline)."""
     total = float(along[-1] - along[0])
     median = float(np.median(np.diff(along)))
     spacing = min(_THIN_LONGEST, total)
@@ -215,22 +212,25 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
         at = np.linspace(along[0], along[-1], count + 1)
         points = np.stack([np.interp(at, along, run[:, k]) for k in range(3)], axis=1)
         points[0], points[-1] = run[0], run[-1]
-        chord = np.clip(np.searchsorted(at, along, side='right') - 1, 0, count - 1)
-        start, direction = points[chord], points[chord + 1] - points[chord]
-        length2 = np.maximum(np.sum(direction * direction, axis=1), 1e-300)
-        t = np.clip(np.sum((run - start) * direction, axis=1) / length2, 0.0, 1.0)
-        deviation = float(np.max(row_norms(run - start - t[:, None] * direction)))
+        # Each programmed point's place on the new polyline, by coordinate (on (N, 3) arrays
+        # the same takes seven times as long).
+        place = (along - along[0]) * (count / total)
+        chord = np.clip(place.astype(np.int64), 0, count - 1)
+        fraction = place - chord
+        steps = np.diff(points, axis=0)
+        deviation = math.sqrt(float(np.max(sum(
+            (run[:, k] - points[:, k].take(chord) - fraction * steps[:, k].take(chord)) ** 2
+            for k in range(3)))))
         if deviation <= allowed:
             return points, at, deviation
         spacing *= _THIN_SHRINK
     return run, along, 0.0
 
 
-def distinct_vertices(points: FloatArray) -> np.ndarray:
+def distinct_vertices(line: Polyline) -> np.ndarray:
     """The mask of the vertices the fit keeps: each one within _DUPLICATE of the one before it
     is dropped."""
-    step = row_norms(np.diff(points, axis=0))
-    return np.concatenate([[True], step > _DUPLICATE])
+    return np.concatenate([[True], line.lengths > _DUPLICATE])
 
 
 def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.ndarray]:
@@ -282,7 +282,7 @@ def _failing_spans(path: FittedPath, tolerance: float) -> np.ndarray:
     return np.concatenate(failing)
 
 
-def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False,
+def fit_path(points: FloatArray | Polyline, tolerance: float, exact_stop: bool = False,
              caps: FloatArray | None = None) -> FittedPath:
     """The smooth curve through ``points`` (N, 3), m, within ``tolerance`` m of the polyline.
 
@@ -297,23 +297,22 @@ def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False,
     """
     if not tolerance > 0.0:
         raise PlanningError(f'path tolerance must be positive, got {tolerance}')
-    points = np.asarray(points, dtype=np.float64)
-    distinct = distinct_vertices(points)
-    programmed = points[distinct]
-    if len(programmed) < 2:
+    line = Polyline.of(points)
+    distinct = distinct_vertices(line)
+    if not distinct.all():
+        line = Polyline(line.points[distinct])
+    if len(line) < 2:
         raise PlanningError('a path needs at least two distinct points')
-    along = _along(programmed)
+    programmed, chords, lengths, along = line.points, line.chords, line.lengths, line.along
+    turn = row_dots(chords[:-1], chords[1:]) / (lengths[:-1] * lengths[1:])
     count = len(programmed) - 1
     stop = np.zeros(count + 1, dtype=bool)
     stop[[0, -1]] = True
     if exact_stop:
         stop[:] = True
     else:
-        chords = np.diff(programmed, axis=0)
-        cosine = np.sum(chords[:-1] * chords[1:], axis=1) / (
-            row_norms(chords[:-1]) * row_norms(chords[1:]))
         second = row_norms(chords[1:] - chords[:-1])
-        stop[1:-1] = (cosine < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
+        stop[1:-1] = (turn < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
     kept = stop.copy()          # the points every thinned stretch ends at
     if caps is not None:
         chord_caps = np.asarray(caps, dtype=np.float64)[np.flatnonzero(distinct)[1:] - 1]
@@ -333,7 +332,7 @@ def fit_path(points: FloatArray, tolerance: float, exact_stop: bool = False,
     while True:
         stops = np.nonzero(stop)[0]
         control, offset = _controls(vertices, stops)
-        path = FittedPath(vertices, stops, control, offset, arc, programmed)
+        path = FittedPath(vertices, stops, control, offset, arc, programmed, along, turn)
         bad = _failing_spans(path, tolerance - deviation)
         if bad.size == 0:
             return path

@@ -42,6 +42,7 @@ import numpy as np
 
 from orthoglide_ros.core.chunk import TrajectoryChunk
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.core.settings import TrajectorySettings
@@ -284,7 +285,8 @@ class Planner:
             raise PlanningError(f'the path tolerance must be > 0, got {tolerance}')
         start = self._timeline.start_index(at)
         origin = self._timeline.state_at(start).p[0]
-        self._verifier.validate_polyline(np.vstack([origin, targets]))
+        line = Polyline(np.vstack([origin, targets]))
+        self._verifier.validate_polyline(line)
         kept = self._rapid
         self._rapid = rapid
         if self.speed_factor <= MIN_SPEED_FACTOR:
@@ -297,7 +299,7 @@ class Planner:
         try:
             feed = None
             if self._settings.path_engine and not self._settings.exact_stop:
-                feed = self._feeds.start(start, np.vstack([origin, targets]), caps,
+                feed = self._feeds.start(start, line, caps,
                                          self._settings.replan_window,
                                          self._settings.jerk_tolerance)
             if feed is None:

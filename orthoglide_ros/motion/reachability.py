@@ -28,8 +28,12 @@ _HIDDEN_THIRD = 1.5             # a span's |d3p/dw3| over this times the grid's 
 _BRAKE_FLOOR = 0.1             # a braking's |w_ddot| cap stays above this share of the bands
 
 
-def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
-    """Grid values of w about ``step`` apart (w is about the arc length); a mask of the stops."""
+Derivatives = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray, Derivatives]:
+    """Grid values of w about ``step`` apart (w is about the arc length); a mask of the stops;
+    p and its derivatives in w there (:meth:`FittedPath.at`, for the :class:`Envelope`)."""
     origin = path.stop_w
     parts = [np.linspace(a, b, max(2, int(math.ceil((b - a) / step))) + 1)[:-1]
              for a, b in zip(origin[:-1], origin[1:])]
@@ -38,16 +42,17 @@ def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray]:
     # most _SPEED_CHANGE per step: x_(i+1) = x_i + 2 dw y is a first-order step of a profile
     # that must change with |dp/dw|, and overshoots (to a standstill) when the step is too long.
     for _ in range(2):
-        _, d1, d2, _ = path.at(w)
+        at = path.at(w)
+        d1, d2 = at[1], at[2]
         rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
         pieces = np.ceil(np.diff(w) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
         pieces = np.clip(pieces, 1, 64).astype(np.int64)
         if np.all(pieces == 1):
-            break
+            return w, np.isin(w, origin), at
         fractions = np.concatenate([np.arange(m) / m for m in pieces])
         w = np.concatenate([np.repeat(w[:-1], pieces) + fractions * np.repeat(np.diff(w), pieces),
                             origin[-1:]])
-    return w, np.isin(w, origin)
+    return w, np.isin(w, origin), path.at(w)
 
 
 class RawProfile:
@@ -208,11 +213,13 @@ def _span_turn_jerk(machine: MachineDescription, path: FittedPath, w: FloatArray
 
 
 class Envelope:
-    """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors."""
+    """Per grid point: rho', rho'' (per u), the feed cap on x, and the tightening factors.
+
+    ``at``: p and its derivatives at the grid points u (:func:`grid`)."""
 
     def __init__(self, machine: MachineDescription, path: FittedPath, u: FloatArray,
-                 stop: np.ndarray) -> None:
-        p, d1, d2, d3 = path.at(u)
+                 stop: np.ndarray, at: Derivatives) -> None:
+        p, d1, d2, d3 = at
         _, r1, r2, r3 = actuator_derivatives(p, d1, d2, d3, machine.leg_length)
         self._machine = machine
         self.du2 = 2.0 * np.diff(u)
@@ -278,27 +285,39 @@ class Envelope:
 
 
 def controllable(env: Envelope, lo: int, hi: int, capped: bool = True
-           ) -> tuple[list[float], list, list]:
+                 ) -> tuple[list[float], FloatArray, FloatArray]:
     """The backward pass (stop at ``hi``): the largest controllable x at points lo..hi (not
     ``capped``: the largest x from which the tool can still brake to the stops, whatever the
-    velocity-limit curve); and the bands' slopes and half-widths there (lists)."""
+    velocity-limit curve); and the bands' slopes and half-widths there, (n, 4) each.
+
+    From point i + 1 to i each band k gives x_i <= (K_(i+1) + 2 du h_k) / (1 + 2 du c_k) where
+    the denominator is positive (the slowest step must not overshoot K_(i+1)), and
+    x_i <= 2 du h_k / -(1 + 2 du c_k) where it is negative (the fastest must not fall below
+    0). Those are affine in K_(i+1): their coefficients are computed for the whole window at
+    once, and the loop only takes the smallest (a band without a bound gets 1 and inf)."""
     slope, half, xmax = env.bands(lo, hi)
     if not capped:
         xmax = np.where(env.stop[lo:hi + 1], 0.0, np.inf)
-    du2 = env.du2[lo:hi].tolist()
-    c, h, cap = slope.tolist(), half.tolist(), xmax.tolist()
-    count = hi - lo + 1
-    reach = [0.0] * count
-    for i in range(count - 2, -1, -1):
-        d, bound, x = du2[i], reach[i + 1], cap[i]
-        for ck, hk in zip(c[i], h[i]):
-            den = 1.0 + d * ck
-            if den > 0.0:       # the slowest step must not overshoot K_(i+1)
-                x = min(x, (bound + d * hk) / den)
-            elif den < 0.0:     # the fastest step must not fall below 0
-                x = min(x, d * hk / -den)
-        reach[i] = max(x, 0.0)
-    return reach, c, h
+    d = env.du2[lo:hi, None]
+    den = 1.0 + d * slope[:-1]
+    growing = den > 0.0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        safe = np.where(den == 0.0, 1.0, den)
+        gain = np.where(growing, 1.0 / safe, 1.0)
+        offset = np.where(growing, d * half[:-1] / safe, np.inf)
+        floor = np.where(den < 0.0, d * half[:-1] / -safe, np.inf)
+    cap = np.minimum(xmax[:-1], np.min(floor, axis=1)).tolist()
+    g0, g1, g2, g3 = gain.T.tolist()
+    o0, o1, o2, o3 = offset.T.tolist()
+    reach = [0.0] * (hi - lo + 1)
+    x = 0.0
+    for i in range(hi - lo - 1, -1, -1):
+        x = min(cap[i], g0[i] * x + o0[i], g1[i] * x + o1[i], g2[i] * x + o2[i],
+                g3[i] * x + o3[i])
+        if x < 0.0:
+            x = 0.0
+        reach[i] = x
+    return reach, slope, half
 
 
 def passes(env: Envelope, lo: int, hi: int, x0: float, carried: FloatArray | None = None
@@ -307,25 +326,28 @@ def passes(env: Envelope, lo: int, hi: int, x0: float, carried: FloatArray | Non
 
     ``carried``: upper bounds on x at points lo + 1, lo + 2, ... (the previous window's plan
     beyond what it kept, :class:`orthoglide_ros.motion.pathfeed.PathFeed`); the forward pass
-    never goes above them, nor brakes beyond the bands to stay below them."""
-    reach, c, h = controllable(env, lo, hi)
-    du2 = env.du2[lo:hi].tolist()
+    never goes above them, nor brakes beyond the bands to stay below them. A step from x with
+    u_ddot in band k reaches x + 2 du (c_k x +- h_k) = (1 + 2 du c_k) x +- 2 du h_k: the
+    coefficients for the whole window at once, the loop takes the extremes."""
+    reach, slope, half = controllable(env, lo, hi)
     count = hi - lo + 1
+    d = env.du2[lo:hi, None]
+    e0, e1, e2, e3 = (1.0 + d * slope[:-1]).T.tolist()
+    f0, f1, f2, f3 = (d * half[:-1]).T.tolist()
+    bound = np.array(reach[1:])
+    if carried is not None:
+        limit = carried[:count - 1]
+        bound[:len(limit)] = np.minimum(bound[:len(limit)], limit)
+    stops = env.stop[lo + 1:hi + 1].tolist()
     out = [0.0] * count
     out[0] = x = x0
-    stop = env.stop[lo:hi + 1].tolist()
-    bound = reach[1:]
-    if carried is not None:
-        for i, cap in enumerate(carried[:count - 1].tolist()):
-            bound[i] = min(bound[i], cap)
-    for i in range(count - 1):
-        d = du2[i]
-        fastest = x + d * min(ck * x + hk for ck, hk in zip(c[i], h[i]))
-        slowest = x + d * max(ck * x - hk for ck, hk in zip(c[i], h[i]))
+    for i, b in enumerate(bound.tolist()):
+        fastest = min(e0[i] * x + f0[i], e1[i] * x + f1[i], e2[i] * x + f2[i], e3[i] * x + f3[i])
+        slowest = max(e0[i] * x - f0[i], e1[i] * x - f1[i], e2[i] * x - f2[i], e3[i] * x - f3[i])
         # The largest x that stays controllable, never braking beyond the bands (after a
         # tightening the kept state may lie above the new controllable set).
-        x = max(min(fastest, bound[i]), slowest) if slowest <= fastest else bound[i]
-        x = 0.0 if stop[i + 1] else max(x, _TINY)
+        x = max(min(fastest, b), slowest) if slowest <= fastest else b
+        x = 0.0 if stops[i] else max(x, _TINY)
         out[i + 1] = x
     return np.array(out)
 

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from orthoglide_ros.core.errors import KinematicsError, PlanningError
-from orthoglide_ros.core.geometry import row_norms
+from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.moves import Move, States
@@ -108,7 +108,7 @@ class Verifier:
             raise PlanningError('no trajectory within the actuator limits from the current state')
         return passed
 
-    def validate_polyline(self, points: FloatArray) -> None:
+    def validate_polyline(self, line: Polyline) -> None:
         """Guard rules on every programmed segment in one call; PlanningError naming the first
         point or segment refused.
 
@@ -117,26 +117,26 @@ class Verifier:
         long and the points a step apart inside it, and on a run of shorter chords one point per
         step of its length (a dense path of 0.04 mm chords: 1 in 24 of its vertices, the guard's
         own spacing on a segment; all 100,000 took ~65 ms)."""
+        points = line.points
         if not np.all(np.isfinite(points)):
             index = int(np.argwhere(~np.isfinite(points))[0][0])
             raise PlanningError(f'point {index - 1} is NaN or Inf')
         step = self.guard.segment_check_step
-        lengths = row_norms(np.diff(points, axis=0))
-        counts = np.maximum(2, np.ceil(lengths / step).astype(int) + 1)
-        owner = np.repeat(np.arange(len(lengths)), counts)
-        starts = np.cumsum(counts) - counts
-        fractions = (np.arange(int(counts.sum())) - starts[owner]) / (counts[owner] - 1)
-        # Each vertex once: a segment's start is the previous one's end.
-        once = fractions > 0.0
-        once[0] = True
-        owner, fractions = owner[once], fractions[once]
-        # On chords shorter than a step, the first point in each step of length along the
-        # polyline; on the others, every point (both ends among them).
-        long = lengths[owner] >= step
-        at = np.concatenate([[0.0], np.cumsum(lengths)])[owner] + fractions * lengths[owner]
-        kept = long | np.concatenate([[True], np.diff(np.floor(at / step)) != 0])
-        kept |= np.concatenate([long[1:], [True]])      # a long chord's start, the last point
-        owner, fractions = owner[kept], fractions[kept]
+        lengths = line.lengths
+        long = lengths >= step
+        # Per chord: the points a step apart inside it (a long chord's), and whether its end
+        # is checked: the end of a long chord, the start of one, the last point, and on runs
+        # of shorter chords the first point in each step of length along the polyline.
+        inner = np.where(long, np.ceil(lengths / step).astype(np.int64) - 1, 0)
+        bins = np.floor(line.along / step)
+        end = long | np.concatenate([long[1:], [True]]) | (bins[1:] != bins[:-1])
+        count = inner + end
+        owner = np.repeat(np.arange(len(lengths)), count)
+        position = np.arange(len(owner)) - (np.cumsum(count) - count)[owner]
+        fractions = np.where(position < inner[owner], (position + 1) / (inner[owner] + 1), 1.0)
+        # The first point too (each chord's start is the previous one's end).
+        owner = np.concatenate([[0], owner])
+        fractions = np.concatenate([[0.0], fractions])
         outside = ~self.machine.workspace.contains(points, self.guard.cube_tolerance)
         dense = points[owner] + fractions[:, np.newaxis] * (points[owner + 1] - points[owner])
         verdict = self.guard_verdict(dense)
