@@ -13,6 +13,7 @@ its exact time on the grid n * sample_period.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from typing import Callable
@@ -93,6 +94,10 @@ class TrajectoryNode(SuiteNode):
         self._reported: tuple[str, str] | None = None
         self._resyncs = 0
         self._handovers = 0         # the planner's engine hand-overs already logged
+        # ns (system clock) the path being commanded was received (DDS), until its first chunk
+        # is published; and ms from one to the other for the last path that got one out.
+        self._path_received_ns: int | None = None
+        self._path_start_ms = math.nan
         self._pending_setpoint: PointStamped | None = None   # the latest, waiting for its turn
         self._setpoint_planned_ns = -(1 << 62)   # clock when a setpoint was last planned
         self._jog: Jog | None = None            # the jog stream while one runs
@@ -247,13 +252,15 @@ class TrajectoryNode(SuiteNode):
             self._jog_velocity = np.zeros(3)
             self.get_logger().warning(f'jog: no jog message for {timeout:g} s (deadman): stopping')
 
-    def _on_path(self, data: bytes) -> None:
+    def _on_path(self, data: bytes, info: dict[str, int]) -> None:
         try:
             header, points = path_from_cdr(data, self._machine.frame_id)
         except MessageError as error:
             self._refuse(f'path: {error}')
             return
+        self._path_received_ns = info['received_timestamp']
         self._command('path', header, lambda at: self._planner.follow(points, at))
+        self._path_received_ns = None       # refused, or its samples are not due yet
 
     def _on_speed_scale(self, msg: Float64, info: dict[str, int]) -> None:
         # The guard's publication stamp of its answer (motion/lead.py), not when this node,
@@ -503,7 +510,11 @@ class TrajectoryNode(SuiteNode):
         for chunk in self._stream.chunks(source, horizon, samples,
                                          lambda: self._clock_ns() + int(self._start_lead() * 1e9)):
             self._reference.publish(cartesian_chunk_to_cdr(chunk, self._machine.frame_id))
-            self._stream.latency.sent(time.time_ns(), short=len(chunk) <= samples)  # DDS's clock
+            sent_ns = time.time_ns()        # DDS's clock
+            self._stream.latency.sent(sent_ns, short=len(chunk) <= samples)
+            if self._path_received_ns is not None:
+                self._path_start_ms = (sent_ns - self._path_received_ns) * 1e-6
+                self._path_received_ns = None
         late = self._stream.take_late_start()
         if late > trajectory.chunk_duration * 1e9:              # more than a chunk: log it
             self.get_logger().info(f'planning took {late * 1e-6:.1f} ms of the start lead: '
@@ -544,6 +555,7 @@ class TrajectoryNode(SuiteNode):
             'resyncs': self._resyncs,
             'engine_handovers': self._handovers,
             'start_lead': self._start_lead(),
+            'path_start_ms': self._path_start_ms,
             'jog_velocity': _point_text(self._jog_velocity) if self._jog is not None else '',
             'reason': reason,
             'refused': self._refusals,

@@ -5,6 +5,7 @@ tool point) and reads the reference stream the way a receiver does (docs/interfa
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -244,7 +245,12 @@ def test_a_new_setpoint_replans_without_a_jump(launcher: Launcher, ros_client: R
 
 def test_path_runs_through_its_vertices(rig: Rig) -> None:
     vertices = np.array([[0.04, 0.0, 0.0], [0.04, 0.04, 0.0], [0.0, 0.04, 0.04], [0.0, 0.0, 0.0]])
+    assert rig.wait_status('idle', state='idle')['path_start_ms'] == 'nan'   # no path yet
+    since = rig.mark()
     rig.send_path(vertices)
+    # From the path's reception to its first chunk's publication (the status reports it).
+    started = float(rig.wait_status('moving', since=since, state='moving')['path_start_ms'])
+    assert math.isfinite(started) and started > 0.0
     stream = rig.wait_at_rest_at(vertices[-1])
     p, _, _ = assert_motion_ok(stream)
     tolerance = TRAJECTORY.junction_tolerance
