@@ -70,6 +70,7 @@ CORNER = math.radians(20.0)   # rad: the program's bound stops where its chords 
 ROUNDED = 1e-6            # m: coordinates as a G-code program writes them, 3 decimals in mm
 DENSE = 1e-4              # m: curves of shorter mean chords run rounded too
 BIG = 100_000             # segments of the time-to-first-sample path
+TRIALS = 9                # of each time-to-first-sample figure (the median is reported)
 Curve = Callable[[np.ndarray], np.ndarray]   # u in [0, 1] -> points (N, 3), m
 
 
@@ -261,28 +262,34 @@ def big_circle() -> np.ndarray:
                      np.zeros_like(angles)], axis=1)
 
 
-def first_sample(machine: MachineDescription, planner: Planner, period: float
-                 ) -> tuple[float, float]:
-    """Wall time from a 100,000-segment circle to its first 20 ms of samples: planner, engine."""
+def first_sample(machine: MachineDescription, make_planner: Callable[[], Planner],
+                 period: float) -> tuple[list[float], list[float]]:
+    """Wall times (s) from a 100,000-segment circle to its first 20 ms of samples, TRIALS of
+    each after one to warm up: through a new planner, and through the engine alone."""
     vertices = big_circle()
-    planner.reset(vertices[0])
-    began = time.perf_counter()
-    planner.follow(vertices[1:], planner.next_index + 1)
-    planner.sample(CHUNK)
-    ours = time.perf_counter() - began
-    planner.stop(planner.next_index)
-    began = time.perf_counter()
-    next(iter(pathfeed.plan_path(machine, vertices, pathfeed.PathSettings(
-        tolerance=TOLERANCE, sample_period=period))))
-    return ours, time.perf_counter() - began
+    ours, engine = [], []
+    for _ in range(TRIALS + 1):
+        planner = make_planner()
+        planner.reset(vertices[0])
+        began = time.perf_counter()
+        planner.follow(vertices[1:], planner.next_index + 1)
+        planner.sample(CHUNK)
+        ours.append(time.perf_counter() - began)
+        began = time.perf_counter()
+        next(iter(pathfeed.plan_path(machine, vertices, pathfeed.PathSettings(
+            tolerance=TOLERANCE, sample_period=period))))
+        engine.append(time.perf_counter() - began)
+    return ours[1:], engine[1:]
 
 
-def through_the_node(vertices: np.ndarray, trials: int = 3) -> list[float]:
-    """Wall time (s) from publishing a Path of ``vertices[1:]`` (serialized beforehand: rclpy
-    takes about a second to serialize 100,000 poses) to trajectory_node, to the first
-    cartesian_reference chunk received, per trial. The installed node runs alone on a domain
-    of its own and is told the tool is at ``vertices[0]``; after each trial it is stopped and
-    re-synchronised there."""
+def through_the_node(vertices: np.ndarray, trials: int = TRIALS
+                     ) -> tuple[list[float], list[float]]:
+    """Per trial (after one to warm up), s: from publishing a Path of ``vertices[1:]``
+    (serialized beforehand: rclpy takes about a second to serialize 100,000 poses) to
+    trajectory_node, to the first cartesian_reference chunk received here; and the node's own
+    time from the path's reception to that chunk's publication (trajectory_status
+    ``path_start_ms``). The installed node runs alone on a domain of its own and is told the
+    tool is at ``vertices[0]``; after each trial it is stopped and re-synchronised there."""
     frame = load_machine().frame_id
     lease = DomainLease()
     launcher = Launcher(lease, Path(tempfile.mkdtemp(prefix='bench_path_')))
@@ -307,8 +314,8 @@ def through_the_node(vertices: np.ndarray, trials: int = 3) -> list[float]:
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, vertex)
             message.poses.append(pose)
         data = serialize_message(message)
-        times = []
-        for _ in range(trials):
+        times, inside = [], []
+        for _ in range(trials + 1):
             def idle_at_start() -> bool:
                 tool.publish(at_start)
                 last = status.messages[-1] if status.messages else None
@@ -323,11 +330,14 @@ def through_the_node(vertices: np.ndarray, trials: int = 3) -> list[float]:
             wait_until(lambda: len(reference.messages) > count, 60.0, 'the first chunk',
                        period=0.001)
             times.append(time.monotonic() - began)
+            wait_until(lambda: status.messages and status_value(status.messages[-1], 'state')
+                       == 'moving', 60.0, 'the motion')
+            inside.append(float(status_value(status.messages[-1], 'path_start_ms')) * 1e-3)
             client.call(Trigger, '/trajectory/stop', Trigger.Request())
             wait_until(lambda: status.messages and status_value(status.messages[-1], 'state')
                        == 'idle', 60.0, 'the stop')
             time.sleep(1.0)       # the stopped stream's last sample is due, the node settles
-        return times
+        return times[1:], inside[1:]
     finally:
         client.close()
         launcher.shutdown()
@@ -370,17 +380,23 @@ def main() -> str:
                  bound, motion / bound, *map(float, ratios(machine, p, v, a, period)),
                  worst_deviation * 1e6, cpu / motion])
     print(rows[-1], flush=True)
-    ours_first, engine_first = first_sample(machine, planner, period)
-    node_first = through_the_node(big_circle())
-    print('through the node', node_first, flush=True)
+    ours_first, engine_first = first_sample(
+        machine, lambda: Planner(machine, GuardLimits.from_settings(machine, loaded.guard),
+                                 settings), period)
+    node_first, node_inside = through_the_node(big_circle())
+    print('through the node', node_first, node_inside, flush=True)
     results = table(['curve', 'engine', 'motion s', 'TOPP-RA bound s', 'ratio', 'worst v/limit',
                      'worst a/limit', 'worst j/limit', 'max deviation um', 'CPU s per s'], rows)
-    first = table(['100,000-segment circle', 'planner', 'engine'],
-                  [['follow to first 20 ms of samples (ms)', ours_first * 1e3, engine_first * 1e3]])
-    node = table(['100,000-segment circle published to trajectory_node', 'ms'],
-                 [[f'publish -> first chunk received, trial {k + 1}', t * 1e3]
-                  for k, t in enumerate(node_first)])
-    print(results, first, node, sep='\n\n')
+    def spread(name: str, times: list[float]) -> list:
+        return [name, *(float(x) * 1e3 for x in (np.median(times), np.min(times),
+                                                  np.max(times)))]
+    first = table(['100,000-segment circle, ms', f'median of {TRIALS}', 'min', 'max'], [
+        spread('Planner.follow to its first 20 ms of samples', ours_first),
+        spread('plan_path (the engine alone) to its first samples', engine_first),
+        spread('trajectory_node: path received -> first chunk published', node_inside),
+        spread('publish here -> first chunk received here', node_first),
+    ])
+    print(results, first, sep='\n\n')
     return '\n\n'.join([
         '## Dense paths against the TOPP-RA bound (`bench/bench_path.py`)',
         machine_line(),
@@ -396,8 +412,10 @@ def main() -> str:
         'distance of a sample from the programmed polyline. The 100,000-segment circle '
         '(circles of 20 mm radius, 3000 chords a turn): in this process through `Planner.follow` '
         'and `plan_path`, and published serialized to the installed trajectory_node, alone on a '
-        'domain of its own, until its first cartesian_reference chunk is received here.',
-        results, first, node,
+        'domain of its own: from its reception there to the first cartesian_reference chunk\'s '
+        'publication (the node\'s trajectory_status `path_start_ms`), and from its publication '
+        'here to that chunk\'s reception here (with the DDS transport of a 7.2 MB message).',
+        results, first,
         f'Load average at the end of the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
         '(CPU figures are per process; the wall-clock first-sample times suffer from the load).',
     ])
