@@ -148,16 +148,21 @@ class FittedPath:
         u = np.clip(np.asarray(u, dtype=np.float64), 0.0, self.end)
         run = np.clip(np.searchsorted(self.stops, u, side='right') - 1, 0, len(self.offset) - 1)
         span = np.minimum(np.floor(u), self.stops[run + 1] - 1)
-        t = (u - span)[:, None]
+        t = u - span
         base = (self.offset[run] + span - self.stops[run]).astype(np.int64)
         q0, q1, q2, q3 = (self.control.take(base + k, axis=0) for k in range(4))
+
+        def mix(w0: FloatArray, w1: FloatArray, w2: FloatArray, w3: FloatArray) -> FloatArray:
+            # the basis weights (N,) are products, not powers (np.power: a third of the time)
+            return w0[:, None] * q0 + w1[:, None] * q1 + w2[:, None] * q2 + w3[:, None] * q3
+        t2 = t * t
+        t3 = t2 * t
         s = 1.0 - t
-        p = (s ** 3 * q0 + (3 * t ** 3 - 6 * t ** 2 + 4) * q1
-             + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * q2 + t ** 3 * q3) / 6.0
-        d1 = (-s ** 2 * q0 + (3 * t ** 2 - 4 * t) * q1 + (-3 * t ** 2 + 2 * t + 1) * q2
-              + t ** 2 * q3) / 2.0
-        d2 = s * q0 + (3 * t - 2) * q1 + (1 - 3 * t) * q2 + t * q3
-        d3 = np.broadcast_to(-q0 + 3 * q1 - 3 * q2 + q3, p.shape)
+        p = mix(s * s * s / 6.0, (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0, t3 / 6.0)
+        d1 = mix(-0.5 * s * s, 1.5 * t2 - 2.0 * t, -1.5 * t2 + t + 0.5, 0.5 * t2)
+        d2 = mix(s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t)
+        d3 = np.broadcast_to(-q0 + 3.0 * q1 - 3.0 * q2 + q3, p.shape)
         return p, d1, d2, d3
 
     def span_controls(self) -> FloatArray:

@@ -274,9 +274,11 @@ class Envelope:
         half = np.concatenate([half, self.brake[lo:hi + 1, None]], axis=1)
         slope = np.concatenate([self.slope[lo:hi + 1], np.zeros((hi + 1 - lo, 1))], axis=1)
         x = self.x_fixed[lo:hi + 1]
+        # Bands k and m overlap while x (c_k - c_m) <= h_k + h_m: each pair once (the order
+        # with c_k > c_m is the one that binds).
         for k in range(4):
-            for m in range(4):
-                gap = slope[:, k] - slope[:, m]
+            for m in range(k + 1, 4):
+                gap = np.abs(slope[:, k] - slope[:, m])
                 with np.errstate(invalid='ignore', divide='ignore'):
                     bound = np.where(gap > _TINY, (half[:, k] + half[:, m]) / gap, np.inf)
                 x = np.minimum(x, bound)
