@@ -20,7 +20,9 @@ import statistics
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from bench.bench_pipeline import _cpu_shares
 from bench.report import machine_line, table
@@ -37,29 +39,53 @@ SETTLE_S = 3.0           # after homing, before the first window
 GOAL_PERCENT = 40.0      # issue 16: the idle suite, recording, at most this much of one core
 
 
-def idle_suite(rounds: int, window_s: float) -> list[dict[str, float]]:
-    """Per window, % of one core per node of the idle suite."""
+@contextmanager
+def homed_suite(prefix: str, keep_client: bool) -> Iterator[tuple[Suite, SuiteClient | None]]:
+    """The suite on a domain of its own, up, enabled and homed, recording; with this process's
+    client (``keep_client``; else closed once homed: no outside subscriber). RuntimeError when
+    a node died meanwhile."""
     lease = DomainLease()
-    log_dir = Path(tempfile.mkdtemp(prefix='bench_idle-'))
-    suite = Suite(log_dir=log_dir, config=default_config_path(), bag=log_dir / 'idle.mcap',
+    log_dir = Path(tempfile.mkdtemp(prefix=prefix))
+    suite = Suite(log_dir=log_dir, config=default_config_path(), bag=log_dir / 'run.mcap',
                   env=lease.environment())
     try:
         suite.start()
-        client = SuiteClient(lease.domain_id)
+        client: SuiteClient | None = SuiteClient(lease.domain_id)
         try:
             client.wait_for_nodes(suite.names(), 60.0, suite.dead)
             client.enable_and_home(120.0)
+            if not keep_client:
+                client.close()
+                client = None
+            yield suite, client
         finally:
-            client.close()
-        time.sleep(SETTLE_S)
-        pids = {name: process.pid for name, process in suite.processes.items()}
-        windows = [_cpu_shares(pids, window_s) for _ in range(rounds)]
+            if client is not None:
+                client.close()
         if suite.dead():
             raise RuntimeError(f'node died during the benchmark: {", ".join(suite.dead())}')
-        return windows
     finally:
         suite.stop()
         lease.release()
+
+
+def cpu_rows(samples: list[dict[str, float]], floor: list[float]) -> list[tuple]:
+    """Table rows: each process's median, min and max % of a core over ``samples``, their
+    totals, and the baseline's ``floor``."""
+    totals = [sum(sample.values()) for sample in samples]
+    rows = [(name, statistics.median(s[name] for s in samples), min(s[name] for s in samples),
+             max(s[name] for s in samples)) for name in samples[0]]
+    rows.append(('all suite nodes', statistics.median(totals), min(totals), max(totals)))
+    rows.append(('bare 500 Hz JointState timer publisher (baseline)', statistics.median(floor),
+                 min(floor), max(floor)))
+    return rows
+
+
+def idle_suite(rounds: int, window_s: float) -> list[dict[str, float]]:
+    """Per window, % of one core per node of the idle suite."""
+    with homed_suite('bench_idle-', keep_client=False) as (suite, _):
+        time.sleep(SETTLE_S)
+        pids = {name: process.pid for name, process in suite.processes.items()}
+        return [_cpu_shares(pids, window_s) for _ in range(rounds)]
 
 
 def baseline(rounds: int, window_s: float) -> list[float]:
@@ -81,12 +107,7 @@ def main(rounds: int = ROUNDS, window_s: float = WINDOW_S) -> str:
     windows = idle_suite(rounds, window_s)
     floor = baseline(rounds, window_s)
     totals = [sum(window.values()) for window in windows]
-    rows = [(name, statistics.median(w[name] for w in windows), min(w[name] for w in windows),
-             max(w[name] for w in windows)) for name in windows[0]]
-    rows.append(('all suite nodes', statistics.median(totals), min(totals), max(totals)))
-    rows.append(('bare 500 Hz JointState timer publisher (baseline)', statistics.median(floor),
-                 min(floor), max(floor)))
-    cpu_table = table(['process', 'median % of a core', 'min', 'max'], rows)
+    cpu_table = table(['process', 'median % of a core', 'min', 'max'], cpu_rows(windows, floor))
     ratio = statistics.median(totals) / statistics.median(floor)
     summary = (f'Idle suite / baseline: {ratio:.2f}; the idle suite against the {GOAL_PERCENT:g} % '
                f'goal: {statistics.median(totals) / GOAL_PERCENT:.2f}. 1-min load average at the '
