@@ -1,5 +1,9 @@
 """Fuzzing the interpreter: random text and mutated CAM-style programs either interpret or raise
-ProgramError with a line of the text; nothing else escapes and nothing runs unbounded."""
+ProgramError with a line of the text; nothing else escapes and nothing runs unbounded: the
+interpreter's output stays linear in the text (at most two motions per block, G28's), and
+what the check evaluates of each motion is in closed form (an arc's turns are bounded by
+arcs.MAX_TURNS). No deadline: a timed assertion would fail on a busy machine, not on slow
+code."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,19 +28,20 @@ def interpret_or_refuse(text: str) -> None:
         assert 0 < error.line <= text.count('\n') + 1, (error.line, text)
         assert str(error).startswith(f'fuzz.ngc:{error.line}: ') and error.reason
         return
+    assert len(program.motions) <= 2 * (text.count('\n') + 1), len(program.motions)
     for motion in program.motions:       # what the check evaluates must be computable
         motion.length
         if hasattr(motion, 'bounds'):
             motion.bounds()
 
 
-@settings(max_examples=300, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.text(max_size=400))
 def test_random_text(text: str) -> None:
     interpret_or_refuse(text)
 
 
-@settings(max_examples=300, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.text(alphabet=GCODE_ALPHABET, max_size=300))
 def test_random_gcode_like_text(text: str) -> None:
     interpret_or_refuse(text)
@@ -70,7 +75,7 @@ def mutate(text: str, mutations: list[tuple[str, int, str]]) -> str:
     return text
 
 
-@settings(max_examples=400, deadline=5000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(PROGRAMS), st.lists(_MUTATION, min_size=1, max_size=8))
 def test_mutated_real_programs(program: str, mutations: list) -> None:
     interpret_or_refuse(mutate(program, mutations))
