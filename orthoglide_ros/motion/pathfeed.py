@@ -44,7 +44,7 @@ from orthoglide_ros.core.errors import PlanningError
 from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.core.kinematics import FloatArray
 from orthoglide_ros.core.machine import MachineDescription
-from orthoglide_ros.motion.pathfit import distinct_vertices, fit_path
+from orthoglide_ros.motion.pathfit import distinct_caps, fit_path
 from orthoglide_ros.motion.reachability import (
     Envelope, RawProfile, SpeedLimit, controllable, filtered, grid, passes, pieces, tighten, waits,
 )
@@ -107,7 +107,7 @@ class PathFeed:
             if caps.shape != (len(line) - 1,) or not np.all(caps > 0.0):
                 raise PlanningError(f'expected {len(line) - 1} speed caps > 0, got {caps.shape}')
             # The caps of the chords between distinct points: the one ending at each.
-            programmed_caps = caps[np.flatnonzero(distinct_vertices(line))[1:] - 1]
+            programmed_caps = distinct_caps(line, caps)
         self._machine = machine
         self._settings = settings
         self.path = fit_path(line, settings.tolerance, settings.exact_stop, caps)

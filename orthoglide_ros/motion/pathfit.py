@@ -238,6 +238,12 @@ def distinct_vertices(line: Polyline) -> np.ndarray:
     return np.concatenate([[True], line.lengths > _DUPLICATE])
 
 
+def distinct_caps(line: Polyline, caps: FloatArray) -> FloatArray:
+    """``caps`` (N - 1,) of the chords of ``line`` on the chords between the vertices the fit
+    keeps (:func:`distinct_vertices`): each the cap of the chord that ends at its vertex."""
+    return np.asarray(caps, dtype=np.float64)[np.flatnonzero(distinct_vertices(line))[1:] - 1]
+
+
 def _controls(vertices: FloatArray, stops: np.ndarray) -> tuple[FloatArray, np.ndarray]:
     """Each run's control points with its reflected ends, concatenated; and where each starts."""
     parts, offsets, at = [], [], 0
@@ -302,10 +308,9 @@ def fit_path(points: FloatArray | Polyline, tolerance: float, exact_stop: bool =
     """
     if not tolerance > 0.0:
         raise PlanningError(f'path tolerance must be positive, got {tolerance}')
-    line = Polyline.of(points)
-    distinct = distinct_vertices(line)
-    if not distinct.all():
-        line = Polyline(line.points[distinct])
+    given = Polyline.of(points)
+    distinct = distinct_vertices(given)
+    line = given if distinct.all() else Polyline(given.points[distinct])
     if len(line) < 2:
         raise PlanningError('a path needs at least two distinct points')
     programmed, chords, lengths, along = line.points, line.chords, line.lengths, line.along
@@ -320,7 +325,7 @@ def fit_path(points: FloatArray | Polyline, tolerance: float, exact_stop: bool =
         stop[1:-1] = (turn < np.cos(_MAX_TURN)) | (second / 16.0 > 0.8 * tolerance)
     kept = stop.copy()          # the points every thinned stretch ends at
     if caps is not None:
-        chord_caps = np.asarray(caps, dtype=np.float64)[np.flatnonzero(distinct)[1:] - 1]
+        chord_caps = distinct_caps(given, caps)
         kept[1:-1] |= chord_caps[1:] != chord_caps[:-1]
     # Each stretch between kept points, thinned where dense; the stops stay stops.
     ends = np.nonzero(kept)[0]
