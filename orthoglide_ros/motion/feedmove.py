@@ -253,9 +253,7 @@ class FeedRunner:
                                 feed_override=self._speed_factor(),
                                 jerk_tolerance=jerk_tolerance)
         try:
-            # (no cap on any chord: none to map through the fit, 100,000 chords: ~2 ms)
-            feed = PathFeed(self._verifier.machine, points, settings,
-                            None if np.all(np.isinf(caps)) else caps,
+            feed = PathFeed(self._verifier.machine, points, settings, caps,
                             history=replan_window + _HISTORY)
             if not suits_engine(feed.path) or feed.lower_bound() > bound_ratio(caps) * \
                     chord_time(self._verifier.machine, points, caps, settings.feed_override):

@@ -106,8 +106,11 @@ class PathFeed:
             caps = np.asarray(caps, dtype=np.float64)
             if caps.shape != (len(line) - 1,) or not np.all(caps > 0.0):
                 raise PlanningError(f'expected {len(line) - 1} speed caps > 0, got {caps.shape}')
-            # The caps of the chords between distinct points: the one ending at each.
-            programmed_caps = distinct_caps(line, caps)
+            if np.any(np.isfinite(caps)):
+                # The caps of the chords between distinct points: the one ending at each.
+                programmed_caps = distinct_caps(line, caps)
+            else:
+                caps = None     # no cap on any chord: none to map (100,000 chords: ~2 ms)
         self._machine = machine
         self._settings = settings
         self.path = fit_path(line, settings.tolerance, settings.exact_stop, caps)

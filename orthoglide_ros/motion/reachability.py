@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from orthoglide_ros.core.geometry import row_norms
+from orthoglide_ros.core.geometry import row_dots, row_norms
 from orthoglide_ros.core.kinematics import FloatArray, actuator_derivatives
 from orthoglide_ros.core.machine import MachineDescription
 from orthoglide_ros.motion.pathfit import FittedPath
@@ -44,7 +44,7 @@ def grid(path: FittedPath, step: float) -> tuple[FloatArray, np.ndarray, Derivat
     for _ in range(2):
         at = path.at(w)
         d1, d2 = at[1], at[2]
-        rate = np.abs(np.sum(d1 * d2, axis=1)) / np.maximum(np.sum(d1 * d1, axis=1), _TINY)
+        rate = np.abs(row_dots(d1, d2)) / np.maximum(row_dots(d1, d1), _TINY)
         pieces = np.ceil(np.diff(w) * np.maximum(rate[:-1], rate[1:]) / _SPEED_CHANGE)
         pieces = np.clip(pieces, 1, 64).astype(np.int64)
         if np.all(pieces == 1):
