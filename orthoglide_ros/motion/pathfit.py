@@ -45,6 +45,7 @@ _THIN_SHARE = 0.5              # of the tolerance: a programmed point from a thi
 _THIN_LONGEST = 2e-3           # m: the longest chord of a thinned run
 _THIN_FACTOR = 2.0             # a run is thinned to chords at least this times its median chord
 _THIN_SHRINK = 0.7             # the next spacing tried when one leaves a point too far
+_THIN_PROBE = 16               # a spacing is first tried on every this many programmed points
 
 
 @dataclass(frozen=True)
@@ -217,19 +218,30 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
         at = np.linspace(along[0], along[-1], count + 1)
         points = np.stack([np.interp(at, along, run[:, k]) for k in range(3)], axis=1)
         points[0], points[-1] = run[0], run[-1]
-        # Each programmed point's place on the new polyline, by coordinate (on (N, 3) arrays
-        # the same takes seven times as long).
-        place = (along - along[0]) * (count / total)
-        chord = np.clip(place.astype(np.int64), 0, count - 1)
-        fraction = place - chord
-        steps = np.diff(points, axis=0)
-        deviation = math.sqrt(float(np.max(sum(
-            (run[:, k] - points[:, k].take(chord) - fraction * steps[:, k].take(chord)) ** 2
-            for k in range(3)))))
-        if deviation <= allowed:
-            return points, at, deviation
+        # A spacing that leaves one of every _THIN_PROBE-th points too far leaves the run too
+        # far: tried on those first, the spacings that fail cost a sixteenth.
+        probe = slice(None, None, _THIN_PROBE)
+        if _deviation(run[probe], along[probe] - along[0], points, count / total) <= allowed:
+            deviation = _deviation(run, along - along[0], points, count / total)
+            if deviation <= allowed:
+                return points, at, deviation
         spacing *= _THIN_SHRINK
     return run, along, 0.0
+
+
+def _deviation(run: FloatArray, along: FloatArray, points: FloatArray, scale: float) -> float:
+    """The largest distance (m) of the programmed points ``run``, at lengths ``along`` from
+    the first, from the evenly spaced polyline ``points`` (``scale`` chords per m) at the same
+    length along it."""
+    # Each programmed point's place on the new polyline, by coordinate (on (N, 3) arrays the
+    # same takes seven times as long).
+    place = along * scale
+    chord = np.clip(place.astype(np.int64), 0, len(points) - 2)
+    fraction = place - chord
+    steps = np.diff(points, axis=0)
+    return math.sqrt(float(np.max(sum(
+        (run[:, k] - points[:, k].take(chord) - fraction * steps[:, k].take(chord)) ** 2
+        for k in range(3)))))
 
 
 def distinct_vertices(line: Polyline) -> np.ndarray:
