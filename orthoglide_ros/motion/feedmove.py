@@ -97,6 +97,17 @@ def chord_time(machine: MachineDescription, points: FloatArray | Polyline, caps:
     return float(np.sum(lengths[chords] / speed) * line.along[-1] / np.sum(lengths[chords]))
 
 
+def crawls(feed: PathFeed, machine: MachineDescription, points: Polyline, caps: FloatArray,
+           override: float) -> bool:
+    """Is the feed's lower bound over :func:`bound_ratio` times :func:`chord_time` (the chord
+    pieces take the path)? No chord runs faster than the feed limit, so chord_time is at
+    least the length at that speed: a bound within the ratio of that needs no chord_time
+    (100,000 chords: ~2.5 ms)."""
+    bound = feed.lower_bound() / bound_ratio(caps)
+    floor = points.along[-1] / (machine.max_feed_velocity * min(1.0, override))
+    return bound > floor * (1.0 - 1e-9) and bound > chord_time(machine, points, caps, override)
+
+
 def bound_ratio(caps: FloatArray) -> float:
     """The largest ratio of the feed's lower bound to :func:`chord_time` at which the path
     engine takes a path with these per-chord caps: CAPPED_BOUND_RATIO when the cap changes
@@ -243,8 +254,10 @@ class FeedRunner:
         """The path engine's motion through ``points`` (from the rest state at ``start``),
         prepared one re-plan window ahead, or None when the chord pieces take it: moving at
         ``start``, a path that is not a dense contour (:func:`suits_engine`), one whose feed
-        could not be :func:`bound_ratio` times as fast as its chords (:func:`chord_time`), or
-        one the fit, the guard (:func:`check_curve`) or the first window refuses."""
+        could not be :func:`bound_ratio` times as fast as its chords (:func:`crawls`), or
+        one the fit, the guard (:func:`check_curve`) or the windows of that first re-plan
+        window refuse (a feed that fails there would otherwise stop on its curve right after
+        its start and hand over)."""
         state = self._timeline.state_at(start)
         if (len(points) < 3 or np.linalg.norm(state.v) > AT_REST
                 or np.linalg.norm(state.a) > AT_REST):
@@ -255,8 +268,8 @@ class FeedRunner:
         try:
             feed = PathFeed(self._verifier.machine, points, settings, caps,
                             history=replan_window + _HISTORY)
-            if not suits_engine(feed.path) or feed.lower_bound() > bound_ratio(caps) * \
-                    chord_time(self._verifier.machine, points, caps, settings.feed_override):
+            if not suits_engine(feed.path) or crawls(feed, self._verifier.machine, points, caps,
+                                                     settings.feed_override):
                 return None
             check_curve(self._verifier, feed.path)
             move = FeedMove(feed, start)

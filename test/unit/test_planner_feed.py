@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from orthoglide_ros.core.errors import PlanningError
+from orthoglide_ros.core.geometry import Polyline
 from orthoglide_ros.motion.feedmove import (CAPPED_BOUND_RATIO, ENGINE_BOUND_RATIO, bound_ratio,
-                                            check_curve, chord_time, suits_engine)
+                                            check_curve, chord_time, crawls, suits_engine)
 from orthoglide_ros.motion.pathfeed import PathFeed, PathSettings, plan_path
 from orthoglide_ros.motion.pathfit import fit_path
 from orthoglide_ros.motion.verify import Verifier
@@ -101,6 +102,36 @@ def test_a_dense_path_whose_feed_would_crawl_goes_to_the_chord_pieces() -> None:
             assert samples[True] < 0.6 * samples[False] and samples[True] <= feed_alone + 1
         else:
             assert samples[True] == samples[False] < 0.6 * feed_alone, (samples, feed_alone)
+
+
+def test_crawls_skips_chord_time_only_where_the_rule_would_not_hold() -> None:
+    """feedmove.crawls, the rule above without chord_time when the bound is within the ratio
+    of the path's length at the feed limit: chord_time is never below that (no chord runs
+    faster than the feed limit), and crawls answers as the rule does, on random curves with
+    and without caps at random overrides and on the campaign curve below (the rule holds)."""
+    from orthoglide_ros.tools.jobs import random_curve
+    rng = np.random.default_rng(20261224)
+    cases = []
+    for k in range(8):
+        points = random_curve(MACHINE.workspace, rng)
+        caps = (rng.uniform(0.02, 3.0, len(points) - 1) if k % 2
+                else np.full(len(points) - 1, np.inf))
+        cases.append((points, caps, float(rng.uniform(0.3, 2.0))))
+    capped = np.random.default_rng(20010009)
+    points = random_curve(MACHINE.workspace, capped)
+    capped.choice([1e-5, 1e-4])         # the tolerance the campaign draws next
+    cases.append((points, capped.uniform(0.02, 1.0, len(points) - 1), 1.0))
+    answers = []
+    for points, caps, override in cases:
+        line = Polyline(points)
+        floor = line.along[-1] / (MACHINE.max_feed_velocity * min(1.0, override))
+        chords = chord_time(MACHINE, line, caps, override)
+        assert chords >= floor * (1.0 - 1e-12), (chords, floor)
+        feed = PathFeed(MACHINE, line, PathSettings(tolerance=1e-4, feed_override=override), caps)
+        rule = feed.lower_bound() > bound_ratio(caps) * chords
+        assert crawls(feed, MACHINE, line, caps, override) == rule
+        answers.append(rule)
+    assert answers[-1] and not all(answers)
 
 
 def test_a_curve_with_a_speed_cap_on_every_chord_goes_to_the_chord_pieces() -> None:
@@ -255,6 +286,33 @@ def test_a_window_the_feed_cannot_plan_is_planned_again_from_the_first_sample_no
     speed = np.linalg.norm(v, axis=1)
     moving = np.flatnonzero(speed > 1e-6)
     assert np.all(speed[moving[0]:moving[-1]] > 1e-6)
+
+
+def test_a_path_whose_first_replan_window_fails_goes_to_the_chord_pieces(monkeypatch) -> None:
+    """The engine takes a path only once it has planned it a re-plan window ahead: a window
+    failing before that (forced: the second) sends the path to the chord pieces from rest, as
+    if the engine had not been asked. (Planned a window ahead only with its second chunk, to
+    send the first one a window sooner, campaign seeds 20010104, 20010208, 20010280,
+    20010500 and 20010662 stopped on their curves right after the start and handed over.)"""
+    vertices = dense_circle()
+    produced: list[int] = []
+    step = PathFeed._step
+
+    def fail(self) -> None:
+        produced.append(self.produced)
+        if len(produced) == 2:
+            raise PlanningError('forced by the test')
+        step(self)
+    plan = planner()
+    with monkeypatch.context() as patch:
+        patch.setattr(PathFeed, '_step', fail)
+        plan.follow(vertices, START)
+    assert len(produced) == 2 and 0 < produced[1] < SETTINGS.window_samples, produced
+    _, p, v, a = drain(plan).arrays()
+    assert plan.fault is None, plan.fault
+    assert plan.engine_paths == 0 and plan.engine_handovers[0] == 0
+    check_stream(p, v, a, np.zeros(3), vertices)
+    assert_at_rest(p, v, a, vertices[-1])
 
 
 def test_an_uneven_chord_in_a_dense_circle_stays_on_the_engine() -> None:
