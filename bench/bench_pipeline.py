@@ -7,10 +7,14 @@ config/orthoglide.yaml) runs on an isolated domain; this process is its only cli
 subscriber that times every stream. For WINDOW_S it sends a loop of setpoints (random targets
 in the middle 40 % of the workspace cube; the next one as soon as trajectory_status goes from
 moving to idle, i.e. the last sample is due), so the
-machine moves nearly all the time. Per setpoint (publish time t0, system clock = ROS clock):
+machine moves nearly all the time. Per setpoint and per jog (publish time t0, system clock =
+ROS clock):
 
-- setpoint -> the first cartesian_reference / joint_reference / joint_command chunk received
-  after t0 (the pipeline's transport and work), matched hop to hop by chunk stamp;
+- -> the first cartesian_reference chunk after t0 published by the trajectory node (its DDS
+  source stamp: intake and planning), and that chunk's stamp (its first sample's time: the
+  start lead after it);
+- -> that chunk received as cartesian_reference / joint_reference / joint_command
+  (the pipeline's transport and work), matched hop to hop by chunk stamp;
 - setpoint -> the first joint_command sample in motion (its planned time: from rest, about
   trajectory.start_lead after the first chunk is published) and -> the first joint_states
   sample whose speed exceeds
@@ -22,14 +26,15 @@ Arrival is DDS's reception stamp in this process (``received_timestamp``, see
 Per chunk, over every chunk of the window: kinematics hop (joint_reference publication - the
 cartesian_reference publication of the same stamp, by their DDS source stamps), guard hop
 (joint_command - joint_reference, the same way),
-the driver's margin (chunk stamp - joint_command arrival; negative = late) and the driver's
-publication (joint_states arrival - stamp). Driver counters late_samples and missing_steps are
+the driver's margin (chunk stamp - joint_command arrival; negative = late), the driver's
+publication (joint_states publication - stamp) and the transport to this client (arrival -
+publication). Driver counters late_samples and missing_steps are
 the difference of driver_status between the window's ends; CPU per process from
 /proc/<pid>/stat (utime + stime) over the window.
 
 Jog: after the setpoints, JOGS jogs from rest, each a TwistStamped on `jog` at JOG_RATE for
-JOG_S towards the cube's centre, then a zero twist; reaction = first jog message -> first
-moving joint_states sample (received). Idle: IDLE_S homed and recording, nothing moving, CPU
+JOG_S towards the cube's centre, then a zero twist; the same rows from the first jog message
+(reaction = first moving joint_states sample, received). Idle: IDLE_S homed and recording, nothing moving, CPU
 per node.
 
 This process is the outside client. It runs under SCHED_FIFO CLIENT_PRIORITY (below the motion
@@ -111,7 +116,9 @@ class Probe:
     cartesian: list[tuple[int, int, int]] = field(default_factory=list)
     joint_reference: list[tuple[int, int, int]] = field(default_factory=list)
     joint_command: list[tuple[int, int, int | None, int]] = field(default_factory=list)
-    joint_states: list[tuple[int, bytes]] = field(default_factory=list)            # arrival, raw
+    joint_states: list[tuple[int, bytes, int]] = field(default_factory=list)   # arrival, raw, pub.
+    # joint_states decoded so far, by index: (stamp, whether it is moving)
+    _decoded: dict[int, tuple[int, bool]] = field(default_factory=dict)
 
     def attach(self, client: SuiteClient) -> None:
         """Arrival = the DDS reception stamp in this process (``received_timestamp``): when a
@@ -133,7 +140,8 @@ class Probe:
         node.create_subscription(JointTrajectory, 'joint_command', self._on_command, COMMAND_QOS)
         node.create_subscription(
             JointState, 'joint_states',
-            lambda raw, info: self.joint_states.append((info['received_timestamp'], raw)),
+            lambda raw, info: self.joint_states.append(
+                (info['received_timestamp'], raw, info['source_timestamp'])),
             STATE_QOS, raw=True)
 
     def _on_command(self, msg: JointTrajectory, info: dict[str, int]) -> None:
@@ -149,16 +157,29 @@ class Probe:
         rho = np.array([state.position[list(state.name).index(n)] for n in JOINT_NAMES])
         return forward_kinematics(rho, MACHINE.leg_length)
 
-    def first_motion(self, start_ns: int) -> tuple[int, int] | None:
-        """(arrival, stamp) of the first joint_states sample stamped at or after ``start_ns``
-        (a motion's first sample, at rest) whose speed exceeds MOVING_SPEED; None if none."""
-        arrivals = [arrival for arrival, _ in self.joint_states]
-        for arrival, raw in self.joint_states[bisect.bisect_left(arrivals, start_ns):]:
-            state = deserialize_message(raw, JointState)
-            if (_stamp_ns(state.header) >= start_ns
-                    and max(map(abs, state.velocity), default=0.0) > MOVING_SPEED):
-                return arrival, _stamp_ns(state.header)
+    def first_motion(self, start_ns: int) -> tuple[int, int, int] | None:
+        """(arrival, stamp, publication) of the first joint_states sample stamped at or after
+        ``start_ns`` (a motion's first sample, at rest) whose speed exceeds MOVING_SPEED; None
+        if none."""
+        first = bisect.bisect_left(self.joint_states, start_ns, key=lambda sample: sample[0])
+        for index in range(first, len(self.joint_states)):
+            stamp, moving = self._state(index)
+            if stamp >= start_ns and moving:
+                arrival, _, published = self.joint_states[index]
+                return arrival, stamp, published
         return None
+
+    def _state(self, index: int) -> tuple[int, bool]:
+        """Stamp and motion of joint_states sample ``index``, each decoded once (a command
+        that led to no motion scans to the end: in a window of guard halts, decoded again
+        for every command, that took the analysis over 20 minutes)."""
+        known = self._decoded.get(index)
+        if known is None:
+            state = deserialize_message(self.joint_states[index][1], JointState)
+            known = (_stamp_ns(state.header),
+                     max(map(abs, state.velocity), default=0.0) > MOVING_SPEED)
+            self._decoded[index] = known
+        return known
 
 
 class JogLoop:
@@ -203,7 +224,7 @@ class JogLoop:
 
 def _first_after(samples: list[tuple], time_ns: int) -> tuple | None:
     """The first sample (in arrival order) that arrived after ``time_ns``, or None."""
-    index = bisect.bisect_right([s[0] for s in samples], time_ns)
+    index = bisect.bisect_right(samples, time_ns, key=lambda sample: sample[0])
     return samples[index] if index < len(samples) else None
 
 
@@ -308,29 +329,35 @@ def recover(client: SuiteClient, window: Window) -> None:
         window.events['recoveries that timed out'] += 1
 
 
-def _setpoint_latencies(probe: Probe, sent_ns: list[int], window: Window) -> None:
-    """Per setpoint: its first cartesian_reference chunk (the first to arrive after it), the
-    same stamp downstream, the first moving sample planned and the first motion measured
-    (stamped at or after that chunk's start: the servo may still settle the previous motion
-    when the next setpoint is sent)."""
+def _reaction_latencies(probe: Probe, sent_ns: list[int], window: Window, what: str) -> int:
+    """Per command sent (``what``: setpoint, jog): its first cartesian_reference chunk (the
+    first to arrive after it), that chunk's publication, the same stamp downstream, the first
+    moving sample planned and the first motion measured (stamped at or after that chunk's
+    start: the servo may still settle the previous motion when the next command is sent).
+    Returns how many had no such chain."""
     ms = 1e-6
     joint = _arrivals_by_stamp(probe.joint_reference)
     commands = {stamp: (arrival, moving) for arrival, stamp, moving, _ in reversed(probe.joint_command)}
+    missing = 0
     for t0 in sent_ns:
         cartesian = _first_after(probe.cartesian, t0)
         motion = None if cartesian is None else probe.first_motion(cartesian[1])
         if motion is None or cartesian[1] not in joint or cartesian[1] not in commands:
-            window.lost_setpoints += 1
+            missing += 1
             continue
         stamp = cartesian[1]
         moving = next((m for _, s, m, _ in probe.joint_command if s >= stamp and m is not None), None)
-        window.add('setpoint -> its first cartesian_reference chunk received', [(cartesian[0] - t0) * ms])
-        window.add('setpoint -> that chunk as joint_reference received', [(joint[stamp] - t0) * ms])
-        window.add('setpoint -> that chunk as joint_command received', [(commands[stamp][0] - t0) * ms])
+        window.add(f'{what} -> its first cartesian_reference chunk published', [(cartesian[2] - t0) * ms])
+        window.add(f'{what} -> that chunk\'s first sample (its stamp)', [(stamp - t0) * ms])
+        window.add(f'{what} -> its first cartesian_reference chunk received', [(cartesian[0] - t0) * ms])
+        window.add(f'{what} -> that chunk as joint_reference received', [(joint[stamp] - t0) * ms])
+        window.add(f'{what} -> that chunk as joint_command received', [(commands[stamp][0] - t0) * ms])
         if moving is not None:
-            window.add('setpoint -> first moving joint_command sample (planned time)', [(moving - t0) * ms])
-        window.add('setpoint -> first moving joint_states sample (stamp)', [(motion[1] - t0) * ms])
-        window.add('setpoint -> first moving joint_states sample (received)', [(motion[0] - t0) * ms])
+            window.add(f'{what} -> first moving joint_command sample (planned time)', [(moving - t0) * ms])
+        window.add(f'{what} -> first moving joint_states sample (stamp)', [(motion[1] - t0) * ms])
+        window.add(f'{what} -> first moving joint_states sample (published)', [(motion[2] - t0) * ms])
+        window.add(f'{what} -> first moving joint_states sample (received)', [(motion[0] - t0) * ms])
+    return missing
 
 
 def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
@@ -345,9 +372,12 @@ def _hop_latencies(probe: Probe, since_ns: int, window: Window) -> None:
     window.add('guard hop: joint_command - joint_reference published (same stamp)',
                [(published[s] - a) * ms for s, a in joint.items() if s in published])
     window.add('driver margin: joint_command stamp - its arrival', [(s - a) * ms for s, a in command.items()])
-    window.add('driver publication: joint_states arrival - stamp (every 50th)',
-               [(arrival - _stamp_ns(deserialize_message(raw, JointState).header)) * ms
-                for arrival, raw in probe.joint_states[::50] if arrival > since_ns])
+    states = [(arrival, _stamp_ns(deserialize_message(raw, JointState).header), published)
+              for arrival, raw, published in probe.joint_states[::50] if arrival > since_ns]
+    window.add('driver publication: joint_states published - stamp (every 50th)',
+               [(published - stamp) * ms for _, stamp, published in states])
+    window.add('joint_states transport: arrival here - publication (every 50th)',
+               [(arrival - published) * ms for arrival, _, published in states])
 
 
 def _cpu_shares(processes: dict[str, int], seconds: float) -> dict[str, float]:
@@ -383,18 +413,19 @@ def measure(label: str, suite: Suite, client: SuiteClient, probe: Probe, loop: S
     window.wall_s = time.monotonic() - start
     window.cpu = {name: (_cpu_seconds(pid) - cpu_before[name]) / window.wall_s * 100
                   for name, pid in processes.items()}
+    jogged = []
     for _ in range(jogs):
         t0, completed = jog.send(probe)
         window.jogs += 1
-        motion = probe.first_motion(t0) if completed else None
-        if motion is None:
+        if completed and probe.first_motion(t0) is not None:
+            jogged.append(t0)
+        else:
             window.lost_jogs += 1
             recover(client, window)
-        else:
-            window.add('jog -> first moving joint_states sample (received)', [(motion[0] - t0) * 1e-6])
     after = _counters(client)
     window.counters = {key: after[key] - before[key] for key in after}
-    _setpoint_latencies(probe, sent, window)
+    window.lost_setpoints += _reaction_latencies(probe, sent, window, 'setpoint')
+    window.lost_jogs += _reaction_latencies(probe, jogged, window, 'jog')
     _hop_latencies(probe, start_ns, window)
     return window
 
@@ -418,13 +449,22 @@ def _relay_floor() -> np.ndarray:
     return round_trips(*RELAY)
 
 
-def _client_priority() -> str:
-    """SCHED_FIFO CLIENT_PRIORITY for this process, if permitted; what it runs under."""
+def _client_priority(client: SuiteClient) -> str:
+    """SCHED_FIFO CLIENT_PRIORITY for this process, if permitted; what it runs under.
+
+    The DDS threads go one above it (set_realtime_priority), and so would the client's spin
+    thread, which existed already: it runs the callbacks, which decode every chunk in Python
+    (up to a few ms each at a motion's start). At the DDS threads' priority it held up their
+    reception stamps on its core (two threads of equal SCHED_FIFO priority wait for each
+    other): the first moving joint_states sample arrived 9 ms after its publication at a
+    jog's start (p50), 27 ms at p99. It runs at CLIENT_PRIORITY, like the main thread."""
     try:
         set_realtime_priority(CLIENT_PRIORITY)
+        os.sched_setscheduler(client.spin_thread_id, os.SCHED_FIFO,
+                              os.sched_param(CLIENT_PRIORITY))
     except PermissionError:
         return 'normal scheduling (no real-time privilege)'
-    return f'SCHED_FIFO {CLIENT_PRIORITY}'
+    return f'SCHED_FIFO {CLIENT_PRIORITY}, DDS threads {CLIENT_PRIORITY + 1}'
 
 
 def run(window_s: float, jogs: int, idle_s: float) -> list[Window]:
@@ -448,7 +488,7 @@ def run(window_s: float, jogs: int, idle_s: float) -> list[Window]:
         probe.attach(client)
         client.wait_for_nodes(suite.names(), 60.0, suite.dead)
         client.enable_and_home(120.0)
-        print(f'bench client: {_client_priority()}', file=sys.stderr)
+        print(f'bench client: {_client_priority(client)}', file=sys.stderr)
         loop, jog = SetpointLoop(client), JogLoop(client)
         for _ in range(WARM_UP_SETPOINTS):
             loop.send()

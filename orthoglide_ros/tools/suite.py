@@ -191,6 +191,11 @@ class RosSession:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
+    @property
+    def spin_thread_id(self) -> int | None:
+        """The native id of the thread that runs the callbacks (for its scheduling)."""
+        return self._thread.native_id
+
     def _spin(self) -> None:
         while self.context.ok():
             try:
