@@ -332,6 +332,36 @@ def test_a_dense_run_is_thinned_on_its_polyline_within_half_the_tolerance() -> N
     np.testing.assert_array_equal(fit_path(coarse, 1e-5).vertices, coarse)
 
 
+def test_the_thinning_takes_the_longest_spacing_that_keeps_every_point_close() -> None:
+    """pathfit._thinned tries each spacing on every 16th programmed point first: it still
+    takes the longest spacing of its sequence (2 mm, 0.7x shorter each time) whose polyline
+    keeps every programmed point within the allowed distance of its point at the same length,
+    as a search over every point computed another way (np.interp) finds, on the rounded
+    circle and a campaign curve at both tolerances."""
+    import orthoglide_ros.motion.pathfit as pathfit
+    rng = np.random.default_rng(20010003)
+    for points in (rounded_circle(), jobs.random_curve(MACHINE.workspace, rng)):
+        along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0),
+                                                                axis=1))])
+        median = float(np.median(np.diff(along)))
+        for allowed in (5e-6, 5e-5):
+            expected, spacing = None, min(pathfit._THIN_LONGEST, along[-1])
+            while expected is None and spacing >= pathfit._THIN_FACTOR * median:
+                at = np.linspace(0.0, along[-1], int(np.ceil(along[-1] / spacing)) + 1)
+                new = np.stack([np.interp(at, along, points[:, k]) for k in range(3)], axis=1)
+                mine = np.stack([np.interp(along, at, new[:, k]) for k in range(3)], axis=1)
+                far = float(np.max(np.linalg.norm(points - mine, axis=1)))
+                if far <= allowed:
+                    expected = (len(at), far)
+                spacing *= pathfit._THIN_SHRINK
+            thinned, _, deviation = pathfit._thinned(points, along, allowed)
+            if expected is None:
+                assert thinned is points and deviation == 0.0
+            else:
+                assert len(thinned) == expected[0]
+                assert deviation == pytest.approx(expected[1], abs=1e-12)
+
+
 def test_a_thinned_chord_keeps_the_lowest_cap_it_runs_along() -> None:
     points = np.linspace([0.0, 0.0, 0.0], [0.02, 0.0, 0.0], 401) + np.stack(
         [np.zeros(401), 1e-4 * np.sin(np.linspace(0.0, np.pi, 401)), np.zeros(401)], axis=1)
