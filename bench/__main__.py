@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 from pathlib import Path
 
@@ -15,6 +16,9 @@ from bench.report import update_performance_doc
 
 
 def main() -> int:
+    # A SIGTERM (a CI time-out, kill) unwinds like Ctrl-C: the benchmarks' finally blocks shut
+    # down the suites and load processes they started, which its default action left running.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     modules = pkgutil.iter_modules([str(Path(__file__).parent)])
     available = sorted(m.name[len('bench_'):] for m in modules if m.name.startswith('bench_'))
     parser = argparse.ArgumentParser(prog='python -m bench', description=__doc__)
