@@ -104,7 +104,7 @@ def crawls(feed: PathFeed, machine: MachineDescription, points: Polyline, caps: 
     least the length at that speed: a bound within the ratio of that needs no chord_time
     (100,000 chords: ~2.5 ms)."""
     bound = feed.lower_bound() / bound_ratio(caps)
-    floor = points.along[-1] / (machine.max_feed_velocity * min(1.0, override))
+    floor = points.along[-1] / float(allowed_speed(machine.max_feed_velocity, np.inf, override))
     return bound > floor * (1.0 - 1e-9) and bound > chord_time(machine, points, caps, override)
 
 

@@ -212,6 +212,8 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
     chord's ends, which lie on the polyline)."""
     total = float(along[-1] - along[0])
     median = float(np.median(np.diff(along)))
+    offset = along - along[0]           # each programmed point's length from the run's start
+    probe = slice(None, None, _THIN_PROBE)
     spacing = min(_THIN_LONGEST, total)
     while spacing >= _THIN_FACTOR * median and len(run) > 3:
         count = int(math.ceil(total / spacing))
@@ -220,9 +222,8 @@ def _thinned(run: FloatArray, along: FloatArray, allowed: float
         points[0], points[-1] = run[0], run[-1]
         # A spacing that leaves one of every _THIN_PROBE-th points too far leaves the run too
         # far: tried on those first, the spacings that fail cost a sixteenth.
-        probe = slice(None, None, _THIN_PROBE)
-        if _deviation(run[probe], along[probe] - along[0], points, count / total) <= allowed:
-            deviation = _deviation(run, along - along[0], points, count / total)
+        if _deviation(run[probe], offset[probe], points, count / total) <= allowed:
+            deviation = _deviation(run, offset, points, count / total)
             if deviation <= allowed:
                 return points, at, deviation
         spacing *= _THIN_SHRINK
